@@ -1,0 +1,190 @@
+"""Childproof-bottle domain: every physical number in one place (DESIGN section 8).
+
+Values are ours (the paper's numbers were lost) and chosen so the documented hand
+calculations hold; every one is overridable by key (``lgp-force params bottle``).
+
+Layout (W: table top z = 0, x away from the robots): two Pandas at (0, +-0.30, 0) facing
++x ("left" at +y); the table region spans x in [0.2, 0.9], y in [-0.6, 0.6]; the bottle
+starts at a seeded random pose in x in [0.42, 0.58], y in [-0.06, 0.06]; blue mat at
+(0.40, 0.25), red mat at (0.40, -0.22); the vise at (0.62, 0.24) (jaws close along y);
+the pusher tool stands upright in a rack at (0.30, 0.0).
+
+Hand calculations (the margins the tests re-derive with the full model):
+* table torsion capacity at the largest push: c r mu (F + m g) =
+  0.6 * 0.04 * 0.15 * (40 + 2.94) = 0.155 N m < 0.25 N m  -> table fixturing infeasible;
+* blue mat (0.5): F >= 0.25 / (0.6*0.04*0.5) - 2.94 = 17.9 N; red mat (0.9): F >= 8.6 N
+  (the task's 10 N minimum governs);
+* palm (mu 0.8, r 0.02): F >= 0.25 / (0.6*0.02*0.8) = 26.0 N; fingertips (1.0, r 0.012):
+  F >= 34.7 N (band 34.7-40 N); tool tip (0.9, r 0.02): F >= 23.1 N;
+* grasp on the cap (pads 0.6, R 0.02): N >= 0.25 / (2*0.6*0.02) = 10.4 N per pad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.geometry import Shape
+from lgp_force.params import FRICTION_RANGE, Param, ParamTable, friction_param
+from lgp_force.scene import Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
+from lgp_force.tasks import GraspKind, GraspSpec, GripperSpec, HandPatch, PushTwistTask, ToolSpec
+
+POS = (1e-6, 10.0)  # generic positive length range [m]
+
+
+def default_params() -> ParamTable:
+    """The bottle domain's parameters with units (``KEY VALUE UNIT``)."""
+    return ParamTable([
+        Param("mass.bottle", 0.3, "kg", 1e-3, 20.0, "bottle with contents"),
+        Param("mass.pusher", 0.15, "kg", 1e-3, 5.0, "pusher tool"),
+        Param("radius.bottle_base", 0.04, "m", *POS, "base (foot) radius: the support patch"),
+        Param("radius.bottle_body", 0.035, "m", *POS, "body radius where a hand or vise grips"),
+        Param("radius.cap", 0.02, "m", *POS, "cap radius"),
+        Param("height.bottle_body", 0.17, "m", *POS, "height of the body (base to cap)"),
+        Param("height.cap", 0.025, "m", *POS, "cap height"),
+        Param("task.push_min", 10.0, "N", 0.0, 500.0, "push-twist: least downward push"),
+        Param("task.push_max", 40.0, "N", 0.0, 500.0, "controller's commanded-force limit"),
+        Param("task.twist", 0.25, "N m", 0.0, 50.0, "push-twist: torque about the cap axis"),
+        Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
+        Param("grip.max", 70.0, "N", 0.0, 500.0, "Panda hand: largest grip force per pad"),
+        Param("radius.pad", 0.008, "m", *POS, "effective finger-pad contact radius"),
+        Param("radius.palm", 0.03, "m", *POS, "palm patch radius"),
+        Param("radius.fingertips", 0.012, "m", *POS, "fingertips pressed together, one patch"),
+        Param("radius.pusher_tip", 0.02, "m", *POS, "pusher rubber tip radius"),
+        Param("radius.pusher_rod", 0.012, "m", *POS, "pusher rod radius (grasped)"),
+        Param("vise.force", 150.0, "N", 0.0, 5000.0, "vise jaw clamping force"),
+        friction_param("bottle", "table", 0.15, "bottle base on the wooden table"),
+        friction_param("bottle", "blue_mat", 0.5, "bottle base on the blue rubber mat"),
+        friction_param("bottle", "red_mat", 0.9, "bottle base on the red rubber mat"),
+        friction_param("pad", "cap", 0.6, "finger pads on the cap"),
+        friction_param("pad", "bottle", 0.6, "finger pads on the bottle body"),
+        friction_param("pad", "pusher", 0.6, "finger pads on the pusher rod"),
+        friction_param("palm", "cap", 0.8, "palm on the cap top"),
+        friction_param("fingertip", "cap", 1.0, "fingertips on the cap top"),
+        friction_param("rubber_tip", "cap", 0.9, "pusher rubber tip on the cap top"),
+        friction_param("vise_jaw", "bottle", 0.5, "vise jaws on the bottle body"),
+        Param("friction_spread.bottle.table", 0.03, "-", *FRICTION_RANGE, "std of mu"),
+        Param("friction_spread.bottle.blue_mat", 0.08, "-", *FRICTION_RANGE, "std of mu"),
+        Param("friction_spread.bottle.red_mat", 0.1, "-", *FRICTION_RANGE, "std of mu"),
+        Param("pose.bottle.x", 0.5, "m", 0.2, 0.9, "bottle start x (random per seed if unset)"),
+        Param("pose.bottle.y", 0.0, "m", -0.6, 0.6, "bottle start y"),
+        Param("pose.bottle.yaw", 0.0, "rad", -np.pi, np.pi, "bottle start yaw"),
+    ])
+
+
+#: keys whose value the problem draws at random per seed unless overridden
+RANDOM_POSE_RANGES = {
+    "pose.bottle.x": (0.42, 0.58),
+    "pose.bottle.y": (-0.06, 0.06),
+    "pose.bottle.yaw": (-np.pi, np.pi),
+}
+
+ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
+TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
+MATS = {"blue_mat": (0.40, 0.25), "red_mat": (0.40, -0.22)}
+MAT_SIZE = (0.14, 0.14)
+MAT_THICKNESS = 0.005
+VISE_XY = (0.62, 0.24)
+PUSHER_XY = (0.30, 0.0)
+
+
+def _tr(x, y, z, yaw=0.0) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), np.array([x, y, z], dtype=float))
+
+
+def bottle_object(P: ParamTable, X_W: pin.SE3, support: str) -> Movable:
+    """The bottle: a foot (base radius), a body, a cap. O at the base centre, z up."""
+    rb, rB, rc = P["radius.bottle_base"], P["radius.bottle_body"], P["radius.cap"]
+    hB, hc = P["height.bottle_body"], P["height.cap"]
+    foot = 0.01
+    parts = (
+        Part("bottle/foot", Shape("cylinder", (rb, foot)), _tr(0, 0, foot / 2), "bottle"),
+        Part("bottle/body", Shape("cylinder", (rB, hB - foot)), _tr(0, 0, foot + (hB - foot) / 2),
+             "bottle"),
+        Part("bottle/cap", Shape("cylinder", (rc, hc)), _tr(0, 0, hB + hc / 2), "cap"),
+    )
+    frames = {
+        "base": pin.SE3.Identity(),
+        "body": _tr(0, 0, 0.0),
+        "cap": _tr(0, 0, hB + hc / 2),
+        "cap_top": _tr(0, 0, hB + hc),
+    }
+    com = (0.0, 0.0, 0.45 * hB)
+    return Movable("bottle", parts, P["mass.bottle"], com, "bottle", rb, frames, X_W, support)
+
+
+def pusher_object(P: ParamTable) -> Movable:
+    """Pusher tool standing upright in its rack: rubber tip disc at the bottom, a rod."""
+    rt, rr = P["radius.pusher_tip"], P["radius.pusher_rod"]
+    tip, rod = 0.01, 0.14
+    parts = (
+        Part("pusher/tip", Shape("cylinder", (rt, tip)), _tr(0, 0, tip / 2), "rubber_tip"),
+        Part("pusher/rod", Shape("cylinder", (rr, rod)), _tr(0, 0, tip + rod / 2), "pusher"),
+    )
+    frames = {"base": pin.SE3.Identity(), "rod": _tr(0, 0, tip)}
+    return Movable("pusher", parts, P["mass.pusher"], (0.0, 0.0, tip + rod / 2), "rubber_tip",
+                   rt, frames, _tr(*PUSHER_XY, 0.0), "table")
+
+
+def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...],
+                vise: bool, pusher: bool) -> Scene:
+    table = SurfaceRegion("table", "table", *TABLE_SIZE, top_z=0.0, thickness=0.04)
+    surfaces = [table]
+    for m in mats:
+        surfaces.append(SurfaceRegion(m, m, MATS[m], MAT_SIZE, MAT_THICKNESS, MAT_THICKNESS))
+    vises = []
+    if vise:
+        rB = P["radius.bottle_body"]
+        jaw = (0.05, 0.02, 0.06)  # jaw box [m]
+        z_jaw = 0.015 + jaw[2] / 2
+        jaws = tuple(
+            Part(f"vise/jaw_{side}", Shape("box", jaw),
+                 _tr(VISE_XY[0], VISE_XY[1] + s * (rB + jaw[1] / 2), z_jaw), "vise_jaw")
+            for side, s in (("a", 1.0), ("b", -1.0))
+        )
+        # G_v: y = closing direction (world y), z = approach (world x) => x = -world z
+        R = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+        X_WG = pin.SE3(R, np.array([*VISE_XY, z_jaw]))
+        bed = SurfaceRegion("vise", "table", VISE_XY, (0.004, 0.004), 0.0, 0.001)
+        vises.append(Vise("vise", X_WG, P["vise.force"], "vise_jaw", jaws, bed))
+    X_bottle = _tr(P["pose.bottle.x"], P["pose.bottle.y"], 0.0, P["pose.bottle.yaw"])
+    movables = [bottle_object(P, X_bottle, "table")]
+    if pusher:
+        movables.append(pusher_object(P))
+    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0)) for r in robots)
+    return Scene(robot_specs, table, tuple(surfaces), tuple(vises), tuple(movables), P)
+
+
+def gripper(P: ParamTable) -> GripperSpec:
+    return GripperSpec("pad", P["radius.pad"], P["grip.min"], P["grip.max"])
+
+
+def hand_patches(P: ParamTable) -> dict[str, HandPatch]:
+    """Palm (hand face between the fingers) and the closed fingertips, in the TCP frame."""
+    return {
+        "palm": HandPatch("palm", _tr(0, 0, -0.045), P["radius.palm"], "palm"),
+        "fingertips": HandPatch("fingertips", _tr(0, 0, 0.012), P["radius.fingertips"],
+                                "fingertip"),
+    }
+
+
+def push_twist_task(P: ParamTable) -> PushTwistTask:
+    cap_grasp = GraspSpec("bottle", "cap", GraspKind.TOP, (-0.004, 0.004), P["radius.cap"], "cap")
+    return PushTwistTask("bottle", "cap_top", P["task.push_min"], P["task.push_max"],
+                         P["task.twist"], P["radius.cap"], "cap", cap_grasp)
+
+
+def grasps(P: ParamTable) -> dict[str, GraspSpec]:
+    """How each movable is grasped to carry or hold it."""
+    hB = P["height.bottle_body"]
+    return {
+        "bottle": GraspSpec("bottle", "body", GraspKind.SIDE, (0.06, hB - 0.03),
+                            P["radius.bottle_body"], "bottle"),
+        "pusher": GraspSpec("pusher", "rod", GraspKind.TOP, (0.09, 0.125),
+                            P["radius.pusher_rod"], "pusher"),
+    }
+
+
+def tool(P: ParamTable) -> ToolSpec:
+    return ToolSpec("pusher", grasps(P)["pusher"], pin.SE3(np.diag([1.0, -1.0, -1.0]),
+                    np.zeros(3)), P["radius.pusher_tip"], "rubber_tip")

@@ -1,0 +1,1 @@
+"""Shared symbolic vocabulary and actions: object types, pick/place, hold, the vise, fixturing."""

@@ -1,0 +1,47 @@
+"""Numeric inverse kinematics (damped least squares with Pinocchio) for NLP seeds.
+
+Minimises the SE(3) error ``log6(X_WT(q)^-1 X_target)`` of the TCP frame by
+``dq = J^T (J J^T + lambda I)^-1 e`` (local Jacobian), clamping to the joint limits.
+Used only to seed the keyframe NLP (DESIGN section 4: seeded restarts from numeric IK).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.robot import RobotModel
+
+
+def solve_ik(robot: RobotModel, X_target: pin.SE3, q0: np.ndarray, *, iters: int = 150,
+             damping: float = 1e-4, tol: float = 1e-6) -> tuple[np.ndarray, float]:
+    """Return (q, final error norm) for the TCP to reach ``X_target``."""
+    model = robot.model
+    data = model.createData()
+    fid = robot.frame_id(robot.ee_frame)
+    q = np.clip(np.asarray(q0, float).copy(), robot.q_lower, robot.q_upper)
+    err = np.inf
+    for _ in range(iters):
+        pin.framesForwardKinematics(model, data, q)
+        e = pin.log6(data.oMf[fid].actInv(X_target)).vector
+        e[3:] *= 0.3  # weight orientation (rad) against position (m)
+        err = float(np.linalg.norm(e))
+        if err < tol:
+            break
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+        J[3:] *= 0.3
+        dq = J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), e)
+        q = np.clip(q + np.clip(dq, -0.3, 0.3), robot.q_lower, robot.q_upper)
+    return q, err
+
+
+def best_ik(robot: RobotModel, X_target: pin.SE3, starts: list[np.ndarray]):
+    """Run ``solve_ik`` from several starts and keep the best (lowest error)."""
+    best = None
+    for q0 in starts:
+        q, e = solve_ik(robot, X_target, q0)
+        if best is None or e < best[1]:
+            best = (q, e)
+        if e < 1e-4:
+            break
+    return best

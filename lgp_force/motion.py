@@ -1,0 +1,145 @@
+"""Motion NLP: waypoints per moving arm between consecutive keyframes (DESIGN section 5).
+
+For action k with robot r, the motion goes from r's configuration at keyframe k-1 (the
+home configuration before the first action) to keyframe k, while every other arm stays
+where it is. Variables: ``n_waypoints - 2`` interior waypoints per motion (the ends are
+the keyframe solution). Cost: the sum of squared joint steps (smoothness, path length).
+Constraints at every interior waypoint: joint limits (bounds) and coal distances >=
+``margin`` against the table and vise, the other arm, resting objects, and for a carried
+object against the table and vise. The hand may touch the object it grasps or releases at
+either end of the motion (declared contact). Warm start: linear interpolation of the
+keyframes. All motions of a plan are ONE NLP with ONE batched distance Callback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.collision import CollisionObject, symbolic_pose_vector
+from lgp_force.frames import compose, const
+from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
+from lgp_force.translate import BASE_LINKS, HAND_LINKS
+
+MOTION_MARGIN = 0.005  # [m]
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    robot: str
+    after_action: int  # index of the keyframe the motion starts from (-1: initial)
+    q_start: np.ndarray
+    q_end: np.ndarray
+    others: dict  # robot -> q (static during the motion)
+    bodies: dict  # object -> pin.SE3 (static during the motion)
+    carried: str | None  # object moving with the hand
+    X_TO: pin.SE3 | None
+    touch: tuple[str, ...]  # objects the hand may touch (grasped/released at an end)
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    ok: bool
+    paths: list[np.ndarray]  # per motion: (n_waypoints, nq)
+    min_distance: float
+    iterations: int
+    build_s: float
+    solve_s: float
+
+
+MOTION_OPTIONS = SolveOptions(max_iter=300)
+
+
+def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints: int = 8,
+                  options: SolveOptions = MOTION_OPTIONS) -> MotionResult:
+    import time
+
+    t0 = time.perf_counter()
+    if not specs:
+        return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
+    ws = NLPWorkspace()
+    scene = problem.scene
+    world = []
+    for part in scene.world_parts():
+        if part.shape.kind.value == "box" and part.shape.dims[2] < 0.01 and \
+                part.name != scene.table.name:
+            continue
+        if part.name.startswith("vise") and part.shape.dims[0] < 0.01:
+            continue
+        obj = CollisionObject(f"world/{part.name}", part.shape, None, part.X_OP)
+        ws.add_geometry(obj, None)
+        world.append(obj.name)
+    waypoints = []
+    for m_i, spec in enumerate(specs):
+        rm = robots[spec.robot]
+        # static geometry of this motion: other arms, resting objects
+        static = []
+        for other, q_o in spec.others.items():
+            data = robots[other].model.createData()
+            pin.framesForwardKinematics(robots[other].model, data, q_o)
+            for c in robots[other].capsules:
+                if c.frame in BASE_LINKS:
+                    continue
+                X = data.oMf[robots[other].frame_id(c.frame)] * c.X_FC
+                obj = CollisionObject(f"m{m_i}/{c.name}", c.coal_geometry(), None, X)
+                ws.add_geometry(obj, None)
+                static.append((obj.name, None))
+        for oname, X_WO in spec.bodies.items():
+            if oname == spec.carried:
+                continue
+            for part in scene.movable(oname).parts:
+                obj = CollisionObject(f"m{m_i}/{part.name}", part.shape, None, X_WO * part.X_OP)
+                ws.add_geometry(obj, None)
+                static.append((obj.name, oname))
+        qs = []
+        for t in range(1, n_waypoints - 1):
+            s = t / (n_waypoints - 1)
+            q0 = (1 - s) * spec.q_start + s * spec.q_end
+            qv = ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3, q0)
+            qs.append(qv)
+            for c in rm.capsules:
+                if c.frame in BASE_LINKS:
+                    continue
+                src = f"m{m_i}/t{t}/{spec.robot}/{c.frame}"
+                p, R = kin[spec.robot].fk(c.frame)(qv)
+                obj = CollisionObject(f"m{m_i}/t{t}/{c.name}", c.coal_geometry(), src, c.X_FC)
+                ws.add_geometry(obj, symbolic_pose_vector(p, R))
+                for w in world:
+                    ws.distance(obj.name, w, MOTION_MARGIN, m_i)
+                for sname, owner in static:
+                    if owner is not None and owner in spec.touch and c.frame in HAND_LINKS:
+                        continue
+                    ws.distance(obj.name, sname, MOTION_MARGIN, m_i)
+            if spec.carried is not None:
+                X_WT = kin[spec.robot].fk(rm.ee_frame)(qv)
+                X_WO = compose(X_WT, const(spec.X_TO))
+                src = f"m{m_i}/t{t}/{spec.carried}"
+                for part in scene.movable(spec.carried).parts:
+                    obj = CollisionObject(f"m{m_i}/t{t}/{part.name}", part.shape, src,
+                                          part.X_OP)
+                    ws.add_geometry(obj, symbolic_pose_vector(*X_WO))
+                    for w in world:
+                        ws.distance(obj.name, w, -0.001, m_i)
+        path = [ca.DM(spec.q_start), *qs, ca.DM(spec.q_end)]
+        for t in range(len(path) - 1):
+            ws.add_cost(f"m{m_i}/smooth_{t}", path[t + 1] - path[t], 1.0)
+        waypoints.append(qs)
+    nlp = compile_nlp(ws, options=options)
+    t1 = time.perf_counter()
+    x, stats = nlp.solve(nlp.x0, np.zeros(0))
+    t2 = time.perf_counter()
+    parts = nlp.split(x)
+    paths = []
+    for m_i, spec in enumerate(specs):
+        inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, n_waypoints - 1)]
+        paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
+    d = np.array(nlp.eval_d(x)).ravel() if nlp.eval_d is not None else np.array([np.inf])
+    margins = np.array([m for _, _, m, _ in ws.pairs]) if ws.pairs else np.zeros(1)
+    ok = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and \
+        bool(np.all(d - margins >= -1e-5))
+    return MotionResult(ok, paths, float(np.min(d)), int(stats.get("iter_count", 0)), t1 - t0,
+                        t2 - t1)
+

@@ -1,0 +1,215 @@
+"""NLP workspace: named variables, named constraint terms, costs, and the IPOPT solve.
+
+A constraint is a named residual plus a set (``eq``: r = 0, ``ineq``: r >= 0); a cost a
+named residual plus a weight (as aligator / crocoddyl). Every term carries a *scale* so
+results can report a normalised signed margin (>= 0 holds; for friction and torque terms
+0 = at the limit, 1 = unloaded). Variables are SX; coal distances enter through ONE
+batched ``DistanceCallback`` (MX), so the NLP is an MX graph calling SX Functions, with
+exact Hessians (DESIGN section 5).
+
+Sections are built in a fixed order by the translators: variables, objective,
+constraints by family, initial guess; then ``solve`` and ``extract``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import casadi as ca
+import numpy as np
+
+from lgp_force.collision import CollisionObject, DistanceCallback, DistanceModel
+
+
+class TermKind(StrEnum):
+    EQ = "eq"
+    INEQ = "ineq"
+    DISTANCE = "distance"  # coal signed distance minus margin >= 0
+
+
+@dataclass(frozen=True)
+class TermInfo:
+    name: str
+    kind: TermKind
+    size: int
+    keyframe: int
+
+
+@dataclass
+class NLPWorkspace:
+    """Per-solve Data side: grows while a translator walks a skeleton."""
+
+    x: list[ca.SX] = field(default_factory=list)
+    x_names: list[str] = field(default_factory=list)
+    lbx: list[np.ndarray] = field(default_factory=list)
+    ubx: list[np.ndarray] = field(default_factory=list)
+    x0: list[np.ndarray] = field(default_factory=list)
+    p: list[ca.SX] = field(default_factory=list)
+    p_names: list[str] = field(default_factory=list)
+    g: list[ca.SX] = field(default_factory=list)
+    g_scale: list[ca.SX] = field(default_factory=list)
+    terms: list[TermInfo] = field(default_factory=list)
+    cost: list[tuple[str, ca.SX, float]] = field(default_factory=list)
+    geometries: dict[str, CollisionObject] = field(default_factory=dict)
+    source_exprs: dict[str, ca.SX] = field(default_factory=dict)
+    pairs: list[tuple[str, str, float, int]] = field(default_factory=list)  # a, b, margin, k
+
+    # ------------------------------------------------------------- variables
+    def var(self, name: str, n: int, lo, hi, x0) -> ca.SX:
+        v = ca.SX.sym(name, n)
+        self.x.append(v)
+        self.x_names.append(name)
+        self.lbx.append(np.broadcast_to(np.asarray(lo, float), (n,)).copy())
+        self.ubx.append(np.broadcast_to(np.asarray(hi, float), (n,)).copy())
+        self.x0.append(np.broadcast_to(np.asarray(x0, float), (n,)).copy())
+        return v
+
+    def param(self, name: str) -> ca.SX:
+        if name in self.p_names:
+            return self.p[self.p_names.index(name)]
+        s = ca.SX.sym(name)
+        self.p.append(s)
+        self.p_names.append(name)
+        return s
+
+    # ------------------------------------------------------------ constraints
+    def eq(self, name: str, expr, keyframe: int, scale=1.0):
+        expr = ca.SX(expr)
+        self._add(name, TermKind.EQ, expr, scale, keyframe)
+
+    def ineq(self, name: str, expr, keyframe: int, scale=1.0):
+        expr = ca.SX(expr)
+        self._add(name, TermKind.INEQ, expr, scale, keyframe)
+
+    def _add(self, name, kind, expr, scale, keyframe):
+        expr = ca.vec(expr)
+        self.g.append(expr)
+        self.g_scale.append(ca.vec(ca.SX(scale)) * ca.SX.ones(expr.numel()))
+        self.terms.append(TermInfo(name, kind, expr.numel(), keyframe))
+
+    def add_cost(self, name: str, expr, weight: float):
+        self.cost.append((name, ca.SX(expr), float(weight)))
+
+    def add_geometry(self, obj: CollisionObject, source_expr: ca.SX | None):
+        self.geometries[obj.name] = obj
+        if obj.source is not None and obj.source not in self.source_exprs:
+            self.source_exprs[obj.source] = source_expr
+
+    def distance(self, a: str, b: str, margin: float, keyframe: int):
+        self.pairs.append((a, b, margin, keyframe))
+
+
+@dataclass(frozen=True)
+class SolveOptions:
+    max_iter: int = 400
+    tol: float = 1e-7
+    constr_viol_tol: float = 1e-7
+    print_level: int = 0
+    max_wall_time: float = 60.0
+
+
+@dataclass
+class CompiledNLP:
+    """The built NLP: solver plus functions to evaluate terms at a solution."""
+
+    solver: ca.Function
+    ws: NLPWorkspace
+    lbx: np.ndarray
+    ubx: np.ndarray
+    x0: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    eval_g: ca.Function  # (x, p) -> (g_smooth, g_scale)
+    eval_d: ca.Function | None  # (x) -> distances
+    distance_model: DistanceModel | None
+    callbacks: list  # Python references to every Callback (CasADi does not own them)
+    n_smooth: int
+    x_slices: dict[str, slice]
+
+    def solve(self, x0: np.ndarray, p: np.ndarray):
+        sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        stats = self.solver.stats()
+        return np.array(sol["x"]).ravel(), stats
+
+    def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        return {k: x[s] for k, s in self.x_slices.items()}
+
+    def term_margins(self, x: np.ndarray, p: np.ndarray) -> list[tuple[TermInfo, np.ndarray]]:
+        """Normalised signed margins per term (>= 0 holds); eq terms report -|residual|."""
+        g, scale = (np.array(v).ravel() for v in self.eval_g(x, p))
+        out = []
+        i = 0
+        for t in self.ws.terms:
+            r = g[i:i + t.size]
+            s = np.abs(scale[i:i + t.size]) + 1e-12
+            out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
+            i += t.size
+        if self.eval_d is not None:
+            d = np.array(self.eval_d(x)).ravel()
+            for k, (a, b, margin, kf) in enumerate(self.ws.pairs):
+                out.append((TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf),
+                            np.array([d[k] - margin])))
+        return out
+
+    def bound_violation(self, x: np.ndarray) -> float:
+        return float(max(0.0, np.max(self.lbx - x), np.max(x - self.ubx)))
+
+
+def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
+    """Fixed section order: variables, objective, constraints, (initial guess), solver."""
+    x_sx = ca.vertcat(*ws.x)
+    p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+    g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
+    s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
+    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0))
+    eval_g = ca.Function("terms", [x_sx, p_sx], [g_sx, s_sx], ["x", "p"], ["g", "scale"])
+    lbg, ubg = [], []
+    for t in ws.terms:
+        lbg.append(np.zeros(t.size))
+        ubg.append(np.zeros(t.size) if t.kind is TermKind.EQ else np.full(t.size, np.inf))
+    X = ca.MX.sym("x", x_sx.numel())
+    P = ca.MX.sym("p", p_sx.numel())
+    smooth = ca.Function("smooth", [x_sx, p_sx], [f_sx, g_sx], ["x", "p"], ["f", "g"])
+    f_mx, g_mx = smooth(X, P)
+    callbacks: list = []
+    eval_d = None
+    dmodel = None
+    if ws.pairs:
+        sources = list(ws.source_exprs)
+        dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
+                               sources)
+        pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources])
+        pose_fn = ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"])
+        cb = DistanceCallback(dmodel, "coal_distances")
+        callbacks.append(cb)
+        d_mx = cb(pose_fn(X))
+        margins = np.array([m for _, _, m, _ in ws.pairs])
+        g_mx = ca.vertcat(g_mx, d_mx)
+        lbg.append(margins)
+        ubg.append(np.full(len(margins), np.inf))
+        eval_d = ca.Function("distances", [X], [d_mx])
+    nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
+    opts = {
+        "ipopt.print_level": options.print_level,
+        "print_time": False,
+        "ipopt.max_iter": options.max_iter,
+        "ipopt.tol": options.tol,
+        "ipopt.constr_viol_tol": options.constr_viol_tol,
+        "ipopt.hessian_approximation": "exact",
+        "ipopt.max_wall_time": options.max_wall_time,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.sb": "yes",
+    }
+    solver = ca.nlpsol("keyframes", "ipopt", nlp, opts)
+    slices, i = {}, 0
+    for name, v in zip(ws.x_names, ws.x, strict=True):
+        slices[name] = slice(i, i + v.numel())
+        i += v.numel()
+    return CompiledNLP(
+        solver=solver, ws=ws, lbx=np.concatenate(ws.lbx), ubx=np.concatenate(ws.ubx),
+        x0=np.concatenate(ws.x0), lbg=np.concatenate(lbg) if lbg else np.zeros(0),
+        ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
+        distance_model=dmodel, callbacks=callbacks, n_smooth=int(g_sx.numel()),
+        x_slices=slices,
+    )

@@ -1,0 +1,117 @@
+"""Plan results and the ``lgp-force/plan@1`` JSON format (see README)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from enum import Enum, StrEnum
+
+import numpy as np
+import pinocchio as pin
+
+PLAN_FORMAT = "lgp-force/plan@1"
+
+
+class Status(StrEnum):
+    SOLVED = "solved"
+    INFEASIBLE = "infeasible"
+    TIMEOUT = "timeout"
+
+
+@dataclass(frozen=True)
+class Tried:
+    strategy: tuple[str, ...]
+    status: Status
+    reason: str
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A plan (or a typed failure). ``data`` holds the JSON-ready body of a solved plan."""
+
+    status: Status
+    reason: str
+    domain: str
+    setting: str
+    seed: int
+    strategy: tuple[str, ...] = ()
+    data: dict = field(default_factory=dict)
+    tried: tuple[Tried, ...] = ()
+    timing: dict = field(default_factory=dict)
+
+    @property
+    def solved(self) -> bool:
+        return self.status is Status.SOLVED
+
+    def to_json(self) -> dict:
+        return {
+            "format": PLAN_FORMAT,
+            "status": self.status.value,
+            "reason": self.reason,
+            "domain": self.domain,
+            "setting": self.setting,
+            "seed": self.seed,
+            "strategy": list(self.strategy),
+            **self.data,
+            "timing": self.timing,
+            "tried": [{"strategy": list(t.strategy), "status": t.status.value,
+                       "reason": t.reason} for t in self.tried],
+        }
+
+    def dump(self, path: str) -> None:
+        with open(path, "w") as f:
+            json.dump(self.to_json(), f, indent=1, default=_json_default)
+
+    def summary(self) -> str:
+        """Human-readable report (the CLI's default output)."""
+        lines = [f"status: {self.status.value}"]
+        if self.reason:
+            lines.append(f"reason: {self.reason}")
+        if self.solved:
+            lines.append("strategy:")
+            for i, a in enumerate(self.data.get("actions", [])):
+                extra = []
+                if a.get("contact"):
+                    extra.append(f"contact={a['contact']}")
+                if a.get("fixture"):
+                    extra.append(f"fixture={a['fixture']}")
+                f = a.get("forces", {})
+                if "push" in f:
+                    extra.append(f"push={f['push']:.1f} N")
+                if a.get("push_band"):
+                    lo, hi = a["push_band"]
+                    extra.append(f"feasible push {lo:.1f}-{hi:.1f} N")
+                lines.append(f"  {i + 1}. {a['name']}({', '.join(a['args'])})"
+                             + (f"  [{'; '.join(extra)}]" if extra else ""))
+                terms = a["keyframe"]["terms"]
+                tight = sorted((t for t in terms if t["kind"] != "eq"),
+                               key=lambda t: t["margin"])[:3]
+                for t in tight:
+                    lines.append(f"       margin {t['margin']:+.3f}  {t['name']}")
+        if self.tried:
+            lines.append(f"skeletons tried: {len(self.tried)}")
+            for t in self.tried:
+                lines.append(f"  [{t.status.value}] {' ; '.join(t.strategy)}"
+                             + (f" -- {t.reason}" if t.reason else ""))
+        if self.timing:
+            tm = self.timing
+            lines.append(
+                f"time: {tm.get('total_s', 0):.2f} s (search {tm.get('search_s', 0):.2f}, "
+                f"NLP build {tm.get('nlp_build_s', 0):.2f}, solve {tm.get('nlp_solve_s', 0):.2f};"
+                f" {tm.get('nlps_solved', 0)} NLPs)")
+        return "\n".join(lines)
+
+
+def pose7(X: pin.SE3) -> list[float]:
+    """``[x, y, z, qx, qy, qz, qw]`` (Pinocchio's SE3ToXYZQUAT)."""
+    return [float(v) for v in pin.SE3ToXYZQUAT(X)]
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.floating | np.integer):
+        return o.item()
+    if isinstance(o, Enum):
+        return o.value
+    raise TypeError(f"not JSON serialisable: {type(o)}")

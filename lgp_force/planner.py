@@ -1,0 +1,374 @@
+"""Planner driver: skeleton tree search + one keyframe NLP per skeleton + motions.
+
+``solve`` walks skeletons breadth-first (``skeletons.SkeletonTree``). For each skeleton:
+
+1. every forceful action is checked by the statics relaxation (``relaxation.py``, cached
+   per (contact, fixture)); an infeasible one labels the prefix ending in that action
+   infeasible, which prunes its whole subtree (sound: the relaxation's constraints are a
+   subset of those of every extension);
+2. the keyframe NLP is built and solved with up to ``restarts`` seeded restarts from
+   numeric IK seeds; the first solution whose every term holds wins;
+3. the motion NLP is warm-started from the keyframes and solved; the plan is extracted.
+
+Same problem + same seed -> same plan (all randomness flows from ``seed``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.ik import best_ik
+from lgp_force.kinematics import SymbolicKinematics
+from lgp_force.motion import MotionSpec, solve_motions
+from lgp_force.nlp import NLPWorkspace, SolveOptions, TermKind, compile_nlp
+from lgp_force.plan import Plan, Status, Tried, pose7
+from lgp_force.relaxation import check_action, mu_values
+from lgp_force.robot import load_panda
+from lgp_force.translate import KeyframeTranslator, fixture_kind
+from skeletons import ModeKind, SkeletonTree
+
+FEAS_TOL = 1e-5  # normalised margin tolerance for "holds"
+
+
+@dataclass
+class Context:
+    """Per-problem cache of robots, kinematics and relaxation results (Data side)."""
+
+    problem: object
+    robots: dict
+    kin: dict
+    relax: dict
+    progress: object
+
+
+def _context(problem, progress) -> Context:
+    robots = {r.name: load_panda(r.name, r.X_W_base) for r in problem.scene.robots}
+    kin = {n: SymbolicKinematics(m) for n, m in robots.items()}
+    return Context(problem, robots, kin, {}, progress)
+
+
+def _say(ctx, msg):
+    if ctx.progress:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def action_str(a) -> str:
+    return f"{a.schema_name}({', '.join(a.args)})"
+
+
+def _forceful(a):
+    for m in a.modes:
+        if m.kind is ModeKind.EXERT_WRENCH:
+            return m.arg("contact"), m.arg("fixture")
+        if m.kind is ModeKind.TOOL_WRENCH:
+            return "tool", m.arg("fixture")
+    return None
+
+
+@dataclass
+class KeyframeSolution:
+    ok: bool
+    x: np.ndarray
+    p: np.ndarray
+    nlp: object
+    records: list
+    margins: list
+    reason: str
+    build_s: float
+    solve_s: float
+    nlps: int
+
+
+def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
+                    time_left: float = 60.0) -> KeyframeSolution:
+    build_s = solve_s = 0.0
+    last = None
+    nlps = 0
+    translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin)
+    for r in range(restarts):
+        rng = np.random.default_rng([seed, r])
+        t0 = time.perf_counter()
+        ws = NLPWorkspace()
+        records = translator.build(skeleton, ws, rng)
+        nlp = compile_nlp(ws, options=SolveOptions(max_wall_time=max(1.0, time_left)))
+        x0 = nlp.x0.copy()
+        q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
+        for rec in records:
+            for robot, targets in rec.seeds.items():
+                rm = ctx.robots[robot]
+                starts = [q_prev[robot], rm.q_home] + [
+                    np.clip(rm.q_home + rng.normal(0, 0.5, rm.nq), rm.q_lower, rm.q_upper)
+                    for _ in range(3)]
+                q, _ = best_ik(rm, targets[0], starts)
+                key = f"q_{robot}_k{rec.index}"
+                if key in nlp.x_slices:
+                    x0[nlp.x_slices[key]] = q
+                q_prev[robot] = q
+        p = mu_values(ctx.problem, ws)
+        t1 = time.perf_counter()
+        x, stats = nlp.solve(x0, p)
+        t2 = time.perf_counter()
+        nlps += 1
+        build_s += t1 - t0
+        solve_s += t2 - t1
+        margins = nlp.term_margins(x, p)
+        worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
+        ok = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and \
+            (not worst or worst[0][0] >= -FEAS_TOL) and nlp.bound_violation(x) < 1e-6
+        viol = [f"{n} ({v:+.3g})" for v, n in worst[:3] if v < -FEAS_TOL]
+        reason = "" if ok else ("keyframe NLP failed after restarts; worst terms: " +
+                                (", ".join(viol) if viol else stats["return_status"]))
+        last = KeyframeSolution(ok, x, p, nlp, records, margins, reason, build_s, solve_s, nlps)
+        _say(ctx, f"    restart {r}: {stats['return_status']} in {stats['iter_count']} it, "
+                  f"{t2 - t1:.2f} s" + ("" if ok else f"; {reason}"))
+        if ok:
+            return last
+    return last
+
+
+def _eval(nlp, x, p, expr):
+    """Numeric value of an SX expression of the NLP's variables/parameters."""
+    X = ca.vertcat(*nlp.ws.x)
+    Pp = ca.vertcat(*nlp.ws.p) if nlp.ws.p else ca.SX(0, 1)
+    f = ca.Function("e", [X, Pp], [ca.SX(expr)])
+    return np.array(f(x, p))
+
+
+def _se3(nlp, x, p, pose) -> pin.SE3:
+    return pin.SE3(_eval(nlp, x, p, pose[1]), _eval(nlp, x, p, pose[0]).ravel())
+
+
+def _bodies_json(problem, poses: dict[str, pin.SE3], twist_angle: dict[str, float]):
+    scene = problem.scene
+    out = []
+    for part in scene.world_parts():
+        out.append(_body(part.name, part.shape, part.X_OP, part.material))
+    for m in scene.movables:
+        X = poses[m.name]
+        for part in m.parts:
+            Xp = X * part.X_OP
+            if part.name.endswith("/cap") and m.name in twist_angle:
+                Xp = Xp * pin.SE3(pin.rpy.rpyToMatrix(0, 0, twist_angle[m.name]), np.zeros(3))
+            out.append(_body(part.name, part.shape, Xp, part.material))
+    return out
+
+
+def _body(name, shape, X, material):
+    return {"name": name, "shape": shape.kind.value, "dims": list(shape.dims), "X_W": pose7(X),
+            "material": material}
+
+
+def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, band: dict):
+    problem = ctx.problem
+    nlp, x, p = kf.nlp, kf.x, kf.p
+    by_kf: dict[int, list] = {}
+    for t, m in kf.margins:
+        by_kf.setdefault(t.keyframe, []).append({
+            "name": t.name, "kind": t.kind.value, "margin": float(np.min(m))})
+    actions = []
+    for rec, a in zip(kf.records, skeleton, strict=True):
+        q = {r: _eval(nlp, x, p, rec.q[r]).ravel().tolist() for r in ctx.robots}
+        poses = {o: _se3(nlp, x, p, pose) for o, pose in rec.poses.items()}
+        twist = {problem.data.task.obj: 0.6} if _forceful(a) else {}
+        ee = {r: _eval(nlp, x, p, w).ravel().tolist() for r, w in rec.ee_wrench_W.items()}
+        tq = {r: _eval(nlp, x, p, t).ravel().tolist() for r, t in rec.torques.items()}
+        forces = {k: float(_eval(nlp, x, p, v).ravel()[0]) for k, v in rec.forces.items()}
+        kfj = {
+            "q": q,
+            "bodies": _bodies_json(problem, poses, twist),
+            "contacts": [list(c) for c in rec.contacts],
+            "task_wrench_W": None if rec.task_wrench_W is None else
+            _eval(nlp, x, p, rec.task_wrench_W).ravel().tolist(),
+            "task_frame_W": None if rec.task_point_W is None else
+            pose7(_se3(nlp, x, p, rec.task_point_W)),
+            "ee_wrench_W": ee,
+            "joint_torques": tq,
+            "terms": by_kf.get(rec.index, []),
+        }
+        entry = {"name": a.schema_name, "args": list(a.args), "robot": a.robot,
+                 "contact": rec.contact, "fixture": rec.fixture, "forces": forces,
+                 "keyframe": kfj}
+        if _forceful(a):
+            entry["push_band"] = band.get(_forceful(a))
+        actions.append(entry)
+    scene = problem.scene
+    initial = {
+        "q": {r: m.q_home.tolist() for r, m in ctx.robots.items()},
+        "bodies": _bodies_json(problem, {m.name: m.X_W_init for m in scene.movables}, {}),
+    }
+    return {
+        "scene": {"robots": [{"name": r.name, "model": "panda", "X_W_base": pose7(r.X_W_base),
+                              "ee_frame": ctx.robots[r.name].ee_frame} for r in scene.robots]},
+        "initial": initial,
+        "actions": actions,
+        "motions": motions,
+    }
+
+
+def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution) -> list[MotionSpec]:
+    nlp, x, p = kf.nlp, kf.x, kf.p
+    q_prev = {r: m.q_home.copy() for r, m in ctx.robots.items()}
+    poses_prev = {m.name: m.X_W_init for m in ctx.problem.scene.movables}
+    carried_prev: dict[str, str] = {}
+    specs = []
+    for rec, a in zip(kf.records, skeleton, strict=True):
+        q_now = {r: _eval(nlp, x, p, rec.q[r]).ravel() for r in ctx.robots}
+        poses_now = {o: _se3(nlp, x, p, pose) for o, pose in rec.poses.items()}
+        if a.robot is not None:
+            r = a.robot
+            carried = next((o for o, rb in carried_prev.items() if rb == r), None)
+            X_TO = None
+            if carried is not None:
+                data = ctx.robots[r].model.createData()
+                pin.framesForwardKinematics(ctx.robots[r].model, data, q_prev[r])
+                X_TO = data.oMf[ctx.robots[r].frame_id(ctx.robots[r].ee_frame)].actInv(
+                    poses_prev[carried])
+            touch = tuple(o for (rb, o) in rec.contacts if rb == r) + tuple(
+                o for o, rb in carried_prev.items() if rb == r)
+            if a.schema_name == "push_twist_tool":
+                touch = touch + tuple(a.args)
+            specs.append(MotionSpec(r, rec.index - 1, q_prev[r], q_now[r],
+                                    {o: q_now[o] for o in ctx.robots if o != r},
+                                    dict(poses_prev), carried, X_TO, touch))
+        q_prev = q_now
+        poses_prev = poses_now
+        carried_prev = dict(rec.carried)
+    return specs
+
+
+def _relax(ctx, contact, fixture):
+    key = (contact, fixture)
+    if key not in ctx.relax:
+        ctx.relax[key] = check_action(ctx.problem, contact, fixture)
+    return ctx.relax[key]
+
+
+def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
+            motions=True):
+    t_start = time.perf_counter()
+    ctx = _context(problem, progress)
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=max_depth)
+    tried: list[Tried] = []
+    found: list[Plan] = []
+    timing = {"search_s": 0.0, "nlp_build_s": 0.0, "nlp_solve_s": 0.0, "skeletons_tried": 0,
+              "nlps_solved": 0}
+    status = Status.INFEASIBLE
+    for skel in tree.iter_skeletons():
+        elapsed = time.perf_counter() - t_start
+        if elapsed > time_limit_s:
+            status = Status.TIMEOUT
+            break
+        strat = tuple(action_str(a) for a in skel)
+        timing["skeletons_tried"] += 1
+        _say(ctx, f"[{elapsed:6.2f} s] skeleton {timing['skeletons_tried']}: {' ; '.join(strat)}")
+        pruned = False
+        band = {}
+        for i, a in enumerate(skel):
+            f = _forceful(a)
+            if f is None:
+                continue
+            t0 = time.perf_counter()
+            rel = _relax(ctx, *f)
+            timing["nlp_solve_s"] += time.perf_counter() - t0
+            if not rel.feasible:
+                tree.label_infeasible(tuple(skel[: i + 1]))
+                tried.append(Tried(strat, Status.INFEASIBLE, rel.reason))
+                _say(ctx, f"    pruned: {rel.reason}")
+                pruned = True
+                break
+            band[f] = list(rel.push_band) if rel.push_band else None
+        if pruned:
+            continue
+        kf = solve_keyframes(ctx, skel, seed=seed,
+                             time_left=time_limit_s - (time.perf_counter() - t_start))
+        timing["nlp_build_s"] += kf.build_s
+        timing["nlp_solve_s"] += kf.solve_s
+        timing["nlps_solved"] += kf.nlps
+        if not kf.ok:
+            tree.label_infeasible(tuple(skel))
+            tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
+            continue
+        motions_json = []
+        if motions:
+            specs = motion_specs(ctx, skel, kf)
+            mres = solve_motions(problem, ctx.robots, ctx.kin, specs)
+            timing["nlp_build_s"] += mres.build_s
+            timing["nlp_solve_s"] += mres.solve_s
+            timing["nlps_solved"] += 1
+            _say(ctx, f"    motions: {'ok' if mres.ok else 'FAILED'} ({mres.iterations} it, "
+                      f"min distance {mres.min_distance:.4f} m)")
+            if not mres.ok:
+                tried.append(Tried(strat, Status.INFEASIBLE,
+                                   "keyframes feasible but no collision-free motion found"))
+                tree.label_infeasible(tuple(skel))
+                continue
+            motions_json = [{"robot": s.robot, "after_action": s.after_action,
+                             "q": path.tolist()} for s, path in zip(specs, mres.paths,
+                                                                    strict=True)]
+        tried.append(Tried(strat, Status.SOLVED, ""))
+        data = extract_plan_data(ctx, skel, kf, motions_json, band)
+        found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
+        if not collect or len(found) >= limit:
+            break
+    timing["total_s"] = time.perf_counter() - t_start
+    timing["search_s"] = timing["total_s"] - timing["nlp_build_s"] - timing["nlp_solve_s"]
+    return found, tried, timing, status
+
+
+def _finish(plan: Plan, tried, timing) -> Plan:
+    from dataclasses import replace
+
+    return replace(plan, tried=tuple(tried), timing=dict(timing))
+
+
+def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int = 4,
+          progress: bool = False) -> Plan:
+    """Find the shortest feasible strategy and its continuous parameters.
+
+    >>> import lgp_force, domains.bottle
+    >>> plan = lgp_force.solve(domains.bottle.problem("fixturing"), seed=0)
+    >>> plan.status.value, plan.strategy[-1].startswith("push_twist")
+    ('solved', True)
+
+    Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
+    reasons of every skeleton tried.
+    """
+    found, tried, timing, status = _search(problem, seed=seed, time_limit_s=time_limit_s,
+                                           max_depth=max_depth, progress=progress,
+                                           collect=False, limit=1)
+    if found:
+        return _finish(found[0], tried, timing)
+    reasons = sorted({t.reason for t in tried if t.reason})
+    reason = ("time limit reached" if status is Status.TIMEOUT else
+              f"no feasible strategy up to {max_depth} actions") + (
+        ": " + " | ".join(reasons) if reasons else "")
+    return Plan(status, reason, problem.domain, problem.setting, seed, (), {}, tuple(tried),
+                timing)
+
+
+def enumerate_strategies(problem, *, max_depth: int = 2, limit: int = 20, seed: int = 0,
+                         time_limit_s: float = 300.0, progress: bool = False) -> list[Plan]:
+    """All feasible strategies up to ``max_depth`` actions, ranked (shortest first, then
+    search order), each with its plan; at most ``limit``.
+
+    >>> import lgp_force, domains.bottle
+    >>> plans = lgp_force.enumerate_strategies(domains.bottle.problem("push-twist"),
+    ...                                        max_depth=2)
+    """
+    found, tried, timing, _ = _search(problem, seed=seed, time_limit_s=time_limit_s,
+                                      max_depth=max_depth, progress=progress, collect=True,
+                                      limit=limit)
+    return [_finish(p, tried, timing) for p in found]
+
+
+def fixture_of(problem, fixture: str) -> str:
+    return fixture_kind(problem, fixture)
+
+
+__all__ = ["solve", "enumerate_strategies", "TermKind"]

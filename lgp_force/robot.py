@@ -1,0 +1,238 @@
+"""Franka Panda arms from example-robot-data, loaded with Pinocchio (DESIGN section 2).
+
+Each arm is its own 7-joint Pinocchio model: the two finger joints are locked
+(``pin.buildReducedModel``; the gripper opening is a grasp parameter, not a joint) and
+the arm's base pose ``X_W_base`` is folded into the placement of joint 1 and of the
+frames attached to the universe, so ``pin.framesForwardKinematics`` returns poses in the
+world frame W directly.
+
+Collision geometry comes from ``panda_collision.urdf`` (cylinders capped by spheres of
+the same radius). Each cylinder with its two end spheres is merged into one coal
+``Capsule`` (sphere-swept segment): capsule distances are smooth where cylinder caps
+(parallel flat faces) are not (DESIGN section 5).
+
+Units: metres, radians, kilograms, newton metres.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+#: Frame whose origin is the tool centre point between the finger pads (z = approach).
+EE_FRAME = "panda_hand_tcp"
+#: Maximum opening of the Panda hand between the pads [m] (two fingers x 0.04 m).
+MAX_OPENING_M = 0.08
+
+
+def example_robot_data_share() -> str:
+    """Folder holding ``example-robot-data/robots/...`` (the installed cmeel prefix's ``share``)."""
+    from importlib import metadata
+
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError as exc:
+        raise FileNotFoundError(
+            "example-robot-data is not installed: `pip install example-robot-data`"
+        ) from exc
+    share = str(dist.locate_file("cmeel.prefix/share"))
+    if not os.path.isdir(os.path.join(share, "example-robot-data")):
+        raise FileNotFoundError(f"example-robot-data files not found under {share}")
+    return share
+
+
+def panda_urdf_path(collision: bool = True) -> str:
+    name = "panda_collision.urdf" if collision else "panda.urdf"
+    return os.path.join(
+        example_robot_data_share(), "example-robot-data", "robots", "panda_description", "urdf",
+        name,
+    )
+
+
+@dataclass(frozen=True)
+class CollisionCapsule:
+    """A capsule (or sphere when ``half_length == 0``) rigidly attached to a robot frame.
+
+    ``X_FC`` is the capsule's pose in its parent frame F; the capsule axis is C's z axis.
+    """
+
+    name: str
+    frame: str
+    radius: float
+    half_length: float
+    X_FC: pin.SE3
+
+    def coal_geometry(self) -> coal.CollisionGeometry:
+        if self.half_length <= 0.0:
+            return coal.Sphere(self.radius)
+        return coal.Capsule(self.radius, 2.0 * self.half_length)
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """Immutable description of one Panda arm placed at ``X_W_base`` (Model side of Model/Data).
+
+    Attributes:
+        name: robot name used in plans (``"left"``, ``"right"``).
+        model: 7-DoF Pinocchio model with the base pose folded in (world-frame FK).
+        visual_model: Pinocchio visual GeometryModel (meshes), loaded on first use (slow:
+            ~1 s of mesh loading; only playback needs it).
+        capsules: merged collision capsules (``CollisionCapsule``), names prefixed by ``name/``.
+        tau_max: joint torque limits [N m] from the URDF ``effort`` attributes.
+        q_lower / q_upper: joint position limits [rad].
+        ee_frame: the end-effector (TCP) frame name.
+    """
+
+    name: str
+    X_W_base: pin.SE3
+    model: pin.Model
+    capsules: tuple[CollisionCapsule, ...]
+    tau_max: np.ndarray
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    ee_frame: str = EE_FRAME
+    q_home: np.ndarray = field(
+        default_factory=lambda: np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    )
+
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        if "visual" not in self._cache:
+            full = pin.buildModelFromUrdf(panda_urdf_path(True))
+            visual = pin.buildGeomFromUrdf(full, panda_urdf_path(True), pin.VISUAL,
+                                           package_dirs=[example_robot_data_share()])
+            q_full = _locked_q(full, self._cache["finger_opening"])
+            _, visual_r = pin.buildReducedModel(full, visual, _lock_ids(full), q_full)
+            for gid in range(visual_r.ngeoms):
+                g = visual_r.geometryObjects[gid]
+                if g.parentJoint == 0:
+                    g.placement = self.X_W_base * g.placement
+                    visual_r.geometryObjects[gid] = g
+            self._cache["visual"] = visual_r
+        return self._cache["visual"]
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    def frame_id(self, frame: str) -> int:
+        if not self.model.existFrame(frame):
+            raise KeyError(f"robot {self.name!r} has no frame {frame!r}")
+        return self.model.getFrameId(frame)
+
+    def geometry_model(self) -> pin.GeometryModel:
+        """A Pinocchio GeometryModel holding the merged capsules (used for checks)."""
+        gm = pin.GeometryModel()
+        for c in self.capsules:
+            fid = self.frame_id(c.frame)
+            frame = self.model.frames[fid]
+            X_JC = frame.placement * c.X_FC
+            gm.addGeometryObject(
+                pin.GeometryObject(c.name, frame.parentJoint, fid, X_JC, c.coal_geometry())
+            )
+        return gm
+
+
+def _merge_capsules(robot_name: str, model: pin.Model, geom: pin.GeometryModel):
+    """Merge each cylinder with the two same-radius spheres at its axis ends into a capsule."""
+    by_frame: dict[str, list[pin.GeometryObject]] = {}
+    for g in geom.geometryObjects:
+        by_frame.setdefault(model.frames[g.parentFrame].name, []).append(g)
+    capsules: list[CollisionCapsule] = []
+    for frame_name, objs in by_frame.items():
+        frame = model.frames[model.getFrameId(frame_name)]
+        # placements relative to the frame (GeometryObject.placement is relative to the joint)
+        rel = [(o, frame.placement.actInv(o.placement)) for o in objs]
+        used: set[int] = set()
+        for i, (o, X_FO) in enumerate(rel):
+            if not isinstance(o.geometry, coal.Cylinder):
+                continue
+            r, h = o.geometry.radius, o.geometry.halfLength
+            axis = X_FO.rotation[:, 2]
+            ends = [X_FO.translation + s * h * axis for s in (1.0, -1.0)]
+            caps = []
+            for j, (s, X_FS) in enumerate(rel):
+                if j in used or not isinstance(s.geometry, coal.Sphere):
+                    continue
+                if abs(s.geometry.radius - r) > 1e-6:
+                    continue
+                if min(np.linalg.norm(X_FS.translation - e) for e in ends) < 1e-3:
+                    caps.append(j)
+            used.add(i)
+            used.update(caps)
+            capsules.append(
+                CollisionCapsule(
+                    f"{robot_name}/{frame_name}_{len(capsules)}", frame_name, r,
+                    h, X_FO,
+                )
+            )
+        for j, (s, X_FS) in enumerate(rel):
+            if j not in used and isinstance(s.geometry, coal.Sphere):
+                capsules.append(
+                    CollisionCapsule(
+                        f"{robot_name}/{frame_name}_{len(capsules)}", frame_name,
+                        s.geometry.radius, 0.0, X_FS,
+                    )
+                )
+    return tuple(capsules)
+
+
+def load_panda(name: str, X_W_base: pin.SE3 | None = None, *,
+               finger_opening: float = MAX_OPENING_M) -> RobotModel:
+    """Load one Panda arm (fingers locked at ``finger_opening`` [m]) at base pose ``X_W_base``.
+
+    >>> arm = load_panda("left", pin.SE3(np.eye(3), np.array([0.0, 0.3, 0.0])))
+    >>> arm.nq
+    7
+    """
+    if not 0.0 <= finger_opening <= MAX_OPENING_M:
+        raise ValueError(f"finger_opening={finger_opening} m outside [0, {MAX_OPENING_M}] m")
+    X_W_base = pin.SE3.Identity() if X_W_base is None else X_W_base
+    share = example_robot_data_share()
+    full = pin.buildModelFromUrdf(panda_urdf_path(True))
+    geom = pin.buildGeomFromUrdf(full, panda_urdf_path(True), pin.COLLISION, package_dirs=[share])
+    q_full = _locked_q(full, finger_opening)
+    model, geom_r = pin.buildReducedModel(full, geom, _lock_ids(full), q_full)
+    # Fold the base pose into everything attached to the universe joint.
+    for jid in range(1, model.njoints):
+        if model.parents[jid] == 0:
+            model.jointPlacements[jid] = X_W_base * model.jointPlacements[jid]
+    for fid in range(model.nframes):
+        frame = model.frames[fid]
+        if frame.parentJoint == 0 and frame.name != "universe":
+            frame.placement = X_W_base * frame.placement
+            model.frames[fid] = frame
+    for gid in range(geom_r.ngeoms):
+        g = geom_r.geometryObjects[gid]
+        if g.parentJoint == 0:
+            g.placement = X_W_base * g.placement
+            geom_r.geometryObjects[gid] = g
+    model.name = name
+    capsules = _merge_capsules(name, model, geom_r)
+    return RobotModel(
+        name=name,
+        X_W_base=X_W_base,
+        model=model,
+        capsules=capsules,
+        tau_max=np.array(model.effortLimit, dtype=float).copy(),
+        q_lower=np.array(model.lowerPositionLimit, dtype=float).copy(),
+        q_upper=np.array(model.upperPositionLimit, dtype=float).copy(),
+        _cache={"finger_opening": finger_opening},
+    )
+
+
+def _lock_ids(full: pin.Model) -> list[int]:
+    return [full.getJointId("panda_finger_joint1"), full.getJointId("panda_finger_joint2")]
+
+
+def _locked_q(full: pin.Model, finger_opening: float) -> np.ndarray:
+    q_full = pin.neutral(full)
+    for jn in ("panda_finger_joint1", "panda_finger_joint2"):
+        q_full[full.joints[full.getJointId(jn)].idx_q] = finger_opening / 2.0
+    return q_full

@@ -1,0 +1,133 @@
+"""Scene description (immutable): robots, table, surface regions, vises, movable objects.
+
+Frames: W is the world (table top at z = 0, z up). A movable object's frame O sits at the
+centre of its base, z along its axis; its parts and named frames are given in O. A
+surface region is an axis-aligned rectangle on the table top with a material. A vise is
+a table-mounted two-jaw gripper whose grasp frame G_v follows the grasp convention of
+DESIGN 3(a): y = jaw closing direction, z = approach. Units: m, kg, N, rad.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.geometry import Shape
+from lgp_force.params import ParamTable
+
+
+@dataclass(frozen=True)
+class Part:
+    """A rigid primitive of an object (or fixture) at ``X_OP`` in the owner's frame."""
+
+    name: str
+    shape: Shape
+    X_OP: pin.SE3
+    material: str
+
+
+@dataclass(frozen=True)
+class SurfaceRegion:
+    """Rectangle on the table (``center_xy``, full ``size_xy``) with top at ``top_z``."""
+
+    name: str
+    material: str
+    center_xy: tuple[float, float]
+    size_xy: tuple[float, float]
+    top_z: float
+    thickness: float
+
+    def part(self) -> Part:
+        X = pin.SE3(np.eye(3), np.array([*self.center_xy, self.top_z - self.thickness / 2]))
+        shape = Shape("box", (*self.size_xy, self.thickness))
+        return Part(self.name, shape, X, self.material)
+
+    def contains_xy(self, xy, margin: float = 0.0) -> bool:
+        return all(
+            abs(xy[i] - self.center_xy[i]) <= self.size_xy[i] / 2 - margin for i in range(2)
+        )
+
+
+@dataclass(frozen=True)
+class Movable:
+    """A movable rigid object: parts, mass [kg], centre of mass ``com_O`` [m], frames."""
+
+    name: str
+    parts: tuple[Part, ...]
+    mass: float
+    com_O: tuple[float, float, float]
+    base_material: str
+    base_radius: float
+    frames: Mapping[str, pin.SE3]
+    X_W_init: pin.SE3
+    support: str  # surface (or vise) the object initially rests on
+
+    def frame(self, name: str) -> pin.SE3:
+        if name not in self.frames:
+            raise KeyError(f"object {self.name!r} has no frame {name!r}")
+        return self.frames[name]
+
+
+@dataclass(frozen=True)
+class Vise:
+    """A table-mounted two-jaw vise: grasp frame ``X_WG``, jaw force [N] (fixed), jaws."""
+
+    name: str
+    X_WG: pin.SE3
+    jaw_force: float
+    jaw_material: str
+    parts: tuple[Part, ...]
+    bed: SurfaceRegion
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    name: str
+    X_W_base: pin.SE3
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything physical of one problem instance (no per-solve state)."""
+
+    robots: tuple[RobotSpec, ...]
+    table: SurfaceRegion
+    surfaces: tuple[SurfaceRegion, ...]  # table first, then mats
+    vises: tuple[Vise, ...]
+    movables: tuple[Movable, ...]
+    params: ParamTable
+    static_parts: tuple[Part, ...] = field(default=())  # extra world-fixed obstacles
+
+    def robot(self, name: str) -> RobotSpec:
+        for r in self.robots:
+            if r.name == name:
+                return r
+        raise KeyError(f"unknown robot {name!r}; scene has {[r.name for r in self.robots]}")
+
+    def movable(self, name: str) -> Movable:
+        for m in self.movables:
+            if m.name == name:
+                return m
+        raise KeyError(f"unknown object {name!r}; scene has {[m.name for m in self.movables]}")
+
+    def surface(self, name: str) -> SurfaceRegion:
+        for s in self.surfaces:
+            if s.name == name:
+                return s
+        raise KeyError(f"unknown surface {name!r}; scene has {[s.name for s in self.surfaces]}")
+
+    def vise(self, name: str) -> Vise:
+        for v in self.vises:
+            if v.name == name:
+                return v
+        raise KeyError(f"unknown vise {name!r}")
+
+    def world_parts(self) -> tuple[Part, ...]:
+        """World-fixed collision parts: table, mats, vise jaws, other static obstacles."""
+        parts = [s.part() for s in self.surfaces]
+        for v in self.vises:
+            parts.extend(v.parts)
+        return tuple(parts) + self.static_parts
