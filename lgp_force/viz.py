@@ -1,0 +1,1251 @@
+"""Plan playback with meshcat: a live replay, and one self-contained HTML file per plan.
+
+Users look at a plan before they trust it. This module turns a plan (a ``Plan`` object,
+anything with ``.to_json()``, or the ``lgp-force/plan@1`` dict itself) into a meshcat scene
+and one meshcat ``Animation`` that plays the whole plan:
+
+* both Panda arms with their visual meshes from example-robot-data (``.dae`` files, the
+  links' poses by Pinocchio forward kinematics at every animation sample);
+* every scene body (table, mats, vise jaws, bottle parts, cap, tools...) as a primitive
+  (box, cylinder, sphere, capsule) coloured by its material (:func:`material_color`);
+* held objects moving with the hand: a body is carried by an arm during a motion when the
+  arm picked it (``pick*`` action naming the body, until a ``place*``/``release*``), or when
+  its pose relative to the arm's hand is the same at both ends of the motion while its
+  world pose changes; its pose then follows the hand (``X_WB = X_WE(q) * X_EB``);
+* a pause on each keyframe; at every forceful keyframe (a task wrench, or a hand exerting
+  a force) arrows for the task wrench's force (thin, tail at the task frame) and for each
+  hand's exerted force (thick, head at the ee frame), ``ARROW_M_PER_N`` long per newton,
+  coloured by the margin of the limiting term (:func:`margin_color`: green at margin >= 0.5,
+  yellow at 0.25, red at 0 = at the limit);
+* at a twisting keyframe (action name containing ``twist``), the twist is played during the
+  pause: the cap (a body named ``...cap``/``nut``/``lid`` near the task frame) and the acting
+  hand (its last joint, when that axis is the twist axis) turn by ``TWIST_ANGLE`` in the
+  direction of the task torque; the turn is kept afterwards (the cap has a marker stripe so
+  the turn is visible), and the arm's wrist unwinds along its next motion.
+
+Timing: motions run at ``JOINT_SPEED`` rad/s (largest joint) with eased start and stop,
+keyframes pause ``PAUSE_S`` (forceful: ``FORCEFUL_PAUSE_S``); all divided by ``speed``.
+Between two keyframes without a motion an arm moves on a straight line in joint space.
+
+Two outputs, the same scene:
+
+* :func:`write_html` writes ONE self-contained HTML file, built without any server: the
+  meshcat commands (``SetObject``, ``SetTransform``, ``SetProperty``, ``SetAnimation``) are
+  lowered and msgpack-packed exactly as meshcat sends them and embedded, with meshcat's
+  bundled ``main.min.js``, in the page that meshcat's ``static_html()`` generates. Two
+  size savings over ``static_html()``: commands over 32 kB (the meshes) are gzip-compressed
+  (the page inflates them with the browser's ``DecompressionStream``), and a mesh used again
+  (the second arm, the second finger) is a clone of the loaded one instead of a second copy.
+  The page runs the commands in order, then autoplays the animation in a loop; an overlay
+  lists the strategy and the current step (``?overlay=0`` in the URL hides it).
+* :func:`replay` draws into a live meshcat viewer (starting a server when none is given,
+  printing its URL) and plays the animation there. A server it started is always ended
+  before it returns (meshcat 0.3.2's ``Visualizer.close()`` is broken: :func:`close_viewer`
+  ends ``vis.window.server_proc`` itself).
+
+meshcat is imported here only, lazily, inside the functions that need it.
+"""
+
+from __future__ import annotations
+
+import base64
+import functools
+import gzip
+import html
+import json
+import math
+import os
+import pathlib
+import re
+import subprocess
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = [
+    "PLAN_FORMAT",
+    "close_viewer",
+    "load_plan_json",
+    "margin_color",
+    "material_color",
+    "plan_html",
+    "replay",
+    "write_html",
+]
+
+#: The plan JSON format this module reads.
+PLAN_FORMAT = "lgp-force/plan@1"
+
+# --- timing [s] and kinematic speeds ---------------------------------------------------
+#: Joint speed of the fastest joint along a motion [rad/s] (before ``speed``).
+JOINT_SPEED = 0.8
+#: Largest joint step between two animation samples [rad] (denser than most motions).
+MAX_JOINT_STEP = 0.05
+#: Shortest motion segment [s].
+MIN_SEGMENT_S = 0.6
+#: Pause on a keyframe without forces [s].
+PAUSE_S = 0.8
+#: Pause on a forceful keyframe (arrows shown) [s].
+FORCEFUL_PAUSE_S = 2.0
+#: Duration of the visual twist at a twisting keyframe [s], and its angle [rad].
+TWIST_S = 1.2
+TWIST_ANGLE = math.pi / 2
+#: Hold at the start and at the end of the animation [s].
+START_HOLD_S = 0.6
+END_HOLD_S = 1.5
+#: meshcat animation frame rate (key times are stored in frames).
+FPS = 30
+
+# --- drawing ---------------------------------------------------------------------------
+#: Arrow length per newton [m/N] (1 cm = 1 N), clamped to [ARROW_MIN_M, ARROW_MAX_M].
+ARROW_M_PER_N = 0.01
+ARROW_MIN_M = 0.04
+ARROW_MAX_M = 0.45
+#: Colour of an arrow whose keyframe reports no term.
+NO_TERM_COLOR = 0x4DA6FF
+#: Arm colours (links, hand and fingers).
+ARM_COLOR = 0xE6E6E6
+HAND_COLOR = 0xB3B3B3
+#: Commands larger than this [bytes] are gzip-compressed in the HTML file.
+_COMPRESS_ABOVE = 32 * 1024
+_FORCEFUL_CONTACTS = {"grasp", "fingertips", "palm", "tool"}
+_TWISTABLE = re.compile(r"(^|[/:_.\-])(cap|nut|lid)($|[/:_.\-])", re.IGNORECASE)
+
+Pose7 = list  # [x, y, z, qx, qy, qz, qw]
+
+
+# =====================================================================================
+# Plan input
+# =====================================================================================
+
+
+def load_plan_json(path: str | os.PathLike) -> dict:
+    """Read a saved plan (``lgp-force/plan@1`` JSON) and return it as a dict.
+
+    Raises ``ValueError`` with a readable message when the file is not such a plan.
+    """
+    p = pathlib.Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{p}: not a JSON file ({exc})") from exc
+    return _check_plan(data, str(p))
+
+
+def _check_plan(data: Any, where: str = "plan") -> dict:
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    fmt = data.get("format", PLAN_FORMAT)
+    if fmt != PLAN_FORMAT:
+        raise ValueError(f"{where}: format {fmt!r} is not {PLAN_FORMAT!r}")
+    missing = [k for k in ("scene", "actions") if k not in data]
+    if missing:
+        raise ValueError(f"{where}: not an {PLAN_FORMAT} plan (missing {', '.join(missing)})")
+    robots = data["scene"].get("robots") if isinstance(data["scene"], dict) else None
+    if not robots:
+        raise ValueError(f"{where}: scene.robots is empty")
+    return data
+
+
+def _as_plan_dict(plan: Any) -> dict:
+    """The plan dict of a ``Plan`` (``.to_json()``), a dict, or a path to a JSON file."""
+    if isinstance(plan, dict):
+        return _check_plan(plan)
+    if isinstance(plan, (str, os.PathLike)):
+        return load_plan_json(plan)
+    to_json = getattr(plan, "to_json", None)
+    if callable(to_json):
+        data = to_json()
+        if isinstance(data, str):
+            data = json.loads(data)
+        return _check_plan(data)
+    raise TypeError(f"expected a plan (an object with .to_json() or a dict), got {plan!r}")
+
+
+def _se3(pose: Pose7) -> pin.SE3:
+    return pin.XYZQUATToSE3(np.asarray(pose, dtype=float))
+
+
+def _close(A: pin.SE3, B: pin.SE3, tol_p: float = 2e-3, tol_r: float = 2e-2) -> bool:
+    d = A.actInv(B)
+    return (np.linalg.norm(d.translation) < tol_p
+            and np.linalg.norm(pin.log3(d.rotation)) < tol_r)
+
+
+# =====================================================================================
+# Colours
+# =====================================================================================
+
+#: Material -> (RGB colour, opacity). Lookup is exact first, then by keyword.
+MATERIAL_COLORS: dict[str, tuple[int, float]] = {
+    "wood": (0xB5835A, 1.0),
+    "table": (0xB5835A, 1.0),
+    "rubber_blue": (0x2F6FDC, 1.0),
+    "blue_mat": (0x2F6FDC, 1.0),
+    "rubber_red": (0xC8302C, 1.0),
+    "red_mat": (0xC8302C, 1.0),
+    "glass": (0x9FD8C8, 0.45),
+    "bottle": (0x9FD8C8, 0.45),
+    "steel": (0x8A9099, 1.0),
+    "vise_jaw": (0x8A9099, 1.0),
+    "plastic": (0xF39C33, 1.0),
+    "cap": (0xF39C33, 1.0),
+    "rubber": (0x333333, 1.0),
+    "rubber_tip": (0x333333, 1.0),
+}
+_KEYWORD_COLORS: list[tuple[str, tuple[int, float]]] = [
+    ("blue", (0x2F6FDC, 1.0)),
+    ("red", (0xC8302C, 1.0)),
+    ("green", (0x3C9B4A, 1.0)),
+    ("yellow", (0xE8C547, 1.0)),
+    ("rubber", (0x333333, 1.0)),
+    ("wood", (0xB5835A, 1.0)),
+    ("table", (0xB5835A, 1.0)),
+    ("glass", (0x9FD8C8, 0.45)),
+    ("bottle", (0x9FD8C8, 0.45)),
+    ("steel", (0x8A9099, 1.0)),
+    ("metal", (0x8A9099, 1.0)),
+    ("alu", (0xB8BEC6, 1.0)),
+    ("iron", (0x6E7379, 1.0)),
+    ("vise", (0x8A9099, 1.0)),
+    ("jaw", (0x8A9099, 1.0)),
+    ("plastic", (0xF39C33, 1.0)),
+    ("cap", (0xF39C33, 1.0)),
+    ("nut", (0xA0A4AA, 1.0)),
+    ("weight", (0x4B4F55, 1.0)),
+    ("vegetable", (0x6DB33F, 1.0)),
+    ("knife", (0xC9CED4, 1.0)),
+]
+_PALETTE = [0x8E6CC4, 0x2BA59B, 0xD9804A, 0x5C8FD6, 0xC45C8E, 0x9BA53A]
+
+
+def material_color(material: str | None) -> tuple[int, float]:
+    """(0xRRGGBB, opacity) for a material name: exact table entry, keyword, or a stable hash."""
+    name = (material or "").lower()
+    if name in MATERIAL_COLORS:
+        return MATERIAL_COLORS[name]
+    for word, col in _KEYWORD_COLORS:
+        if word in name:
+            return col
+    import zlib
+
+    return _PALETTE[zlib.crc32(name.encode()) % len(_PALETTE)], 1.0
+
+
+def margin_color(margin: float | None) -> int:
+    """Arrow colour for a normalised margin: red (0, at the limit), yellow (0.25), green (0.5+)."""
+    if margin is None or not math.isfinite(margin):
+        return NO_TERM_COLOR
+    red, yellow, green = (np.array(c, dtype=float) for c in
+                          ((225, 45, 40), (240, 200, 40), (45, 185, 70)))
+    s = float(np.clip(margin / 0.5, 0.0, 1.0))
+    if s < 0.5:
+        c = red + (yellow - red) * (s / 0.5)
+    else:
+        c = yellow + (green - yellow) * ((s - 0.5) / 0.5)
+    r, g, b = (int(round(v)) for v in c)
+    return (r << 16) | (g << 8) | b
+
+
+def _token_re(token: str) -> re.Pattern:
+    return re.compile(rf"(?<![A-Za-z0-9]){re.escape(token)}(?![A-Za-z0-9])")
+
+
+def _min_margin(terms: list[dict], keep) -> float | None:
+    vals = [float(t["margin"]) for t in terms
+            if t.get("margin") is not None and keep(str(t.get("name", "")))]
+    return min(vals) if vals else None
+
+
+def _keyframe_margin(terms: list[dict], index: int, robot: str | None) -> float | None:
+    """Smallest margin among terms naming the acting robot or the action index (``k3``)."""
+    k = _token_re(f"k{index}")
+    r = _token_re(robot) if robot else None
+    m = _min_margin(terms, lambda n: bool(k.search(n) or (r and r.search(n))))
+    return m if m is not None else _min_margin(terms, lambda n: True)
+
+
+def _hand_margin(terms: list[dict], index: int, robot: str, acting: str | None,
+                 robots: list[str]) -> float | None:
+    """Margin for a hand's arrow: terms of that robot's own chain.
+
+    The acting robot: terms naming it, or the keyframe (``k3``) but no other robot; another
+    robot (e.g. the fixturing arm): terms naming it. Falls back to :func:`_keyframe_margin`.
+    """
+    r = _token_re(robot)
+    if robot == acting:
+        k = _token_re(f"k{index}")
+        others = [_token_re(o) for o in robots if o != robot]
+        m = _min_margin(terms, lambda n: bool(r.search(n) or (
+            k.search(n) and not any(o.search(n) for o in others))))
+    else:
+        m = _min_margin(terms, lambda n: bool(r.search(n)))
+    return m if m is not None else _keyframe_margin(terms, index, acting)
+
+
+# =====================================================================================
+# Robots
+# =====================================================================================
+
+
+@functools.lru_cache(maxsize=4)
+def _panda_template(model_name: str):
+    """One Panda loaded at the identity base (``load_panda``), shared by all arms of a plan.
+
+    ``load_panda`` folds the base pose into the model, so FK of an arm at ``X_W_base`` is
+    ``X_W_base * FK_identity(q)``: loading once (about 1 s, mostly mesh parsing) serves
+    every arm.
+    """
+    if model_name != "panda":
+        raise ValueError(f"robot model {model_name!r} is not supported (only 'panda')")
+    from lgp_force.robot import load_panda
+
+    return load_panda("panda", pin.SE3.Identity())
+
+
+@dataclass
+class _Arm:
+    name: str
+    X_W_base: pin.SE3
+    ee_frame: str
+    rob: Any  # lgp_force.robot.RobotModel at the identity base
+    data: Any = field(init=False)
+    vdata: Any = field(init=False)
+    ee_id: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.data = self.rob.model.createData()
+        self.vdata = pin.GeometryData(self.rob.visual_model)
+        self.ee_id = self.rob.frame_id(self.ee_frame)
+
+    @property
+    def geoms(self) -> list:
+        return list(self.rob.visual_model.geometryObjects)
+
+    def ee(self, q: np.ndarray) -> pin.SE3:
+        pin.framesForwardKinematics(self.rob.model, self.data, q)
+        return self.X_W_base * self.data.oMf[self.ee_id]
+
+    def links(self, q: np.ndarray) -> list[pin.SE3]:
+        """World poses of the visual geometries at ``q``."""
+        pin.forwardKinematics(self.rob.model, self.data, q)
+        pin.updateGeometryPlacements(self.rob.model, self.data, self.rob.visual_model,
+                                     self.vdata)
+        return [self.X_W_base * M for M in self.vdata.oMg]
+
+    def clamp(self, q: np.ndarray) -> np.ndarray:
+        return np.clip(q, self.rob.q_lower, self.rob.q_upper)
+
+
+def _arms(plan: dict) -> dict[str, _Arm]:
+    arms = {}
+    for r in plan["scene"]["robots"]:
+        rob = _panda_template(str(r.get("model", "panda")))
+        arms[r["name"]] = _Arm(r["name"], _se3(r["X_W_base"]),
+                               r.get("ee_frame") or rob.ee_frame, rob)
+    return arms
+
+
+# =====================================================================================
+# Timeline: sampled states of the whole plan
+# =====================================================================================
+
+
+@dataclass
+class _State:
+    q: dict[str, np.ndarray]
+    X: dict[str, pin.SE3]
+
+
+@dataclass
+class _Arrow:
+    key: str  # path segment, e.g. "k1"
+    kind: str  # "task" or "hand:<robot>"
+    tail: np.ndarray
+    force: np.ndarray
+    color: int
+
+
+@dataclass
+class _Timeline:
+    t: list[float] = field(default_factory=list)
+    q: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    X: dict[str, list[pin.SE3]] = field(default_factory=dict)
+    arrows: list[_Arrow] = field(default_factory=list)
+    shown: dict[str, tuple[float, float]] = field(default_factory=dict)  # arrow key -> [t0, t1)
+    steps: list[tuple[float, float, int, str]] = field(default_factory=list)
+
+    @property
+    def duration(self) -> float:
+        return self.t[-1] if self.t else 0.0
+
+    def emit(self, t: float, q: dict[str, np.ndarray], X: dict[str, pin.SE3]) -> None:
+        if self.t and abs(t - self.t[-1]) < 1e-9:  # same instant: the later state wins
+            for r in self.q:
+                self.q[r][-1] = q[r]
+            for b in self.X:
+                self.X[b][-1] = X[b]
+            return
+        self.t.append(t)
+        for r in self.q:
+            self.q[r].append(q[r])
+        for b in self.X:
+            self.X[b].append(X[b])
+
+
+def _action_label(i: int, a: dict) -> str:
+    args = ", ".join(str(x) for x in a.get("args") or [])
+    return f"k{i}: {a.get('name', '?')}({args})"
+
+
+def _is_forceful(a: dict) -> bool:
+    kf = a.get("keyframe") or {}
+    if kf.get("task_wrench_W") is not None:
+        return True
+    for w in (kf.get("ee_wrench_W") or {}).values():
+        if w is not None and np.linalg.norm(np.asarray(w[:3], dtype=float)) > 1e-3:
+            return True
+    return False
+
+
+def _bodies_named(args: list, names: list[str]) -> set[str]:
+    """Bodies an action's arguments name: ``bottle`` names ``bottle`` and ``bottle/cap``."""
+    out = set()
+    for a in args or []:
+        a = str(a)
+        out.update(n for n in names if n == a or n.startswith(a + "/"))
+    return out
+
+
+def _along(W: np.ndarray, s: float) -> np.ndarray:
+    """Point at fraction ``s`` of the (largest-joint) arc length of waypoints ``W``."""
+    if len(W) == 1:
+        return W[0]
+    seg = np.abs(np.diff(W, axis=0)).max(axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] <= 1e-12:
+        return W[-1]
+    x = s * cum[-1]
+    j = int(np.clip(np.searchsorted(cum, x, side="right") - 1, 0, len(W) - 2))
+    u = 0.0 if seg[j] <= 1e-12 else (x - cum[j]) / seg[j]
+    return (1 - u) * W[j] + u * W[j + 1]
+
+
+def _interp_pose(A: pin.SE3, B: pin.SE3, s: float) -> pin.SE3:
+    return A * pin.exp6(s * pin.log6(A.actInv(B)))
+
+
+class _Builder:
+    """Samples the plan into a :class:`_Timeline` (plan -> states over time)."""
+
+    def __init__(self, plan: dict, arms: dict[str, _Arm], speed: float):
+        if not speed > 0:
+            raise ValueError(f"speed must be > 0, got {speed}")
+        self.plan, self.arms, self.speed = plan, arms, float(speed)
+        self.actions = list(plan.get("actions") or [])
+        self.motions = defaultdict(list)
+        for m in plan.get("motions") or []:
+            self.motions[int(m["after_action"])].append(m)
+        self.shapes: dict[str, dict] = {}
+        self.initial = self._initial_state()
+        self.tl = _Timeline(q={r: [] for r in arms}, X={b: [] for b in self.shapes})
+        self.q_off = {r: np.zeros(a.rob.nq) for r, a in arms.items()}
+        self.X_off = {b: pin.SE3.Identity() for b in self.shapes}
+        self.held: dict[str, set[str]] = {r: set() for r in arms}
+
+    # -- states ------------------------------------------------------------------------
+    def _initial_state(self) -> _State:
+        sources = [self.plan.get("initial") or {}] + [a.get("keyframe") or {}
+                                                       for a in self.actions]
+        for src in sources:  # every body, at its first known pose
+            for b in src.get("bodies") or []:
+                self.shapes.setdefault(b["name"], b)
+        init = self.plan.get("initial") or {}
+        q: dict[str, np.ndarray] = {}
+        for r, arm in self.arms.items():
+            if r in (init.get("q") or {}):
+                q[r] = np.asarray(init["q"][r], dtype=float)
+                continue
+            first = [m for m in self.motions.get(-1, []) if m["robot"] == r]
+            if first:
+                q[r] = np.asarray(first[0]["q"][0], dtype=float)
+                continue
+            kq = [a["keyframe"]["q"][r] for a in self.actions if r in a["keyframe"].get("q", {})]
+            q[r] = np.asarray(kq[0], dtype=float) if kq else arm.rob.q_home.copy()
+        X = {n: _se3(b["X_W"]) for n, b in self.shapes.items()}
+        X.update({b["name"]: _se3(b["X_W"]) for b in init.get("bodies") or []})
+        return _State(q, X)
+
+    @staticmethod
+    def _next_state(kf: dict, prev: _State) -> _State:
+        q = dict(prev.q)
+        q.update({r: np.asarray(v, dtype=float) for r, v in (kf.get("q") or {}).items()})
+        X = dict(prev.X)
+        X.update({b["name"]: _se3(b["X_W"]) for b in kf.get("bodies") or []})
+        return _State(q, X)
+
+    def _emit(self, t: float, q: dict[str, np.ndarray], X: dict[str, pin.SE3],
+              carried: dict[str, tuple[str, pin.SE3]] | None = None) -> None:
+        """Emit plan-space state with the visual offsets (twists) applied."""
+        qd = {r: self.arms[r].clamp(q[r] + self.q_off[r]) for r in self.arms}
+        Xd = {}
+        for b in self.tl.X:
+            if carried and b in carried:
+                r, X_EB = carried[b]
+                Xd[b] = self.arms[r].ee(qd[r]) * X_EB * self.X_off[b]
+            else:
+                Xd[b] = X[b] * self.X_off[b]
+        self.tl.emit(t, qd, Xd)
+
+    # -- segments ----------------------------------------------------------------------
+    def _segment(self, t0: float, prev: _State, nxt: _State, motions: list[dict]) -> float:
+        """Sample the transition prev -> nxt (motions, else joint-space lines); returns its end."""
+        paths: dict[str, np.ndarray] = {}
+        for m in motions:
+            if m["robot"] in self.arms and m.get("q"):
+                paths[m["robot"]] = np.asarray(m["q"], dtype=float)
+        for r in self.arms:
+            if r not in paths and np.max(np.abs(nxt.q[r] - prev.q[r])) > 1e-9:
+                paths[r] = np.stack([prev.q[r], nxt.q[r]])
+        length = {r: float(np.abs(np.diff(W, axis=0)).max(axis=1).sum()) if len(W) > 1 else 0.0
+                  for r, W in paths.items()}
+        L = max(length.values(), default=0.0)
+        moving = [r for r in paths if length[r] > 1e-9]
+        n = max([len(W) for W in paths.values()] + [math.ceil(L / MAX_JOINT_STEP) + 1, 2])
+        n = int(min(n, 400))
+        duration = max(MIN_SEGMENT_S, L / JOINT_SPEED) / self.speed
+        carried, moved = self._carriers(prev, nxt, moving)
+        q_off0 = {r: self.q_off[r].copy() for r in moving}
+        for j in range(1, n):
+            u = j / (n - 1)
+            s = u * u * (3.0 - 2.0 * u)  # eased start and stop
+            q = {r: (_along(paths[r], s) if r in paths else nxt.q[r]) for r in self.arms}
+            for r in moving:  # unwind a visual twist along the arm's next motion
+                self.q_off[r] = q_off0[r] * (1.0 - s)
+            X = dict(nxt.X)
+            for b, (Xa, Xb) in moved.items():
+                X[b] = _interp_pose(Xa, Xb, s)
+            self._emit(t0 + u * duration, q, X, carried)
+        for r in moving:
+            self.q_off[r][:] = 0.0
+        return t0 + duration
+
+    def _carriers(self, prev: _State, nxt: _State, moving: list[str]):
+        """Bodies carried by a moving arm (body -> (robot, X_EB)), others that move (interp)."""
+        carried: dict[str, tuple[str, pin.SE3]] = {}
+        moved: dict[str, tuple[pin.SE3, pin.SE3]] = {}
+        for b in self.tl.X:
+            Xa, Xb = prev.X[b], nxt.X[b]
+            holder = next((r for r in moving if b in self.held[r]), None)
+            if holder is None and not _close(Xa, Xb):
+                for r in moving:
+                    Ea, Eb = self.arms[r].ee(prev.q[r]), self.arms[r].ee(nxt.q[r])
+                    if _close(Ea.actInv(Xa), Eb.actInv(Xb)):
+                        holder = r
+                        break
+            if holder is not None:  # X_EB at the start, with the hand as displayed
+                arm = self.arms[holder]
+                E = arm.ee(arm.clamp(prev.q[holder] + self.q_off[holder]))
+                carried[b] = (holder, E.actInv(Xa))
+            elif not _close(Xa, Xb, 1e-6, 1e-6):
+                moved[b] = (Xa, Xb)
+        return carried, moved
+
+    # -- keyframes ---------------------------------------------------------------------
+    def _pause(self, t: float, i: int, act: dict, st: _State) -> float:
+        """Emit the pause on keyframe ``i`` (arrows, twist); returns its end time."""
+        forceful = _is_forceful(act)
+        self._emit(t, st.q, st.X)
+        if not forceful:
+            t_end = t + PAUSE_S / self.speed
+            self._emit(t_end, st.q, st.X)
+            return t_end
+        twist = self._twist_setup(act, st) if "twist" in str(act.get("name", "")).lower() else None
+        hold = FORCEFUL_PAUSE_S / self.speed
+        t_end = t + hold + (TWIST_S / self.speed if twist else 0.0)
+        if twist:
+            t_a = t + 0.4 * hold
+            self._emit(t_a, st.q, st.X)
+            robot, alpha, bodies, carried = twist
+            q_off0 = self.q_off[robot].copy() if robot else None
+            X_off0 = {b: self.X_off[b] for b in bodies}
+            n = 16
+            for j in range(1, n + 1):
+                u = j / n
+                s = u * u * (3.0 - 2.0 * u)
+                if robot:
+                    self.q_off[robot] = q_off0.copy()
+                    self.q_off[robot][-1] += alpha * s
+                for b, w in bodies.items():
+                    self.X_off[b] = X_off0[b] * pin.SE3(pin.exp3(w * s), np.zeros(3))
+                self._emit(t_a + u * TWIST_S / self.speed, st.q, st.X, carried)
+            self._emit(t_end, st.q, st.X, carried)
+        else:
+            self._emit(t_end, st.q, st.X)
+        self._arrows(i, act, st)
+        self.tl.shown[f"k{i}"] = (t, t_end)
+        return t_end
+
+    def _twist_setup(self, act: dict, st: _State):
+        """(robot or None, wrist angle, {body: local rotation vector}, carried) of a twist."""
+        kf = act.get("keyframe") or {}
+        robot = act.get("robot")
+        frame = kf.get("task_frame_W")
+        wrench = kf.get("task_wrench_W")
+        names = [b for b in self.tl.X if _TWISTABLE.search(b)]
+        if frame is not None:
+            F = _se3(frame)
+        elif names:
+            F = st.X[names[0]]
+        else:
+            return None
+        axis, centre = F.rotation[:, 2], F.translation
+        sign = 1.0
+        if wrench is not None:
+            tau = float(np.dot(np.asarray(wrench[3:6], dtype=float), axis))
+            sign = -1.0 if tau < 0 else 1.0
+        theta = sign * TWIST_ANGLE
+        alpha = 0.0
+        carried: dict[str, tuple[str, pin.SE3]] = {}
+        if robot in self.arms:
+            arm = self.arms[robot]
+            q = st.q[robot] + self.q_off[robot]
+            E0 = arm.ee(q)
+            dq = np.zeros_like(q)
+            dq[-1] = 1e-4
+            w = pin.log3(arm.ee(q + dq).rotation @ E0.rotation.T) / 1e-4  # last joint, world
+            off_axis = np.linalg.norm(np.cross(E0.translation - centre, axis))
+            if abs(float(np.dot(w, axis))) > 0.9 and off_axis < 0.03:
+                alpha = theta * float(np.sign(np.dot(w, axis)))
+                lo, hi = arm.rob.q_lower[-1], arm.rob.q_upper[-1]
+                alpha_c = float(np.clip(q[-1] + alpha, lo, hi) - q[-1])
+                if abs(alpha_c) < 0.25 * abs(alpha):  # at the limit: turn the other way
+                    alpha = float(np.clip(q[-1] - alpha, lo, hi) - q[-1])
+                    theta = -theta * abs(alpha) / TWIST_ANGLE
+                else:
+                    theta = theta * abs(alpha_c) / abs(alpha)
+                    alpha = alpha_c
+            for b in self.held[robot]:  # a held tool turns with the hand
+                carried[b] = (robot, E0.actInv(st.X[b]))
+        bodies = {}
+        for b in names:
+            Xb = st.X[b] * self.X_off[b]
+            if np.linalg.norm(np.cross(Xb.translation - centre, axis)) < 0.05 and \
+                    np.linalg.norm(Xb.translation - centre) < 0.1:
+                bodies[b] = (Xb.rotation.T @ axis) * theta
+        if not bodies and abs(alpha) < 1e-9:
+            return None
+        return (robot if abs(alpha) > 1e-9 else None), alpha, bodies, carried
+
+    def _arrows(self, i: int, act: dict, st: _State) -> None:
+        kf = act.get("keyframe") or {}
+        terms = list(kf.get("terms") or [])
+        acting = act.get("robot")
+        key = f"k{i}"
+        w = kf.get("task_wrench_W")
+        frame = kf.get("task_frame_W")
+        if w is not None and frame is not None:
+            f = np.asarray(w[:3], dtype=float)
+            if np.linalg.norm(f) > 1e-3:
+                m = _keyframe_margin(terms, i, acting)
+                self.tl.arrows.append(_Arrow(key, "task", _se3(frame).translation, f,
+                                             margin_color(m)))
+        for r, wr in (kf.get("ee_wrench_W") or {}).items():
+            if wr is None or r not in self.arms:
+                continue
+            f = np.asarray(wr[:3], dtype=float)
+            if np.linalg.norm(f) <= 1e-3:
+                continue
+            m = _hand_margin(terms, i, r, acting, list(self.arms))
+            p = self.arms[r].ee(st.q[r]).translation
+            L = _arrow_length(f)
+            self.tl.arrows.append(_Arrow(key, f"hand:{r}", p - L * f / np.linalg.norm(f), f,
+                                         margin_color(m)))
+
+    def _update_held(self, act: dict, st: _State) -> None:
+        robot = act.get("robot")
+        if robot not in self.held:
+            return
+        name = str(act.get("name", "")).lower()
+        named = _bodies_named(act.get("args") or [], list(self.tl.X))
+        if name.startswith("pick"):
+            self.held[robot] |= named
+        elif name.startswith(("place", "release", "drop", "put", "stow")):
+            self.held[robot] -= named or set(self.held[robot])
+
+    # -- whole plan --------------------------------------------------------------------
+    def build(self) -> _Timeline:
+        tl, sp = self.tl, self.speed
+        st = self.initial
+        self._emit(0.0, st.q, st.X)
+        t = START_HOLD_S / sp
+        self._emit(t, st.q, st.X)
+        tl.steps.append((0.0, t, -1, "initial state"))
+        for i, act in enumerate(self.actions):
+            nxt = self._next_state(act.get("keyframe") or {}, st)
+            t0 = t
+            t = self._segment(t, st, nxt, self.motions.get(i - 1, []))
+            tl.steps.append((t0, t, i, "moving to " + _action_label(i, act)))
+            t0 = t
+            t = self._pause(t, i, act, nxt)
+            tl.steps.append((t0, t, i, _action_label(i, act)))
+            self._update_held(act, nxt)
+            st = nxt
+        tail = self.motions.get(len(self.actions) - 1, []) if self.actions else []
+        if tail:  # a motion after the last keyframe (e.g. a retreat)
+            q = dict(st.q)
+            q.update({m["robot"]: np.asarray(m["q"][-1], dtype=float) for m in tail})
+            t0 = t
+            t = self._segment(t, st, _State(q, st.X), tail)
+            tl.steps.append((t0, t, len(self.actions) - 1, "final motion"))
+        t0 = t
+        tl.emit(t + END_HOLD_S / sp, {r: tl.q[r][-1] for r in tl.q},
+                {b: tl.X[b][-1] for b in tl.X})
+        tl.steps.append((t0, tl.duration, len(self.actions) - 1 if self.actions else -1,
+                         "end of plan"))
+        return tl
+
+
+def _arrow_length(f: np.ndarray) -> float:
+    return float(np.clip(ARROW_M_PER_N * np.linalg.norm(f), ARROW_MIN_M, ARROW_MAX_M))
+
+
+# =====================================================================================
+# Scene: meshcat commands (lowered dicts) + one Animation
+# =====================================================================================
+
+
+@dataclass
+class _Mesh:
+    """A ``set_object`` of a mesh file, resolved by the backend (full, or clone in HTML)."""
+
+    path: str
+    file: str
+    color: int
+
+
+@dataclass
+class _Scene:
+    items: list  # lowered command dicts and _Mesh entries, in order
+    animation: Any  # meshcat.animation.Animation
+    duration: float
+    steps: list[tuple[float, float, int, str]]
+    info: dict
+
+
+def _seg(name: str) -> str:
+    """A body or robot name as one meshcat path segment (``bottle/cap`` -> ``bottle:cap``)."""
+    return str(name).replace("/", ":")
+
+
+def _mat4(X: pin.SE3) -> np.ndarray:
+    return np.asarray(X.homogeneous, dtype=float)
+
+
+def _rot_y_to(d: np.ndarray) -> np.ndarray:
+    """A rotation taking the y axis (meshcat's cylinder axis) to unit vector ``d``."""
+    y = d / np.linalg.norm(d)
+    a = np.array([1.0, 0.0, 0.0]) if abs(y[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(y, a)
+    x /= np.linalg.norm(x)
+    z = np.cross(x, y)
+    return np.column_stack([x, y, z])
+
+
+def _build_scene(plan: dict, speed: float, loop: bool) -> _Scene:
+    import meshcat.geometry as mg
+    from meshcat.animation import Animation, AnimationClip
+    from meshcat.commands import SetObject, SetProperty, SetTransform
+    from meshcat.path import Path
+
+    arms = _arms(plan)
+    builder = _Builder(plan, arms, speed)
+    tl = builder.build()
+    items: list = []
+
+    def P(*segs: str) -> Path:
+        return Path(("meshcat", "lgp_force") + tuple(segs))
+
+    def put(geom, material, path: Path, X: np.ndarray | None = None) -> None:
+        items.append(SetObject(geom, material, path).lower())
+        if X is not None:
+            items.append(SetTransform(X, path).lower())
+
+    # -- arms: one node per visual geometry, animated ---------------------------------
+    anim_nodes: dict[Path, list[np.ndarray]] = {}
+    for r, arm in arms.items():
+        names = [g.name for g in arm.geoms]
+        per_frame = [arm.links(q) for q in tl.q[r]]
+        for k, g in enumerate(arm.geoms):
+            path = P("robots", _seg(r), _seg(names[k]))
+            col = HAND_COLOR if ("hand" in g.name or "finger" in g.name) else ARM_COLOR
+            items.append(_Mesh(path.lower(), g.meshPath, col))
+            items.append(SetTransform(_mat4(per_frame[0][k]), path).lower())
+            anim_nodes[path] = [_mat4(f[k]) for f in per_frame]
+
+    # -- bodies: a node per body (animated when it moves), primitives as children ------
+    for b, desc in builder.shapes.items():
+        node = P("bodies", _seg(b))
+        color, opacity = material_color(desc.get("material"))
+        mat = mg.MeshPhongMaterial(color=color, opacity=opacity, transparent=opacity < 1.0)
+        dims = [float(v) for v in desc.get("dims") or []]
+        shape = str(desc.get("shape", "")).lower()
+        Rx = np.eye(4)
+        Rx[:3, :3] = pin.rpy.rpyToMatrix(math.pi / 2, 0.0, 0.0)  # y (meshcat) -> z (plan)
+        if shape == "box":
+            put(mg.Box(dims[:3]), mat, node.append("box"))
+        elif shape == "sphere":
+            put(mg.Sphere(dims[0]), mat, node.append("sphere"))
+        elif shape == "cylinder":
+            put(mg.Cylinder(dims[1], dims[0]), mat, node.append("cylinder"), Rx)
+            if _TWISTABLE.search(b):  # a stripe across the top shows the turn
+                stripe = mg.Box([1.6 * dims[0], 0.25 * dims[0], 0.002])
+                top = np.eye(4)
+                top[2, 3] = dims[1] / 2 + 0.001
+                put(stripe, mg.MeshPhongMaterial(color=0x222222), node.append("marker"), top)
+        elif shape == "capsule":
+            rad, length = dims[0], dims[1]
+            put(mg.Cylinder(length, rad), mat, node.append("cylinder"), Rx)
+            for end, z in (("end_a", length / 2), ("end_b", -length / 2)):
+                T = np.eye(4)
+                T[2, 3] = z
+                put(mg.Sphere(rad), mat, node.append(end), T)
+        else:
+            raise ValueError(f"body {b!r}: unknown shape {shape!r} (box, cylinder, sphere, "
+                             "capsule)")
+        frames = [_mat4(X) for X in tl.X[b]]
+        items.append(SetTransform(frames[0], node).lower())
+        if any(not np.allclose(F, frames[0], atol=1e-9) for F in frames):
+            anim_nodes[node] = frames
+
+    # -- force arrows: one group per forceful keyframe, visible during its pause --------
+    for a in tl.arrows:
+        grp = P("forces", a.key, _seg(a.kind))
+        L = _arrow_length(a.force)
+        task = a.kind == "task"
+        r = 0.0045 if task else 0.008
+        head = min(0.4 * L, 0.05 if task else 0.06)
+        mat = dict(color=a.color, opacity=0.92 if task else 0.97, transparent=True,
+                   depthTest=False, side=0)
+        shaft = np.eye(4)
+        shaft[1, 3] = (L - head) / 2
+        items.append(_with_render_order(
+            SetObject(mg.Cylinder(L - head, r), mg.MeshLambertMaterial(**mat),
+                      grp.append("shaft")).lower()))
+        items.append(SetTransform(shaft, grp.append("shaft")).lower())
+        tip = np.eye(4)
+        tip[1, 3] = L - head / 2
+        items.append(_with_render_order(
+            SetObject(mg.Cylinder(head, radiusTop=0.0, radiusBottom=2.6 * r),
+                      mg.MeshLambertMaterial(**mat), grp.append("head")).lower()))
+        items.append(SetTransform(tip, grp.append("head")).lower())
+        T = np.eye(4)
+        T[:3, :3] = _rot_y_to(a.force)
+        T[:3, 3] = a.tail
+        items.append(SetTransform(T, grp).lower())
+    for key in tl.shown:
+        items.append(SetProperty("visible", False, P("forces", key)).lower())
+
+    # -- viewer: camera on the workspace, no grid/axes (the table is the ground) -------
+    target, eye = _camera(arms, builder)
+    cam = np.eye(4)
+    cam[:3, 3] = target
+    items.append(SetTransform(cam, Path(("Cameras", "default"))).lower())
+    d = eye - target  # the camera node's frame is rotated: local (a, b, c) = world (a, -c, b)
+    items.append(SetProperty("position", [float(d[0]), float(d[2]), float(-d[1])],
+                             Path(("Cameras", "default", "rotated", "<object>"))).lower())
+    items.append(SetProperty("visible", False, Path(("Grid",))).lower())
+    items.append(SetProperty("visible", False, Path(("Axes",))).lower())
+
+    # -- the animation: every animated node keyed at every sample, all ending at T -----
+    anim = Animation(default_framerate=FPS)
+    frames = [t * FPS for t in tl.t]
+    for path, mats in anim_nodes.items():
+        clip = AnimationClip(fps=FPS)
+        keep = _keep_keys(mats)
+        for j in keep:
+            M = mats[j]
+            clip.set_property(frames[j], "position", "vector3", [float(v) for v in M[:3, 3]])
+            quat = pin.Quaternion(M[:3, :3]).coeffs()  # x, y, z, w (three.js order)
+            clip.set_property(frames[j], "quaternion", "quaternion", [float(v) for v in quat])
+        anim.clips[path] = clip
+    T = frames[-1] if frames else 0.0
+    for key, (t0, t1) in tl.shown.items():
+        clip = AnimationClip(fps=FPS)
+        for f, v in ((0.0, False), (t0 * FPS, True), (t1 * FPS, False), (T, False)):
+            clip.set_property(f, "visible", "boolean", v)
+        anim.clips[P("forces", key)] = clip
+    info = {
+        "title": "lgp-force plan: {} / {} (seed {})".format(
+            plan.get("domain", "?"), plan.get("setting", "?"), plan.get("seed", "?")),
+        "status": str(plan.get("status", "")),
+        "reason": str(plan.get("reason") or ""),
+        "strategy": [str(s) for s in plan.get("strategy") or
+                     [_action_label(i, a)[len(f"k{i}: "):] for i, a in
+                      enumerate(plan.get("actions") or [])]],
+        "duration": tl.duration,
+        "loop": bool(loop),
+    }
+    return _Scene(items, anim, tl.duration, tl.steps, info)
+
+
+def _with_render_order(cmd: dict, order: int = 10) -> dict:
+    cmd["object"]["object"]["renderOrder"] = order  # drawn after the scene (arrows on top)
+    return cmd
+
+
+def _keep_keys(mats: list[np.ndarray]) -> list[int]:
+    """Indices of keys to keep: drop a key equal to both neighbours (constant stretches)."""
+    n = len(mats)
+    if n <= 2:
+        return list(range(n))
+    keep = [0]
+    for j in range(1, n - 1):
+        if not (np.allclose(mats[j], mats[j - 1], atol=1e-9)
+                and np.allclose(mats[j], mats[j + 1], atol=1e-9)):
+            keep.append(j)
+    keep.append(n - 1)
+    return keep
+
+
+def _camera(arms: dict[str, _Arm], builder: _Builder) -> tuple[np.ndarray, np.ndarray]:
+    """Orbit target (the workspace centre) and camera position, in front of the arms."""
+    pts = [a.X_W_base.translation for a in arms.values()]
+    for b, desc in builder.shapes.items():
+        dims = desc.get("dims") or [0.0]
+        if max(dims) < 0.5:  # skip the table and other large supports
+            pts.append(builder.initial.X[b].translation)
+    P = np.array(pts)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    target = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.25])
+    span = max(hi[0] - lo[0], hi[1] - lo[1], 0.6)
+    eye = target + span * np.array([1.25, -0.80, 0.70])
+    return target, eye
+
+
+# =====================================================================================
+# HTML (no server)
+# =====================================================================================
+
+
+@functools.lru_cache(maxsize=32)
+def _mesh_blob(file: str, color: int, path: str) -> bytes:
+    """msgpack of meshcat's ``set_object`` for a ``.dae`` mesh (cached per path)."""
+    import meshcat.geometry as mg
+    import umsgpack
+    from meshcat.commands import SetObject
+    from meshcat.path import Path
+
+    geom = mg.DaeMeshGeometry.from_file(file)
+    p = Path(tuple(s for s in path.split("/") if s))
+    return umsgpack.packb(SetObject(geom, mg.MeshPhongMaterial(color=color), p).lower())
+
+
+@functools.lru_cache(maxsize=32)
+def _gzip(data: bytes) -> bytes:
+    return gzip.compress(data, compresslevel=1, mtime=0)
+
+
+def _html_commands(scene: _Scene) -> list[dict]:
+    """The scene as the page's command list: msgpack (gzip when large) or clones."""
+    import umsgpack
+    from meshcat.commands import SetAnimation
+
+    out: list[dict] = []
+    first: dict[tuple[str, int], str] = {}
+
+    def add(data: bytes) -> None:
+        if len(data) > _COMPRESS_ABOVE:
+            out.append({"gzip": True, "data": base64.b64encode(_gzip(data)).decode("ascii")})
+        else:
+            out.append({"data": base64.b64encode(data).decode("ascii")})
+
+    for it in scene.items:
+        if isinstance(it, _Mesh):
+            key = (it.file, it.color)
+            if key in first:
+                out.append({"clone": [first[key], it.path]})
+            else:
+                first[key] = it.path
+                add(_mesh_blob(it.file, it.color, it.path))
+        else:
+            add(umsgpack.packb(it))
+    anim = SetAnimation(scene.animation, play=True,
+                        repetitions=math.inf if scene.info["loop"] else 1).lower()
+    add(umsgpack.packb(anim, force_float_precision="single"))
+    return out
+
+
+_LOADER_JS = r"""
+(function () {
+  "use strict";
+  var data = JSON.parse(document.getElementById("lgp-force-commands").textContent);
+  var params = new URLSearchParams(window.location.search);
+  var info = document.getElementById("lgp-force-info");
+  if (params.get("overlay") === "0") { info.style.display = "none"; }
+  function split(p) { return p.split("/").filter(function (s) { return s.length > 0; }); }
+  async function bytes(entry) {
+    var res = await fetch("data:application/octet-binary;base64," + entry.data);
+    var buf = await res.arrayBuffer();
+    if (!entry.gzip) { return new Uint8Array(buf); }
+    var stream = new Blob([buf]).stream().pipeThrough(new DecompressionStream("gzip"));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  }
+  async function run() {
+    for (var i = 0; i < data.commands.length; i++) {
+      var entry = data.commands[i];
+      if (entry.clone) {
+        var src = viewer.scene_tree.find(split(entry.clone[0]).concat(["<object>"])).object;
+        viewer.set_object(split(entry.clone[1]), src.clone());
+      } else {
+        viewer.handle_command_bytearray(await bytes(entry));
+      }
+    }
+    viewer.set_dirty();
+    document.body.setAttribute("data-lgp-force", "loaded");
+  }
+  var stepEl = document.getElementById("lgp-force-step");
+  var items = document.querySelectorAll("#lgp-force-strategy li");
+  run().catch(function (e) {
+    console.error(e);
+    stepEl.textContent = "could not load the scene: " + e;
+    document.body.setAttribute("data-lgp-force", "error");
+  });
+  function tick() {
+    var acts = viewer.animator.actions;
+    if (acts.length > 0) {
+      var t = acts[0].time, cur = null;
+      for (var k = 0; k < data.steps.length; k++) {
+        var s = data.steps[k];
+        if (t >= s[0] && t <= s[1]) { cur = s; break; }
+      }
+      if (cur) {
+        stepEl.textContent = t.toFixed(1) + " s  " + cur[3];
+        items.forEach(function (li, j) { li.className = j === cur[2] ? "active" : ""; });
+      }
+    }
+    requestAnimationFrame(tick);
+  }
+  requestAnimationFrame(tick);
+})();
+"""
+
+_STYLE = """
+body {margin: 0; }
+#meshcat-pane {
+    width: 100vw;
+    height: 100vh;
+    overflow: hidden;
+}
+#lgp-force-info {
+    position: absolute; left: 10px; bottom: 10px; max-width: 440px;
+    padding: 8px 12px; border-radius: 6px; background: rgba(255, 255, 255, 0.82);
+    font: 13px/1.35 sans-serif; color: #222; pointer-events: none;
+}
+#lgp-force-info .title {font-weight: bold; }
+#lgp-force-info ol {margin: 4px 0 4px 18px; padding: 0; }
+#lgp-force-info li.active {font-weight: bold; color: #0b5cad; }
+#lgp-force-step {font-family: monospace; min-height: 1.3em; }
+#lgp-force-info .legend {font-size: 11px; color: #444; margin-top: 3px; }
+#lgp-force-info .sw {display: inline-block; width: 10px; height: 10px; margin: 0 2px 0 6px; }
+"""
+
+
+def _overlay_html(scene: _Scene) -> str:
+    info = scene.info
+    e = html.escape
+    lis = "".join(f"<li>{e(s)}</li>" for s in info["strategy"])
+    reason = f"<div>{e(info['reason'])}</div>" if info["reason"] else ""
+    sw = "".join(f'<span class="sw" style="background:#{margin_color(m):06x}"></span>{lab}'
+                 for m, lab in ((0.5, "margin &ge; 0.5"), (0.25, "0.25"), (0.0, "0 (at limit)")))
+    n_per_cm = 0.01 / ARROW_M_PER_N
+    return (
+        '<div id="lgp-force-info">'
+        f'<div class="title">{e(info["title"])} &middot; {e(info["status"])}</div>{reason}'
+        f'<ol id="lgp-force-strategy">{lis}</ol><div id="lgp-force-step"></div>'
+        f'<div class="legend">force arrows (during keyframe pauses): thick = a hand\'s force, '
+        f'thin = task force; 1 cm = {n_per_cm:g} N; colour = limiting term: {sw}</div></div>'
+    )
+
+
+def _mainminjs() -> str:
+    import meshcat
+
+    path = os.path.join(meshcat.viewer_assets_path(), "dist", "main.min.js")
+    with open(path, encoding="utf-8") as f:
+        return f.read()
+
+
+def plan_html(plan: Any, *, speed: float = 1.0, loop: bool = True) -> str:
+    """The self-contained HTML page that plays ``plan`` (see :func:`write_html`)."""
+    data = _as_plan_dict(plan)
+    scene = _build_scene(data, speed, loop)
+    payload = {"commands": _html_commands(scene),
+               "steps": [[round(a, 4), round(b, 4), i, s] for a, b, i, s in scene.steps],
+               "duration": scene.duration}
+    blob = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
+    return f"""<!DOCTYPE html>
+<html>
+    <head> <meta charset=utf-8> <title>{html.escape(scene.info["title"])}</title> </head>
+    <body>
+        <div id="meshcat-pane">
+        </div>
+        <script>
+            {_mainminjs()}
+        </script>
+        <script>
+            var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+        </script>
+        {_overlay_html(scene)}
+        <script type="application/json" id="lgp-force-commands">{blob}</script>
+        <script>{_LOADER_JS}</script>
+        <style>{_STYLE}</style>
+        <script id="embedded-json"></script>
+    </body>
+</html>
+"""
+
+
+def write_html(plan: Any, path: str | os.PathLike, *, speed: float = 1.0,
+               loop: bool = True) -> pathlib.Path:
+    """Write ONE self-contained HTML file that plays ``plan`` offline; returns its path.
+
+    ``plan``: a ``Plan`` (anything with ``.to_json()``) or the ``lgp-force/plan@1`` dict.
+    The page (meshcat's viewer and the plan's commands, built without a server) loads no
+    script or file from the network and autoplays the animation (in a loop when ``loop``)
+    at ``speed`` times the nominal pace.
+    """
+    out = pathlib.Path(path)
+    text = plan_html(plan, speed=speed, loop=loop)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding="utf-8")
+    return out
+
+
+# =====================================================================================
+# Live viewer
+# =====================================================================================
+
+
+def close_viewer(viewer: Any) -> None:
+    """End the meshcat server process a ``meshcat.Visualizer`` started (and its socket).
+
+    meshcat 0.3.2's ``Visualizer.close()`` is broken (``ViewerWindow`` has no ``close``).
+    A viewer connected to someone else's server (``zmq_url=...``) only loses its socket.
+    """
+    window = getattr(viewer, "window", None)
+    if window is None:
+        return
+    sock = getattr(window, "zmq_socket", None)
+    if sock is not None:
+        sock.close(linger=0)
+    proc = getattr(window, "server_proc", None)
+    if proc is not None:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
+def _send(window: Any, cmd: dict) -> None:
+    """Send one lowered command the way ``meshcat.visualizer.ViewerWindow.send`` does."""
+    import umsgpack
+
+    window.zmq_socket.send_multipart([cmd["type"].encode("utf-8"), cmd["path"].encode("utf-8"),
+                                      umsgpack.packb(cmd)])
+    window.zmq_socket.recv()
+
+
+def _draw_live(viewer: Any, scene: _Scene, loop: bool) -> None:
+    import meshcat.geometry as mg
+    from meshcat.commands import Delete, SetAnimation, SetObject
+    from meshcat.path import Path
+
+    window = viewer.window
+    _send(window, Delete(Path(("meshcat", "lgp_force"))).lower())
+    for it in scene.items:
+        if isinstance(it, _Mesh):
+            p = Path(tuple(s for s in it.path.split("/") if s))
+            cmd = SetObject(mg.DaeMeshGeometry.from_file(it.file),
+                            mg.MeshPhongMaterial(color=it.color), p).lower()
+            _send(window, cmd)
+        else:
+            _send(window, it)
+    _send(window, SetAnimation(scene.animation, play=True,
+                               repetitions=math.inf if loop else 1).lower())
+
+
+def _wait_for_browser(window: Any, timeout: float | None) -> bool:
+    """True once a browser is connected to the server (False after ``timeout`` seconds)."""
+    import zmq
+
+    window.zmq_socket.send(b"wait")
+    poller = zmq.Poller()
+    poller.register(window.zmq_socket, zmq.POLLIN)
+    t_end = None if timeout is None else time.monotonic() + timeout
+    while True:
+        step = 200 if t_end is None else max(0, min(200, int(1000 * (t_end - time.monotonic()))))
+        if poller.poll(step):
+            window.zmq_socket.recv()
+            return True
+        if t_end is not None and time.monotonic() >= t_end:
+            return False
+
+
+def replay(plan: Any, *, viewer: Any = None, speed: float = 1.0, open_browser: bool = False,
+           connect_timeout: float | None = None, keep_alive: bool = False,
+           loop: bool = False) -> float:
+    """Animate ``plan`` in a live meshcat viewer; returns the animation's duration [s].
+
+    With ``viewer`` (a ``meshcat.Visualizer``): draws the plan there (replacing an earlier
+    one), starts the animation and returns at once; the caller owns that viewer's server.
+
+    Without: starts a meshcat server, prints its URL (``open_browser`` also opens it), draws
+    the plan, waits for a browser to connect (at most ``connect_timeout`` seconds; ``None``:
+    until Ctrl-C), lets the animation play once (the browser plays it; reload the page to
+    see it again while the server runs), keeps serving until Ctrl-C when ``keep_alive``,
+    and ends the server before returning, whatever happens. The page keeps the scene
+    (and its animation controls) after the server has stopped.
+    """
+    data = _as_plan_dict(plan)
+    scene = _build_scene(data, speed, loop)
+    if viewer is not None:
+        _draw_live(viewer, scene, loop)
+        print(f"lgp-force: plan drawn in the meshcat viewer at {viewer.url()} "
+              f"({scene.duration:.1f} s)")
+        return scene.duration
+    import meshcat
+
+    vis = meshcat.Visualizer()  # starts the server; meshcat prints the URL
+    try:
+        _draw_live(vis, scene, loop)
+        url = vis.url()
+        print(f"lgp-force: open {url} to watch the plan ({scene.duration:.1f} s); "
+              "Ctrl-C stops", flush=True)
+        if open_browser:
+            import webbrowser
+
+            webbrowser.open(url, new=2)
+        try:
+            if _wait_for_browser(vis.window, connect_timeout):
+                time.sleep(scene.duration + 3.0)
+                if keep_alive:
+                    while True:
+                        time.sleep(1.0)
+            else:
+                print(f"lgp-force: no browser connected within {connect_timeout} s")
+        except KeyboardInterrupt:
+            pass
+    finally:
+        close_viewer(vis)
+    return scene.duration
