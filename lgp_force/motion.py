@@ -51,6 +51,31 @@ class MotionResult:
 
 
 MOTION_OPTIONS = SolveOptions(max_iter=300)
+#: pairs farther apart than this at the warm start are left out of the first solve [m]
+ACTIVE_DISTANCE = 0.15
+
+
+def _pair_distances(ws, pairs, x):
+    """Numeric distances of ``pairs`` at decision vector ``x`` (plain coal)."""
+    from lgp_force.collision import DistanceModel
+
+    sources = list(ws.source_exprs)
+    model = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in pairs],
+                          sources)
+    xs = ca.vertcat(*ws.x)
+    pose = ca.Function("p", [xs], [ca.vertcat(*[ws.source_exprs[s] for s in sources])])
+    return model.distances(np.array(pose(x)).ravel())
+
+
+def _near_pairs(ws, pairs, cutoff):
+    x0 = np.concatenate(ws.x0)
+    d = _pair_distances(ws, pairs, x0)
+    return [pr for pr, di in zip(pairs, d, strict=True) if di < cutoff]
+
+
+def _all_pairs_hold(ws, pairs, x) -> bool:
+    d = _pair_distances(ws, pairs, x)
+    return bool(np.all(d - np.array([m for _, _, m, _ in pairs]) >= -1e-5))
 
 
 def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints: int = 8,
@@ -127,9 +152,16 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints:
         for t in range(len(path) - 1):
             ws.add_cost(f"m{m_i}/smooth_{t}", path[t + 1] - path[t], 1.0)
         waypoints.append(qs)
+    all_pairs = list(ws.pairs)
+    ws.pairs = _near_pairs(ws, all_pairs, ACTIVE_DISTANCE)
     nlp = compile_nlp(ws, options=options)
     t1 = time.perf_counter()
     x, stats = nlp.solve(nlp.x0, np.zeros(0))
+    if not _all_pairs_hold(ws, all_pairs, x):
+        # a pair that was far at the warm start came close: solve again with every pair
+        ws.pairs = all_pairs
+        nlp = compile_nlp(ws, options=options)
+        x, stats = nlp.solve(x, np.zeros(0))
     t2 = time.perf_counter()
     parts = nlp.split(x)
     paths = []

@@ -39,7 +39,7 @@ class Param:
             raise ParameterError(f"{self.key}={value!r}: not a number") from exc
         if not math.isfinite(v) or not (self.lo <= v <= self.hi):
             raise ParameterError(
-                f"{self.key}={value!r} {self.unit} is outside [{self.lo:g}, {self.hi:g}]"
+                f"{self.key}={value} {self.unit} is outside [{self.lo:g}, {self.hi:g}]"
             )
         return replace(self, value=v)
 

@@ -1,0 +1,163 @@
+"""End-to-end outcomes of the bottle domain (DESIGN section 8), re-checked independently."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import domains.bottle as bottle
+import lgp_force
+from lgp_force.plan import Status
+from tests.plan_check import check_plan
+
+
+@pytest.fixture(scope="module")
+def two_arm_plan():
+    return lgp_force.solve(bottle.problem("fixturing", seed=0), seed=0)
+
+
+@pytest.fixture(scope="module")
+def one_arm_plan():
+    return lgp_force.solve(bottle.problem("fixturing", without=("second_arm",), seed=1), seed=1)
+
+
+@pytest.fixture(scope="module")
+def vise_plan():
+    return lgp_force.solve(bottle.problem("fixturing", without=("second_arm", "mats"), seed=2),
+                           seed=2)
+
+
+@pytest.fixture(scope="module")
+def push_twist_plans():
+    # one arm, as the paper's strategy table (with two arms every strategy also appears
+    # with a holding second arm, which multiplies the enumeration)
+    return lgp_force.enumerate_strategies(
+        bottle.problem("push-twist", without=("second_arm",), seed=0), max_depth=2)
+
+
+def _forceful(plan):
+    return [a for a in plan.to_json()["actions"] if a["contact"]][-1]
+
+
+def test_two_arms_table_friction_proven_infeasible_second_arm_fixtures(two_arm_plan):
+    plan = two_arm_plan
+    assert plan.status is Status.SOLVED
+    table = [t for t in plan.tried if t.strategy == (t.strategy[-1],) and
+             t.strategy[-1].endswith("table)")]
+    assert table and all(t.status is Status.INFEASIBLE for t in table)
+    assert all("table friction resists at most" in t.reason for t in table)
+    # the hand calculation: 0.6 * 0.04 * 0.15 * (40 + 0.3 * 9.81) = 0.1546 N m
+    assert "0.155 N m" in table[0].reason and "40.0 N" in table[0].reason
+    assert plan.strategy[0].startswith("hold(")
+    act = _forceful(plan)
+    assert act["fixture"] == "second_arm" and act["contact"] == "grasp"
+    check_plan(plan.to_json())
+
+
+def test_second_arm_removed_relocates_to_mat_or_vise(one_arm_plan):
+    plan = one_arm_plan
+    assert plan.status is Status.SOLVED
+    names = [s.split("(")[0] for s in plan.strategy]
+    assert names[0] == "pick" and names[1] in ("place", "place_in_vise")
+    fixture = _forceful(plan)["fixture"]
+    assert fixture in ("surface:blue_mat", "surface:red_mat", "vise")
+    check_plan(plan.to_json())
+
+
+def test_mats_removed_uses_the_vise(vise_plan):
+    plan = vise_plan
+    assert plan.status is Status.SOLVED
+    assert [s.split("(")[0] for s in plan.strategy] == [
+        "pick", "place_in_vise", "close_vise", "push_twist"]
+    assert _forceful(plan)["fixture"] == "vise"
+    check_plan(plan.to_json())
+
+
+def test_push_twist_setting_all_contacts_fingertips_narrow(push_twist_plans):
+    plans = push_twist_plans
+    by_contact = {}
+    for p in plans:
+        a = _forceful(p)
+        if a["fixture"] == "surface:red_mat":
+            by_contact.setdefault(a["contact"], a)
+    assert {"grasp", "fingertips", "palm", "tool"} <= set(by_contact)
+    bands = {c: a["push_band"] for c, a in by_contact.items()}
+    # hand calculations: fingertips F >= 0.25 / (0.6 * 0.012 * 1.0) = 34.7 N, palm 26.0 N,
+    # tool 23.1 N, grasp: the 10 N task minimum; all capped by the 40 N controller limit
+    assert bands["fingertips"][0] == pytest.approx(34.72, abs=0.05)
+    assert bands["palm"][0] == pytest.approx(26.04, abs=0.05)
+    assert bands["tool"][0] == pytest.approx(23.15, abs=0.05)
+    assert bands["grasp"][0] == pytest.approx(10.0, abs=0.05)
+    width = {c: b[1] - b[0] for c, b in bands.items()}
+    assert width["fingertips"] == min(width.values()) and width["fingertips"] < 6.0
+    assert [len(p.strategy) for p in plans] == sorted(len(p.strategy) for p in plans)
+    for p in plans:
+        check_plan(p.to_json())
+
+
+def test_json_format(two_arm_plan, tmp_path):
+    path = tmp_path / "plan.json"
+    two_arm_plan.dump(str(path))
+    d = json.loads(path.read_text())
+    assert d["format"] == "lgp-force/plan@1" and d["status"] == "solved"
+    assert {r["name"] for r in d["scene"]["robots"]} == {"left", "right"}
+    for r in d["scene"]["robots"]:
+        assert len(r["X_W_base"]) == 7 and r["model"] == "panda"
+    for a in d["actions"]:
+        kf = a["keyframe"]
+        assert set(kf) >= {"q", "bodies", "contacts", "task_wrench_W", "task_frame_W",
+                           "ee_wrench_W", "joint_torques", "terms"}
+        assert all(len(q) == 7 for q in kf["q"].values())
+        for b in kf["bodies"]:
+            assert b["shape"] in ("box", "cylinder", "sphere", "capsule") and len(b["X_W"]) == 7
+    assert d["motions"] and all(len(m["q"]) >= 2 for m in d["motions"])
+    assert set(d["timing"]) >= {"total_s", "search_s", "nlp_build_s", "nlp_solve_s",
+                                "skeletons_tried", "nlps_solved"}
+    assert len(d["tried"]) == d["timing"]["skeletons_tried"]
+
+
+def test_same_seed_same_plan(two_arm_plan):
+    again = lgp_force.solve(bottle.problem("fixturing", seed=0), seed=0)
+    a, b = two_arm_plan.to_json(), again.to_json()
+    assert a["strategy"] == b["strategy"]
+    for x, y in zip(a["actions"], b["actions"], strict=True):
+        for r in x["keyframe"]["q"]:
+            assert np.allclose(x["keyframe"]["q"][r], y["keyframe"]["q"][r], atol=1e-9)
+
+
+def test_nothing_but_table_friction_is_infeasible_with_reason():
+    plan = lgp_force.solve(bottle.problem("fixturing", without=("second_arm", "mats", "vise")),
+                           seed=0)
+    assert plan.status is Status.INFEASIBLE
+    assert "table friction resists at most" in plan.reason
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["solve", "kettle"], "kettle"),
+    (["solve", "bottle", "--setting", "upside-down"], "upside-down"),
+    (["solve", "bottle", "--without", "third_arm"], "third_arm"),
+    (["solve", "bottle", "--set", "friction.bottle.table=7"], "friction.bottle.table=7"),
+    (["solve", "bottle", "--set", "mass.bottle=-0.3"], "mass.bottle=-0.3"),
+    (["solve", "bottle", "--set", "mass.unicorn=1"], "mass.unicorn"),
+])
+def test_cli_bad_input_exit_2_one_line(args, needle):
+    r = _cli(*args)
+    assert r.returncode == 2, r.stderr
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and needle in lines[0]
+
+
+def test_cli_infeasible_exit_1_and_params():
+    r = _cli("solve", "bottle", "--without", "second_arm,mats,vise", "--quiet")
+    assert r.returncode == 1 and "table friction resists at most" in r.stdout
+    r = _cli("params", "bottle")
+    assert r.returncode == 0
+    rows = dict(line.split(" ", 1) for line in r.stdout.splitlines())
+    assert rows["friction.bottle.table"] == "0.15 -" and rows["mass.bottle"] == "0.3 kg"
