@@ -10,6 +10,8 @@ import numpy as np
 import pinocchio as pin
 
 PLAN_FORMAT = "lgp-force/plan@1"
+#: substrings of the wrench-stability terms the summary lists (tightest first)
+PHYSICAL_TERMS = ("ellipsoid", "friction", "cop", "torque", "unilateral")
 
 
 class Status(StrEnum):
@@ -84,10 +86,16 @@ class Plan:
                 lines.append(f"  {i + 1}. {a['name']}({', '.join(a['args'])})"
                              + (f"  [{'; '.join(extra)}]" if extra else ""))
                 terms = a["keyframe"]["terms"]
-                tight = sorted((t for t in terms if t["kind"] != "eq"),
-                               key=lambda t: t["margin"])[:3]
-                for t in tight:
-                    lines.append(f"       margin {t['margin']:+.3f}  {t['name']}")
+                phys = sorted((t for t in terms if t["kind"] == "ineq" and
+                               any(w in t["name"] for w in PHYSICAL_TERMS)),
+                              key=lambda t: t["margin"])[:3]
+                for t in phys:
+                    lines.append(f"       margin {_fmt(t['margin'])}  {t['name']}")
+                dist = [t for t in terms if t["kind"] == "distance"]
+                if dist:
+                    t = min(dist, key=lambda t: t["margin"])
+                    lines.append(f"       clearance {_fmt(t['margin'] * 1000, 1)} mm beyond "
+                                 f"the 1 cm margin  {t['name'].split('/', 2)[-1]}")
         if self.tried:
             lines.append(f"skeletons tried: {len(self.tried)}")
             for t in self.tried:
@@ -100,6 +108,13 @@ class Plan:
                 f"NLP build {tm.get('nlp_build_s', 0):.2f}, solve {tm.get('nlp_solve_s', 0):.2f};"
                 f" {tm.get('nlps_solved', 0)} NLPs)")
         return "\n".join(lines)
+
+
+def _fmt(v: float, digits: int = 3) -> str:
+    """Signed number without a misleading '-0.000' for solver-tolerance negatives."""
+    if abs(v) < 0.5 * 10 ** -digits:
+        v = 0.0
+    return f"{v:+.{digits}f}"
 
 
 def pose7(X: pin.SE3) -> list[float]:

@@ -96,7 +96,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
         t0 = time.perf_counter()
         ws = NLPWorkspace()
         records = translator.build(skeleton, ws, rng)
-        nlp = compile_nlp(ws, options=SolveOptions(max_wall_time=max(1.0, time_left)))
+        nlp = compile_nlp(ws, options=SolveOptions(max_iter=150,
+                                                    max_wall_time=max(1.0, time_left)))
         x0 = nlp.x0.copy()
         q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
         for rec in records:

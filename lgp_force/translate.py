@@ -267,7 +267,9 @@ class KeyframeTranslator:
         ang = rng.uniform(-0.6, 0.6)
         c, s = np.cos(ang), np.sin(ang)
         z_T = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], 0.0])
-        x_T = X_WF.rotation[:, 2] * (1.0 if rng.uniform() < 0.5 else -1.0)
+        # x_T = -z_F puts the wrist (link6 sits 0.088 m along -x_T) above the hand rather
+        # than between the hand and the table; the other sign is tried occasionally
+        x_T = X_WF.rotation[:, 2] * (1.0 if rng.uniform() < 0.15 else -1.0)
         y_T = np.cross(z_T, x_T)
         return pin.SE3(np.column_stack([x_T, y_T, z_T]), p)
 
@@ -415,6 +417,8 @@ class KeyframeTranslator:
                         ws.ineq(f"{name}/in_{surf.name}", ca.vertcat(X_WO[0][0:2] - lo,
                                                                       hi - X_WO[0][0:2]), k,
                                 scale=0.05)
+                        ws.add_cost(f"{name}/centre_{surf.name}",
+                                    (X_WO[0][0:2] - ca.DM(surf.center_xy)) / 0.05, 0.01)
                         target = pin.SE3(num_pose[oname].rotation,
                                          np.array([*surf.center_xy, surf.top_z]))
                         st.support = surf.name
@@ -469,7 +473,7 @@ class KeyframeTranslator:
             ws, P, gr.pad_material, spec.material), r=gr.pad_radius, c=gr.c_disc,
             round_axis=round_axis, part_radius=spec.round_radius)
         ws.ineq(f"{name}/payload_ellipsoid", m["ellipsoid"], k, scale=(2 * N * 0.6) ** 2)
-        ws.add_cost(f"{name}/grip", N / gr.grip_max, 0.01)
+        ws.add_cost(f"{name}/grip", (N - gr.grip_max) / gr.grip_max, 0.01)
         rec.ee_wrench_W[robot] = w_T_W
         rec.torques[robot] = self.torque_terms(ws, k, name, robot, self._q_of(ws, robot, k),
                                                w_T_W)
@@ -550,6 +554,8 @@ class KeyframeTranslator:
                                      0.6 * gr.grip_max)
         elif kind == "vise":
             frames["G"] = const(P.scene.vise(fixture).X_WG)
+        for gname, gv in grip.items():
+            ws.add_cost(f"{name}/grip_{gname}", (gv - gr.grip_max) / gr.grip_max, 0.01)
         if kind != "surface":
             N_surface = ws.var(f"normal_{oname}_k{k}", 1, 0.0, 1e3, task.push_max)
             ws.add_cost(f"{name}/normal_reg", N_surface / 100.0, 1e-4)

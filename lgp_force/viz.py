@@ -921,9 +921,9 @@ def _camera(arms: dict[str, _Arm], builder: _Builder) -> tuple[np.ndarray, np.nd
             pts.append(builder.initial.X[b].translation)
     P = np.array(pts)
     lo, hi = P.min(axis=0), P.max(axis=0)
-    target = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.25])
+    target = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.22])
     span = max(hi[0] - lo[0], hi[1] - lo[1], 0.6)
-    eye = target + span * np.array([1.25, -0.80, 0.70])
+    eye = target + span * np.array([1.25, -0.70, 0.85])
     return target, eye
 
 
@@ -1204,7 +1204,7 @@ def _wait_for_browser(window: Any, timeout: float | None) -> bool:
 
 def replay(plan: Any, *, viewer: Any = None, speed: float = 1.0, open_browser: bool = False,
            connect_timeout: float | None = None, keep_alive: bool = False,
-           loop: bool = False) -> float:
+           loop: bool = True) -> float:
     """Animate ``plan`` in a live meshcat viewer; returns the animation's duration [s].
 
     With ``viewer`` (a ``meshcat.Visualizer``): draws the plan there (replacing an earlier

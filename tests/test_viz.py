@@ -1,0 +1,385 @@
+"""Playback (``lgp_force.viz``): the self-contained HTML, what it draws, the live viewer.
+
+The browser test renders the HTML in headless Chromium (Debian's ``chromium``; ``.ci/run``
+installs it): it is skipped with that reason when Chromium is missing, and fails instead
+when ``CI`` is set. No meshcat server process outlives this module (checked at the end).
+"""
+
+from __future__ import annotations
+
+import base64
+import gzip
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from lgp_force import viz
+
+CHROMIUM_FLAGS = [
+    "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--no-first-run",
+]
+
+
+# --------------------------------------------------------------------------------------
+# fixtures
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def plan_json() -> dict:
+    """A solved bottle plan (fixturing setting, seed 0) as its JSON dict."""
+    try:
+        from lgp_force import solve
+    except ImportError:
+        solve = None
+    if solve is None:
+        # TEMPORARY until the planner lands: a hand-built plan in the same JSON format.
+        from _sample_plan import sample_plan
+
+        return sample_plan("hold")
+    from domains import bottle
+
+    return solve(bottle.problem(setting="fixturing"), seed=0).to_json()
+
+
+@pytest.fixture(scope="module")
+def html_file(plan_json, tmp_path_factory):
+    """(path, seconds it took to write) of the plan's HTML."""
+    path = tmp_path_factory.mktemp("viz") / "replay.html"
+    t0 = time.perf_counter()
+    viz.write_html(plan_json, path)
+    return path, time.perf_counter() - t0
+
+
+def _meshcat_servers() -> list[int]:
+    """PIDs of meshcat server processes started by this test process."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ")
+            with open(f"/proc/{d}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except OSError:
+            continue
+        if b"meshcat.servers.zmqserver" in cmd and ppid == os.getpid():
+            pids.append(int(d))
+    return pids
+
+
+@pytest.fixture(scope="module", autouse=True)
+def no_server_left_behind():
+    """No meshcat server started here may outlive the tests (kill it and fail if one does)."""
+    before = set(_meshcat_servers())
+    yield
+    left = [p for p in _meshcat_servers() if p not in before]
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"meshcat server processes left running: {left}"
+
+
+def _commands(html_text: str) -> dict:
+    m = re.search(r'<script type="application/json" id="lgp-force-commands">(.*?)</script>',
+                  html_text, re.S)
+    assert m, "the page has no embedded command list"
+    return json.loads(m.group(1).replace("<\\/", "</"))
+
+
+def _decode(entry: dict) -> dict | None:
+    import umsgpack
+
+    if "clone" in entry:
+        return None
+    raw = base64.b64decode(entry["data"])
+    return umsgpack.unpackb(gzip.decompress(raw) if entry.get("gzip") else raw)
+
+
+# --------------------------------------------------------------------------------------
+# the HTML file
+# --------------------------------------------------------------------------------------
+
+
+def test_html_is_self_contained_and_holds_the_animation(plan_json, html_file):
+    path, seconds = html_file
+    text = path.read_text(encoding="utf-8")
+    size_mb = path.stat().st_size / 1e6
+    print(f"\nHTML: {path} {size_mb:.2f} MB written in {seconds:.2f} s")
+    assert seconds < 10.0
+    assert size_mb < 15.0
+    # nothing loaded from the network: no external scripts, styles, frames or images
+    assert not re.search(r"<script[^>]*\bsrc\s*=", text, re.I)
+    assert not re.search(r"<(link|iframe|img)\b", text, re.I)
+    assert not re.search(r"""\b(src|href)\s*=\s*["']?(https?:)?//""", text, re.I)
+    assert "new MeshCat.Viewer" in text  # meshcat's bundled viewer is inline
+    payload = _commands(text)
+    cmds = [_decode(e) for e in payload["commands"]]
+    kinds = [c["type"] for c in cmds if c]
+    assert kinds.count("set_animation") == 1 and kinds[-1] == "set_animation"
+    anim = cmds[-1]
+    assert anim["options"]["play"] is True  # autoplay
+    tracks = {a["path"]: a["clip"] for a in anim["animations"]}
+    robots = [r["name"] for r in plan_json["scene"]["robots"]]
+    for r in robots:  # every link of every arm is animated
+        links = [p for p in tracks if p.startswith(f"/meshcat/lgp_force/robots/{r}/")]
+        assert len(links) == 11, (r, links)
+    durations = {max(k["time"] for t in c["tracks"] for k in t["keys"]) / c["fps"]
+                 for c in tracks.values()}
+    assert max(durations) - min(durations) < 1e-3  # all clips end together (clean loop)
+    assert max(durations) == pytest.approx(payload["duration"], abs=1e-3)
+    # the arms' meshes are embedded (a .dae inline), each file once; others are clones
+    meshes = [c for c in cmds if c and c["type"] == "set_object"
+              and c["object"]["geometries"][0].get("type") == "_meshfile"]
+    assert meshes and all(m["object"]["geometries"][0]["format"] == "dae" for m in meshes)
+    assert all("<COLLADA" in m["object"]["geometries"][0]["data"] for m in meshes)
+    clones = [e["clone"] for e in payload["commands"] if "clone" in e]
+    assert len(meshes) + len(clones) == 11 * len(robots)
+    # every body of the plan is drawn
+    bodies = {b["name"] for a in plan_json["actions"] for b in a["keyframe"]["bodies"]}
+    drawn = {c["path"].split("/")[4] for c in cmds
+             if c and c["type"] == "set_object" and c["path"].startswith("/meshcat/lgp_force/bodies/")}
+    assert {b.replace("/", ":") for b in bodies} <= drawn
+    # force arrows at the forceful keyframes, hidden outside their pause
+    forceful = [i for i, a in enumerate(plan_json["actions"])
+                if a["keyframe"].get("task_wrench_W") is not None]
+    assert forceful
+    for i in forceful:
+        vis = tracks[f"/meshcat/lgp_force/forces/k{i}"]["tracks"][0]
+        assert vis["name"] == ".visible"
+        assert [k["value"] for k in vis["keys"]] == [False, True, False, False]
+
+
+def test_load_plan_json_round_trip(plan_json, tmp_path):
+    p = tmp_path / "plan.json"
+    p.write_text(json.dumps(plan_json))
+    assert viz.load_plan_json(p) == json.loads(json.dumps(plan_json))
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "other@2", "scene": {}, "actions": []}))
+    with pytest.raises(ValueError, match="format"):
+        viz.load_plan_json(bad)
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="not a JSON"):
+        viz.load_plan_json(bad)
+
+
+def test_plan_object_with_to_json_is_accepted(plan_json):
+    class Plan:
+        def to_json(self):
+            return plan_json
+
+    assert "lgp-force-commands" in viz.plan_html(Plan(), loop=False)
+
+
+def test_meshcat_is_imported_lazily():
+    code = "import sys, lgp_force.viz; assert 'meshcat' not in sys.modules, 'meshcat imported'"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(__file__) + "/..")
+
+
+# --------------------------------------------------------------------------------------
+# what is drawn (sample plans with known content)
+# --------------------------------------------------------------------------------------
+
+
+def _timeline(plan: dict, speed: float = 1.0):
+    arms = viz._arms(plan)
+    return viz._Builder(plan, arms, speed).build(), arms
+
+
+def test_held_bottle_moves_with_the_hand():
+    from _sample_plan import sample_plan
+
+    plan = sample_plan("relocate")
+    tl, arms = _timeline(plan)
+    X_pick = pin.XYZQUATToSE3(np.array(plan["actions"][0]["keyframe"]["bodies"][-2]["X_W"]))
+    t0, t1 = next((a, b) for a, b, i, s in tl.steps if s.startswith("moving to k1"))
+    idx = [j for j, t in enumerate(tl.t) if t0 <= t <= t1]
+    rel = [arms["right"].ee(tl.q["right"][j]).actInv(tl.X["bottle/body"][j]) for j in idx]
+    for X in rel:  # constant in the hand
+        assert np.linalg.norm(pin.log6(rel[0].actInv(X)).vector) < 1e-6
+    lift = max(tl.X["bottle/body"][j].translation[2] for j in idx)
+    assert lift > X_pick.translation[2] + 0.1  # and carried through the air
+    end = tl.X["bottle/body"][idx[-1]]
+    X_place = pin.XYZQUATToSE3(np.array(plan["actions"][1]["keyframe"]["bodies"][-2]["X_W"]))
+    assert np.linalg.norm(end.translation - X_place.translation) < 1e-3
+    # before the pick it stays put
+    before = [j for j, t in enumerate(tl.t) if t < t0]
+    for j in before:
+        assert np.allclose(tl.X["bottle/body"][j].translation, X_pick.translation)
+
+
+def test_cap_turns_with_the_hand_during_the_twist():
+    from _sample_plan import sample_plan
+
+    plan = sample_plan("hold")
+    tl, arms = _timeline(plan)
+    t0, t1 = next((a, b) for a, b, i, s in tl.steps if s.startswith("k1: push_twist"))
+    j0 = tl.t.index(t0)
+    j1 = max(j for j, t in enumerate(tl.t) if t <= t1)
+    R0, R1 = tl.X["bottle/cap"][j0].rotation, tl.X["bottle/cap"][j1].rotation
+    w = pin.log3(R0.T @ R1)
+    # +z task torque -> the cap turns +90 degrees about its (vertical) axis
+    assert w[2] == pytest.approx(viz.TWIST_ANGLE, abs=1e-6) and abs(w[0]) + abs(w[1]) < 1e-6
+    # the hand turns with it, about the same axis, and stays centred on the cap
+    E0, E1 = arms["right"].ee(tl.q["right"][j0]), arms["right"].ee(tl.q["right"][j1])
+    assert pin.log3(E1.rotation @ E0.rotation.T)[2] == pytest.approx(viz.TWIST_ANGLE, abs=1e-3)
+    assert np.linalg.norm(E1.translation - E0.translation) < 1e-6
+    # the bottle body (held by the other arm) does not turn
+    assert np.allclose(tl.X["bottle/body"][j0].homogeneous, tl.X["bottle/body"][j1].homogeneous)
+
+
+def test_arrows_scaled_and_coloured_by_the_limiting_margin():
+    from _sample_plan import sample_plan
+
+    plan = sample_plan("hold")
+    tl, arms = _timeline(plan)
+    arrows = {a.kind: a for a in tl.arrows if a.key == "k1"}
+    assert set(arrows) == {"task", "hand:right", "hand:left"}
+    # task arrow: the keyframe's limiting term (left's grasp, 0.12); right's chain: 0.31
+    assert arrows["task"].color == viz.margin_color(0.12)
+    assert arrows["hand:right"].color == viz.margin_color(0.31)
+    assert arrows["hand:left"].color == viz.margin_color(0.12)
+    # the hand's arrow ends at its TCP; 20 N -> 20 cm
+    E = arms["right"].ee(np.array(plan["actions"][1]["keyframe"]["q"]["right"]))
+    f = arrows["hand:right"].force
+    tip = arrows["hand:right"].tail + viz._arrow_length(f) * f / np.linalg.norm(f)
+    assert np.allclose(tip, E.translation)
+    assert viz._arrow_length(f) == pytest.approx(0.20)
+    assert not any(a.key == "k0" for a in tl.arrows)  # hold: no force, no arrow
+    t0, t1 = tl.shown["k1"]
+    assert t1 - t0 == pytest.approx(viz.FORCEFUL_PAUSE_S + viz.TWIST_S)
+
+
+def test_speed_scales_the_timeline():
+    from _sample_plan import sample_plan
+
+    plan = sample_plan("hold")
+    slow, _ = _timeline(plan, 1.0)
+    fast, _ = _timeline(plan, 2.0)
+    assert fast.duration == pytest.approx(slow.duration / 2.0)
+
+
+def test_colours():
+    green, yellow, red = viz.margin_color(0.5), viz.margin_color(0.25), viz.margin_color(0.0)
+    assert green == viz.margin_color(0.9) == 0x2DB946
+    assert red == viz.margin_color(-0.3) == 0xE12D28
+    assert yellow == 0xF0C828
+    assert viz.margin_color(None) == viz.NO_TERM_COLOR
+    assert viz.material_color("rubber_blue")[0] == viz.material_color("blue_mat")[0]
+    assert viz.material_color("glass")[1] < 1.0  # see-through bottle
+    assert viz.material_color("unobtainium") == viz.material_color("unobtainium")
+
+
+# --------------------------------------------------------------------------------------
+# live viewer
+# --------------------------------------------------------------------------------------
+
+
+def test_replay_into_a_given_viewer_and_close_it(plan_json):
+    import meshcat
+
+    vis = meshcat.Visualizer()
+    proc = vis.window.server_proc
+    try:
+        duration = viz.replay(plan_json, viewer=vis)
+        assert duration > 1.0
+        scene = vis.static_html()  # the server holds the scene and its animation
+        assert len(scene) > 1_000_000
+    finally:
+        viz.close_viewer(vis)
+    assert proc.poll() is not None
+
+
+def test_replay_without_viewer_ends_its_server(plan_json, capsys):
+    duration = viz.replay(plan_json, connect_timeout=0.5)
+    out = capsys.readouterr().out
+    assert "http://127.0.0.1:" in out and "no browser connected" in out
+    assert duration > 1.0
+    assert _meshcat_servers() == []
+
+
+# --------------------------------------------------------------------------------------
+# browser
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    for name in ("chromium", "chromium-browser"):
+        exe = shutil.which(name)
+        if exe:
+            return exe
+    reason = "Chromium is not installed (Debian: apt-get install chromium)"
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason}, and CI is set: .ci/run must install it")
+    pytest.skip(reason)
+
+
+def _screenshot(exe: str, url: str, png: str, budget_ms: int) -> str:
+    """Render ``url`` in headless Chromium for ``budget_ms`` of virtual time; returns the DOM."""
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
+               f"--virtual-time-budget={budget_ms}", "--window-size=800,600",
+               "--dump-dom", f"--screenshot={png}", url]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)
+        try:
+            out, err = proc.communicate(timeout=240)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            pytest.fail(f"chromium did not finish rendering {url}")
+    assert os.path.exists(png), err.decode(errors="replace")[-2000:]
+    return out.decode(errors="replace")
+
+
+def _pixels(png: str) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(png).convert("RGB"), dtype=int)
+
+
+def test_html_plays_in_headless_chromium(chromium, html_file, tmp_path_factory):
+    path, _ = html_file
+    out = tmp_path_factory.mktemp("screens")
+    # the empty viewer: the same page with no command
+    text = path.read_text(encoding="utf-8")
+    empty = re.sub(r'(id="lgp-force-commands">).*?(</script>)',
+                   lambda m: m.group(1) + '{"commands":[],"steps":[],"duration":0}' + m.group(2),
+                   text, count=1, flags=re.S)
+    empty_path = out / "empty.html"
+    empty_path.write_text(empty, encoding="utf-8")
+    shots = {}
+    for name, url, budget in (("empty", empty_path.as_uri() + "?overlay=0", 1500),
+                              ("t3s", path.as_uri() + "?overlay=0", 3000),
+                              ("t6s", path.as_uri() + "?overlay=0", 6000)):
+        png = str(out / f"{name}.png")
+        dom = _screenshot(chromium, url, png, budget)
+        shots[name] = _pixels(png)
+        if name != "empty":
+            assert 'data-lgp-force="loaded"' in dom, "the page did not finish loading its scene"
+    print(f"\nscreenshots: {out}/t3s.png {out}/t6s.png (empty viewer: {out}/empty.png)")
+    e, a, b = shots["empty"], shots["t3s"], shots["t6s"]
+    assert e.shape == a.shape == b.shape
+
+    def differ(x, y):
+        return float(np.mean(np.abs(x - y).sum(axis=2) > 48))
+
+    drawn_a, drawn_b, moved = differ(a, e), differ(b, e), differ(a, b)
+    print(f"drawn: {drawn_a:.1%} / {drawn_b:.1%} of the view; changed between shots: {moved:.1%}")
+    assert drawn_a > 0.2 and drawn_b > 0.2  # the scene covers a good part of the view
+    assert moved > 0.003  # and the picture changes (the arms move)
+    assert not math.isnan(moved)
