@@ -31,7 +31,7 @@ from lgp_force.plan import Plan, Status, Tried, pose7
 from lgp_force.relaxation import check_action, mu_values
 from lgp_force.robot import load_panda
 from lgp_force.translate import KeyframeTranslator, fixture_kind
-from skeletons import ModeKind, SkeletonTree
+from skeletons import ModeKind, SkeletonTree, simulate
 
 FEAS_TOL = 1e-5  # normalised margin tolerance for "holds"
 
@@ -101,6 +101,10 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
         x0 = nlp.x0.copy()
         q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
         for rec in records:
+            for robot in ctx.robots:  # idle arms: start where they were
+                key = f"q_{robot}_k{rec.index}"
+                if robot not in rec.seeds and key in nlp.x_slices:
+                    x0[nlp.x_slices[key]] = q_prev[robot]
             for robot, targets in rec.seeds.items():
                 rm = ctx.robots[robot]
                 starts = [q_prev[robot], rm.q_home] + [
@@ -221,8 +225,10 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution) -> list[MotionSpe
     for rec, a in zip(kf.records, skeleton, strict=True):
         q_now = {r: _eval(nlp, x, p, rec.q[r]).ravel() for r in ctx.robots}
         poses_now = {o: _se3(nlp, x, p, pose) for o, pose in rec.poses.items()}
-        if a.robot is not None:
-            r = a.robot
+        changed = [r for r in ctx.robots if not np.allclose(q_now[r], q_prev[r], atol=1e-7)]
+        order = [r for r in changed if r != a.robot] + [r for r in changed if r == a.robot]
+        q_during = dict(q_prev)
+        for r in order:
             carried = next((o for o, rb in carried_prev.items() if rb == r), None)
             X_TO = None
             if carried is not None:
@@ -232,15 +238,32 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution) -> list[MotionSpe
                     poses_prev[carried])
             touch = tuple(o for (rb, o) in rec.contacts if rb == r) + tuple(
                 o for o, rb in carried_prev.items() if rb == r)
-            if a.schema_name == "push_twist_tool":
+            if r == a.robot and a.schema_name == "push_twist_tool":
                 touch = touch + tuple(a.args)
             specs.append(MotionSpec(r, rec.index - 1, q_prev[r], q_now[r],
-                                    {o: q_now[o] for o in ctx.robots if o != r},
+                                    {o: q_during[o] for o in ctx.robots if o != r},
                                     dict(poses_prev), carried, X_TO, touch))
+            q_during[r] = q_now[r]
         q_prev = q_now
         poses_prev = poses_now
         carried_prev = dict(rec.carried)
     return specs
+
+
+def is_minimal(problem, skeleton) -> bool:
+    """False when dropping one action still reaches the goal symbolically (the action is
+    idle in the strategy, e.g. a hold that is not the fixture). ``enumerate_strategies``
+    lists only minimal strategies; ``solve`` tries every skeleton."""
+    goal = set(problem.symbolic_problem.goal)
+    for i in range(len(skeleton)):
+        sub = tuple(skeleton[:i]) + tuple(skeleton[i + 1:])
+        try:
+            states = simulate(problem.symbolic_domain, problem.symbolic_problem, sub)
+        except ValueError:
+            continue
+        if goal <= set(states[-1]):
+            return False
+    return True
 
 
 def _relax(ctx, contact, fixture):
@@ -266,6 +289,8 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             status = Status.TIMEOUT
             break
         strat = tuple(action_str(a) for a in skel)
+        if collect and not is_minimal(problem, skel):
+            continue
         timing["skeletons_tried"] += 1
         _say(ctx, f"[{elapsed:6.2f} s] skeleton {timing['skeletons_tried']}: {' ; '.join(strat)}")
         pruned = False

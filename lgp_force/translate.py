@@ -375,6 +375,18 @@ class KeyframeTranslator:
                 ws.add_cost(f"{name}/{robot}_displacement", qv - q_cur[robot], 0.05)
                 q_cur[robot] = qv
                 moving.add(robot)
+            # while another arm acts, an idle arm with an empty hand may move out of its way
+            # (it holds or carries nothing, so no object moves with it)
+            busy = {st.held_by for st in objects.values()} | {
+                st.carried_by for st in objects.values()}
+            for other, rm in self.robots.items():
+                if robot is None or other == robot or other in busy:
+                    continue
+                qv = ws.var(f"q_{other}_k{k}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
+                            rm.q_home)
+                ws.add_cost(f"{name}/{other}_idle_displacement", qv - q_cur[other], 0.05)
+                q_cur[other] = qv
+                moving.add(other)
             for mode in action.modes:
                 kindm = mode.kind
                 if kindm in (ModeKind.GRASP, ModeKind.HOLD):

@@ -16,7 +16,12 @@ and one meshcat ``Animation`` that plays the whole plan:
   a force) arrows for the task wrench's force (thin, tail at the task frame) and for each
   hand's exerted force (thick, head at the ee frame), ``ARROW_M_PER_N`` long per newton,
   coloured by the margin of the limiting term (:func:`margin_color`: green at margin >= 0.5,
-  yellow at 0.25, red at 0 = at the limit);
+  yellow at 0.25, red at 0 = at the limit). The task arrow takes the smallest margin among
+  the keyframe's force terms naming the acting robot or the action index (``k1/...``); a
+  hand's arrow takes its own chain's terms (naming that robot; for the acting robot also
+  the keyframe's terms that name no other robot). Force terms: inequalities, without the
+  equalities, the clearances (``distance``) and the grasp-geometry inequalities
+  (``.../grasp_axis_sign``, ``.../grasp_approach``);
 * at a twisting keyframe (action name containing ``twist``), the twist is played during the
   pause: the cap (a body named ``...cap``/``nut``/``lid`` near the task frame) and the acting
   hand (its last joint, when that axis is the twist axis) turn by ``TWIST_ANGLE`` in the
@@ -255,9 +260,22 @@ def _token_re(token: str) -> re.Pattern:
     return re.compile(rf"(?<![A-Za-z0-9]){re.escape(token)}(?![A-Za-z0-9])")
 
 
+#: Term kinds that are not limits of a force model (equalities; clearances in metres).
+_NON_LIMIT_KINDS = {"eq", "equality", "distance", "collision", "cost"}
+#: Inequalities on grasp/placement geometry, not on forces (e.g. ``k1/push_twist/grasp_axis_sign``).
+_GEOMETRY_TERM = re.compile(r"axis|approach|position|region|inside|collision|clearance")
+
+
+def _force_terms(terms: list[dict]) -> list[dict]:
+    """The keyframe's terms that bound a force model (friction, grasp, torque limits...)."""
+    return [t for t in terms
+            if t.get("margin") is not None
+            and str(t.get("kind", "")).lower() not in _NON_LIMIT_KINDS
+            and not _GEOMETRY_TERM.search(str(t.get("name", "")).rsplit("/", 1)[-1])]
+
+
 def _min_margin(terms: list[dict], keep) -> float | None:
-    vals = [float(t["margin"]) for t in terms
-            if t.get("margin") is not None and keep(str(t.get("name", "")))]
+    vals = [float(t["margin"]) for t in _force_terms(terms) if keep(str(t.get("name", "")))]
     return min(vals) if vals else None
 
 
@@ -819,7 +837,7 @@ def _build_scene(plan: dict, speed: float, loop: bool) -> _Scene:
                              "capsule)")
         frames = [_mat4(X) for X in tl.X[b]]
         items.append(SetTransform(frames[0], node).lower())
-        if any(not np.allclose(F, frames[0], atol=1e-9) for F in frames):
+        if np.abs(np.asarray(frames) - frames[0]).max() > 1e-9:
             anim_nodes[node] = frames
 
     # -- force arrows: one group per forceful keyframe, visible during its pause --------
@@ -903,13 +921,10 @@ def _keep_keys(mats: list[np.ndarray]) -> list[int]:
     n = len(mats)
     if n <= 2:
         return list(range(n))
-    keep = [0]
-    for j in range(1, n - 1):
-        if not (np.allclose(mats[j], mats[j - 1], atol=1e-9)
-                and np.allclose(mats[j], mats[j + 1], atol=1e-9)):
-            keep.append(j)
-    keep.append(n - 1)
-    return keep
+    A = np.asarray(mats).reshape(n, -1)
+    same = np.all(np.abs(np.diff(A, axis=0)) <= 1e-9, axis=1)  # key j == key j+1
+    inner = ~(same[:-1] & same[1:])
+    return [0, *(np.nonzero(inner)[0] + 1).tolist(), n - 1]
 
 
 def _camera(arms: dict[str, _Arm], builder: _Builder) -> tuple[np.ndarray, np.ndarray]:
@@ -1208,14 +1223,16 @@ def replay(plan: Any, *, viewer: Any = None, speed: float = 1.0, open_browser: b
     """Animate ``plan`` in a live meshcat viewer; returns the animation's duration [s].
 
     With ``viewer`` (a ``meshcat.Visualizer``): draws the plan there (replacing an earlier
-    one), starts the animation and returns at once; the caller owns that viewer's server.
+    one, under ``/meshcat/lgp_force``), starts the animation (in a loop when ``loop``) and
+    returns at once; the caller owns that viewer's server (end it with :func:`close_viewer`).
 
-    Without: starts a meshcat server, prints its URL (``open_browser`` also opens it), draws
-    the plan, waits for a browser to connect (at most ``connect_timeout`` seconds; ``None``:
-    until Ctrl-C), lets the animation play once (the browser plays it; reload the page to
-    see it again while the server runs), keeps serving until Ctrl-C when ``keep_alive``,
-    and ends the server before returning, whatever happens. The page keeps the scene
-    (and its animation controls) after the server has stopped.
+    Without: starts a meshcat server, prints its URL (``open_browser`` also opens it in the
+    default browser), draws the plan, waits for a browser to connect (at most
+    ``connect_timeout`` seconds; ``None``: until Ctrl-C), serves it while the animation
+    plays through once (and on until Ctrl-C when ``keep_alive``), then ends the server,
+    whatever happens. The browser plays the animation itself, so the open page keeps the
+    scene, its loop and meshcat's animation controls after the server has stopped.
+    ``speed`` scales the pace (2.0 = twice as fast).
     """
     data = _as_plan_dict(plan)
     scene = _build_scene(data, speed, loop)

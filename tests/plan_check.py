@@ -115,6 +115,7 @@ def check_plan(plan, *, penetration=0.002, term_tol=1e-5):
         out["min_keyframe_distance"] = min(out["min_keyframe_distance"], d)
         for t in kf["terms"]:
             assert t["margin"] >= -term_tol, (a["name"], t)
+    moved: dict[int, set] = {}  # robots that already moved in the step after keyframe k
     for m in plan["motions"]:
         k = m["after_action"]
         start = frames[k + 1]
@@ -122,7 +123,9 @@ def check_plan(plan, *, penetration=0.002, term_tol=1e-5):
         touching = {tuple(c) for c in start.get("contacts", [])} | {
             tuple(c) for c in end.get("contacts", [])}
         carried = {o for (r, o) in touching if r == m["robot"]}
-        q_others = {n: start["q"][n] for n in robots if n != m["robot"]}
+        done = moved.setdefault(k, set())
+        q_others = {n: (end if n in done else start)["q"][n] for n in robots if n != m["robot"]}
+        done.add(m["robot"])
         for qw in m["q"]:
             q = dict(q_others)
             q[m["robot"]] = qw

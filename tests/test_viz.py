@@ -26,6 +26,11 @@ import pytest
 
 from lgp_force import viz
 
+try:  # tests/ is a package
+    from tests._sample_plan import sample_plan
+except ImportError:  # pragma: no cover - tests/ run as loose files
+    from _sample_plan import sample_plan
+
 CHROMIUM_FLAGS = [
     "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -47,8 +52,6 @@ def plan_json() -> dict:
         solve = None
     if solve is None:
         # TEMPORARY until the planner lands: a hand-built plan in the same JSON format.
-        from _sample_plan import sample_plan
-
         return sample_plan("hold")
     from domains import bottle
 
@@ -150,8 +153,9 @@ def test_html_is_self_contained_and_holds_the_animation(plan_json, html_file):
     assert len(meshes) + len(clones) == 11 * len(robots)
     # every body of the plan is drawn
     bodies = {b["name"] for a in plan_json["actions"] for b in a["keyframe"]["bodies"]}
+    root = "/meshcat/lgp_force/bodies/"
     drawn = {c["path"].split("/")[4] for c in cmds
-             if c and c["type"] == "set_object" and c["path"].startswith("/meshcat/lgp_force/bodies/")}
+             if c and c["type"] == "set_object" and c["path"].startswith(root)}
     assert {b.replace("/", ":") for b in bodies} <= drawn
     # force arrows at the forceful keyframes, hidden outside their pause
     forceful = [i for i, a in enumerate(plan_json["actions"])
@@ -165,8 +169,9 @@ def test_html_is_self_contained_and_holds_the_animation(plan_json, html_file):
 
 def test_load_plan_json_round_trip(plan_json, tmp_path):
     p = tmp_path / "plan.json"
-    p.write_text(json.dumps(plan_json))
-    assert viz.load_plan_json(p) == json.loads(json.dumps(plan_json))
+    text = json.dumps(plan_json, default=lambda o: o.tolist())  # as Plan.dump writes it
+    p.write_text(text)
+    assert viz.load_plan_json(p) == json.loads(text)
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "other@2", "scene": {}, "actions": []}))
     with pytest.raises(ValueError, match="format"):
@@ -200,8 +205,6 @@ def _timeline(plan: dict, speed: float = 1.0):
 
 
 def test_held_bottle_moves_with_the_hand():
-    from _sample_plan import sample_plan
-
     plan = sample_plan("relocate")
     tl, arms = _timeline(plan)
     X_pick = pin.XYZQUATToSE3(np.array(plan["actions"][0]["keyframe"]["bodies"][-2]["X_W"]))
@@ -222,8 +225,6 @@ def test_held_bottle_moves_with_the_hand():
 
 
 def test_cap_turns_with_the_hand_during_the_twist():
-    from _sample_plan import sample_plan
-
     plan = sample_plan("hold")
     tl, arms = _timeline(plan)
     t0, t1 = next((a, b) for a, b, i, s in tl.steps if s.startswith("k1: push_twist"))
@@ -242,8 +243,6 @@ def test_cap_turns_with_the_hand_during_the_twist():
 
 
 def test_arrows_scaled_and_coloured_by_the_limiting_margin():
-    from _sample_plan import sample_plan
-
     plan = sample_plan("hold")
     tl, arms = _timeline(plan)
     arrows = {a.kind: a for a in tl.arrows if a.key == "k1"}
@@ -264,8 +263,6 @@ def test_arrows_scaled_and_coloured_by_the_limiting_margin():
 
 
 def test_speed_scales_the_timeline():
-    from _sample_plan import sample_plan
-
     plan = sample_plan("hold")
     slow, _ = _timeline(plan, 1.0)
     fast, _ = _timeline(plan, 2.0)
