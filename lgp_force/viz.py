@@ -148,6 +148,10 @@ def _check_plan(data: Any, where: str = "plan") -> dict:
     if fmt != PLAN_FORMAT:
         raise ValueError(f"{where}: format {fmt!r} is not {PLAN_FORMAT!r}")
     missing = [k for k in ("scene", "actions") if k not in data]
+    if missing and data.get("status") not in (None, "solved"):
+        reason = f": {data['reason']}" if data.get("reason") else ""
+        raise ValueError(f"{where}: the plan is {data['status']}{reason}; there is nothing to "
+                         "replay")
     if missing:
         raise ValueError(f"{where}: not an {PLAN_FORMAT} plan (missing {', '.join(missing)})")
     robots = data["scene"].get("robots") if isinstance(data["scene"], dict) else None
@@ -222,6 +226,8 @@ _KEYWORD_COLORS: list[tuple[str, tuple[int, float]]] = [
     ("cap", (0xF39C33, 1.0)),
     ("nut", (0xA0A4AA, 1.0)),
     ("weight", (0x4B4F55, 1.0)),
+    ("pusher", (0x7A5CC4, 1.0)),
+    ("tool", (0x7A5CC4, 1.0)),
     ("vegetable", (0x6DB33F, 1.0)),
     ("knife", (0xC9CED4, 1.0)),
 ]

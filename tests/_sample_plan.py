@@ -1,8 +1,9 @@
-"""Hand-built plans in the ``lgp-force/plan@1`` JSON format, for developing the playback.
+"""Hand-built plans in the ``lgp-force/plan@1`` JSON format, with known content.
 
-TEMPORARY development fixture until the planner lands: ``tests/test_viz.py`` uses a real
-solved plan when ``lgp_force.solve`` exists and falls back to :func:`sample_plan` only
-otherwise.
+``tests/test_viz.py`` checks the playback's logic on them (a carried bottle, the cap's
+twist, arrow colours from known margins); its HTML and browser tests use a real solved
+plan and fall back to :func:`sample_plan` only while ``lgp_force.solve`` does not exist
+(TEMPORARY, marked there).
 
 The plans follow the bottle domain's layout (``domains/bottle/scene.py``): two Pandas at
 (0, +-0.30, 0) facing +x ("left" at +y), table top at z = 0, the bottle at (0.5, 0, 0),
@@ -224,17 +225,17 @@ def _hold_plan() -> dict:
     push, twist = 20.0, 0.25
     task = [0.0, 0.0, -push, 0.0, 0.0, twist]
     cap_top = _tr(BOTTLE_XY[0], BOTTLE_XY[1], H_BODY + H_CAP)
-    plan = _header(["hold(left, bottle)", "push_twist(right, bottle, grasp, second_arm)"])
+    plan = _header(["hold(left, bottle, table)", "push_twist(right, bottle, grasp, left)"])
     plan["initial"] = {"q": {"left": Q_HOME.tolist(), "right": Q_HOME.tolist()},
                        "bodies": bodies}
     plan["actions"] = [
-        {"name": "hold", "args": ["left", "bottle"], "robot": "left", "contact": "grasp",
+        {"name": "hold", "args": ["left", "bottle", "table"], "robot": "left", "contact": None,
          "fixture": None,
          "keyframe": _keyframe({"left": q_hold, "right": Q_HOME}, bodies,
                                contacts=[("left", "bottle/body")],
                                terms=[("k0/hold/left/grasp_ellipsoid", "grasp", 0.93),
                                       ("k0/left/joint_torque", "torque", 0.88)])},
-        {"name": "push_twist", "args": ["right", "bottle", "grasp", "second_arm"],
+        {"name": "push_twist", "args": ["right", "bottle", "grasp", "left"],
          "robot": "right", "contact": "grasp", "fixture": "second_arm",
          "keyframe": _keyframe(
              {"left": q_hold, "right": q_twist}, bodies,
@@ -274,7 +275,7 @@ def _relocate_plan() -> dict:
     task = [0.0, 0.0, -push, 0.0, 0.0, twist]
     cap_top = _tr(RED_MAT_XY[0], RED_MAT_XY[1], MAT_T + H_BODY + H_CAP)
     plan = _header(["pick(right, bottle)", "place(right, bottle, red_mat)",
-                    "push_twist(right, bottle, grasp, surface:red_mat)"])
+                    "push_twist(right, bottle, grasp, red_mat)"])
     plan["initial"] = {"q": {"left": Q_HOME.tolist(), "right": Q_HOME.tolist()},
                        "bodies": at_start}
     q_pick_all = {"left": Q_HOME, "right": q_pick}
@@ -289,7 +290,7 @@ def _relocate_plan() -> dict:
          "keyframe": _keyframe(q_place_all, at_goal,
                                contacts=[("right", "bottle/body"), ("bottle/foot", "red_mat")],
                                terms=[("k1/right/joint_torque", "torque", 0.85)])},
-        {"name": "push_twist", "args": ["right", "bottle", "grasp", "surface:red_mat"],
+        {"name": "push_twist", "args": ["right", "bottle", "grasp", "red_mat"],
          "robot": "right", "contact": "grasp", "fixture": "surface:red_mat",
          "keyframe": _keyframe(
              {"left": Q_HOME, "right": q_twist}, at_goal,

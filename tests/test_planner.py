@@ -161,3 +161,8 @@ def test_cli_infeasible_exit_1_and_params():
     assert r.returncode == 0
     rows = dict(line.split(" ", 1) for line in r.stdout.splitlines())
     assert rows["friction.bottle.table"] == "0.15 -" and rows["mass.bottle"] == "0.3 kg"
+
+
+def test_time_limit_gives_typed_timeout():
+    plan = lgp_force.solve(bottle.problem("fixturing"), seed=0, time_limit_s=0.0)
+    assert plan.status is Status.TIMEOUT and "time limit" in plan.reason

@@ -2,7 +2,9 @@
 
 The browser test renders the HTML in headless Chromium (Debian's ``chromium``; ``.ci/run``
 installs it): it is skipped with that reason when Chromium is missing, and fails instead
-when ``CI`` is set. No meshcat server process outlives this module (checked at the end).
+when ``CI`` is set. Its screenshots go to ``$LGP_FORCE_SCREENSHOT_DIR`` when set (else a
+pytest temporary folder; both printed with ``-s``). No meshcat server process outlives this
+module (checked at the end).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import gzip
 import json
 import math
 import os
+import pathlib
 import re
 import shutil
 import signal
@@ -31,6 +34,9 @@ try:  # tests/ is a package
 except ImportError:  # pragma: no cover - tests/ run as loose files
     from _sample_plan import sample_plan
 
+#: meshcat 0.3.2 imports pyzmq's deprecated ioloop module.
+pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")
+
 CHROMIUM_FLAGS = [
     "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -46,16 +52,12 @@ CHROMIUM_FLAGS = [
 @pytest.fixture(scope="module")
 def plan_json() -> dict:
     """A solved bottle plan (fixturing setting, seed 0) as its JSON dict."""
-    try:
-        from lgp_force import solve
-    except ImportError:
-        solve = None
-    if solve is None:
-        # TEMPORARY until the planner lands: a hand-built plan in the same JSON format.
-        return sample_plan("hold")
     from domains import bottle
+    from lgp_force import solve
 
-    return solve(bottle.problem(setting="fixturing"), seed=0).to_json()
+    plan = solve(bottle.problem(setting="fixturing"), seed=0)
+    assert plan.solved, plan.reason
+    return plan.to_json()
 
 
 @pytest.fixture(scope="module")
@@ -178,6 +180,11 @@ def test_load_plan_json_round_trip(plan_json, tmp_path):
         viz.load_plan_json(bad)
     bad.write_text("{not json")
     with pytest.raises(ValueError, match="not a JSON"):
+        viz.load_plan_json(bad)
+    failed = {"format": viz.PLAN_FORMAT, "status": "infeasible", "reason": "table friction",
+              "strategy": [], "tried": []}
+    bad.write_text(json.dumps(failed))
+    with pytest.raises(ValueError, match="infeasible: table friction; there is nothing"):
         viz.load_plan_json(bad)
 
 
@@ -351,7 +358,9 @@ def _pixels(png: str) -> np.ndarray:
 
 def test_html_plays_in_headless_chromium(chromium, html_file, tmp_path_factory):
     path, _ = html_file
-    out = tmp_path_factory.mktemp("screens")
+    keep = os.environ.get("LGP_FORCE_SCREENSHOT_DIR")  # e.g. to keep them as CI artefacts
+    out = pathlib.Path(keep) if keep else tmp_path_factory.mktemp("screens")
+    out.mkdir(parents=True, exist_ok=True)
     # the empty viewer: the same page with no command
     text = path.read_text(encoding="utf-8")
     empty = re.sub(r'(id="lgp-force-commands">).*?(</script>)',
