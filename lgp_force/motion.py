@@ -88,12 +88,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints:
     ws = NLPWorkspace()
     scene = problem.scene
     world = []
-    for part in scene.world_parts():
-        if part.shape.kind.value == "box" and part.shape.dims[2] < 0.01 and \
-                part.name != scene.table.name:
-            continue
-        if part.name.startswith("vise") and part.shape.dims[0] < 0.01:
-            continue
+    for part in scene.collision_parts():
         obj = CollisionObject(f"world/{part.name}", part.shape, None, part.X_OP)
         ws.add_geometry(obj, None)
         world.append(obj.name)

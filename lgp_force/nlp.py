@@ -19,7 +19,7 @@ from enum import StrEnum
 import casadi as ca
 import numpy as np
 
-from lgp_force.collision import CollisionObject, DistanceModel
+from lgp_force.collision import CollisionObject, DecisionDistanceCallback, DistanceModel
 
 
 class TermKind(StrEnum):
@@ -98,120 +98,6 @@ class NLPWorkspace:
 
     def distance(self, a: str, b: str, margin: float, keyframe: int):
         self.pairs.append((a, b, margin, keyframe))
-
-
-class DecisionDistanceCallback(ca.Callback):
-    """All coal distances of an NLP as a function of the decision vector: ``x -> d``.
-
-    ``d = D(poses(x))`` with ``poses`` the SX source-pose function. The Jacobian is the
-    witness-point Jacobian composed with the SX pose Jacobian (chain rule,
-    ``dd/dq = n^T (J_p2 - J_p1)``, DESIGN section 5) and is itself declared to have a
-    structurally zero Jacobian, so IPOPT's exact Hessian of the Lagrangian contains only
-    the smooth SX terms (the distance curvature is dropped -- as in rai/KOMO's Gauss-Newton
-    treatment of collision features). Composing at the x level (instead of calling a
-    pose-level Callback inside the MX graph) keeps CasADi from building the second
-    derivatives of the forward kinematics of every collision source, which made solver
-    construction ~3x slower (measured: 3.4 s of a 5.3 s plan spent in ``nlpsol``).
-    """
-
-    def __init__(self, model: DistanceModel, pose_fn: ca.Function, nx: int):
-        ca.Callback.__init__(self)
-        self.model = model
-        self.ws = model.workspace()
-        self.pose_fn = pose_fn
-        self.nx = nx
-        xs = ca.SX.sym("x", nx)
-        self.jac_pose_fn = ca.Function("jac_poses", [xs], [ca.jacobian(pose_fn(xs), xs)])
-        sp_pose = self.jac_pose_fn.sparsity_out(0)
-        ones = ca.DM(model.jacobian_sparsity, 1.0) @ ca.DM(sp_pose, 1.0)
-        self.jac_sparsity = ones.sparsity()
-        self._keep: list = []
-        self.construct("coal_distances_x", {})
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nx, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.model.npairs, 1)
-
-    def eval(self, arg):
-        poses = np.array(self.pose_fn(arg[0])).ravel()
-        return [ca.DM(self.ws.evaluate(poses).d.copy())]
-
-    def has_jac_sparsity(self, oind, iind):
-        return True
-
-    def get_jac_sparsity(self, oind, iind, symmetric):
-        # without it CasADi assumes a dense Jacobian and IPOPT's KKT system fills in
-        # (casadi issue #1847; measured: 10 s of a 12 s motion solve in linear algebra)
-        return self.jac_sparsity
-
-    def jacobian_value(self, x) -> ca.DM:
-        poses = np.array(self.pose_fn(x)).ravel()
-        w = self.ws.evaluate(poses)
-        nz = self.model.jacobian_nonzeros(poses, w)
-        J_cb = ca.DM(self.model.jacobian_sparsity, nz)
-        return ca.project(J_cb @ self.jac_pose_fn(x), self.jac_sparsity)
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        cb = _DistanceJacobianX(name, self)
-        self._keep.append(cb)
-        return cb
-
-
-class _DistanceJacobianX(ca.Callback):
-    """``(x, out_d) -> dd/dx``; its own Jacobian is structurally zero."""
-
-    def __init__(self, name: str, parent: DecisionDistanceCallback):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self._keep: list = []
-        self.construct(name, {})
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        if i == 0:
-            return ca.Sparsity.dense(self.parent.nx, 1)
-        return ca.Sparsity(self.parent.model.npairs, 1)
-
-    def get_sparsity_out(self, i):
-        return self.parent.jac_sparsity
-
-    def eval(self, arg):
-        return [self.parent.jacobian_value(arg[0])]
-
-    def has_jac_sparsity(self, oind, iind):
-        return True
-
-    def get_jac_sparsity(self, oind, iind, symmetric):
-        return ca.Sparsity(self.sparsity_out(oind).numel(), self.sparsity_in(iind).numel())
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        ins = [ca.MX.sym(inames[0], self.sparsity_in(0)), ca.MX.sym(inames[1],
-                                                                   self.sparsity_in(1)),
-               ca.MX.sym(inames[2], self.sparsity_out(0))]
-        outs = [ca.MX(self.sparsity_out(0).numel(), self.sparsity_in(i).numel())
-                for i in range(2)]
-        f = ca.Function(name, ins, outs, list(inames), list(onames))
-        self._keep.append(f)
-        return f
 
 
 @dataclass(frozen=True)

@@ -125,6 +125,17 @@ class Scene:
                 return v
         raise KeyError(f"unknown vise {name!r}")
 
+    def collision_parts(self) -> tuple[Part, ...]:
+        """World-fixed parts the arms must keep clear of: the table, vise jaws, obstacles.
+
+        Mats are left out: they are pads a few millimetres thick on the table top, so the
+        table's clearance covers them.
+        """
+        parts = [self.table.part()]
+        for v in self.vises:
+            parts.extend(v.parts)
+        return tuple(parts) + self.static_parts
+
     def world_parts(self) -> tuple[Part, ...]:
         """World-fixed collision parts: table, mats, vise jaws, other static obstacles."""
         parts = [s.part() for s in self.surfaces]

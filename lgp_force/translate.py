@@ -100,6 +100,22 @@ def mu_param(ws: NLPWorkspace, problem, a: str, b: str) -> ca.SX:
     return ws.param("mu_" + "_".join(key.split(".")[1:]))
 
 
+def grasp_term(ws: NLPWorkspace, k: int, label: str, w_G, N, *, mu, r, c, round_axis,
+               part_radius):
+    """Grasp limit-surface term (DESIGN 3(a)); normalised margin = 1 - lhs / (2 mu N)^2."""
+    m = mech.grasp_margins(w_G, N, mu=mu, r=r, c=c, round_axis=round_axis,
+                           part_radius=part_radius)
+    ws.ineq(label, m["ellipsoid"], k, scale=(2 * mu * N) ** 2)
+
+
+def patch_terms(ws: NLPWorkspace, k: int, label: str, w_C, *, mu, r, c, push_scale):
+    """Patch-contact terms (DESIGN 3(b)): unilateral, friction, centre of pressure."""
+    m = mech.patch_margins(w_C, mu=mu, r=r, c=c)
+    ws.ineq(f"{label}_unilateral", m["unilateral"], k, scale=push_scale)
+    ws.ineq(f"{label}_friction", m["friction"], k, scale=(mu * w_C[2]) ** 2 + 1e-9)
+    ws.ineq(f"{label}_cop", m["cop"], k, scale=(r * w_C[2]) ** 2 + 1e-12)
+
+
 # ----------------------------------------------------------------------------- the chains
 def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: str,
                      fixture: str, frames: dict[str, Pose], F, tau, grip: dict[str, ca.SX],
@@ -127,11 +143,10 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
     if contact == "grasp":
         X_WT = frames["T"]
         w_T = in_frame(move_wrench(w_task_W, pC, X_WT[0]), X_WT)
-        m = mech.grasp_margins(w_T, grip["exert"], mu=mu_param(ws, problem, gr.pad_material,
-                               task.grasp.material), r=gr.pad_radius, c=gr.c_disc,
-                               round_axis="z", part_radius=task.grasp.round_radius)
-        ws.ineq(f"{name}/grasp_ellipsoid", m["ellipsoid"], k,
-                scale=(2 * grip["exert"] * 0.6) ** 2)
+        grasp_term(ws, k, f"{name}/grasp_ellipsoid", w_T, grip["exert"],
+                   mu=mu_param(ws, problem, gr.pad_material, task.grasp.material),
+                   r=gr.pad_radius, c=gr.c_disc, round_axis="z",
+                   part_radius=task.grasp.round_radius)
         out["ee_exert"] = move_wrench(w_task_W, pC, X_WT[0])
     elif contact in ("palm", "fingertips"):
         patch = data.patches[contact]
@@ -139,10 +154,8 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         w_H = in_frame(move_wrench(w_task_W, pC, X_WH[0]), X_WH)
         mu = mu_param(ws, problem, patch.material, task.face_material)
         r = min(patch.radius, task.face_radius)
-        m = mech.patch_margins(w_H, mu=mu, r=r, c=gr.c_disc)
-        ws.ineq(f"{name}/{contact}_unilateral", m["unilateral"], k, scale=task.push_max)
-        ws.ineq(f"{name}/{contact}_friction", m["friction"], k, scale=(mu * w_H[2]) ** 2 + 1e-9)
-        ws.ineq(f"{name}/{contact}_cop", m["cop"], k, scale=(r * w_H[2]) ** 2 + 1e-12)
+        patch_terms(ws, k, f"{name}/{contact}", w_H, mu=mu, r=r, c=gr.c_disc,
+                    push_scale=task.push_max)
         out["ee_exert"] = move_wrench(w_task_W, pC, frames["T"][0])
     elif contact == "tool":
         tool = data.tool
@@ -151,22 +164,18 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         w_tip = in_frame(move_wrench(w_task_W, pC, X_WTip[0]), X_WTip)
         mu = mu_param(ws, problem, tool.tip_material, task.face_material)
         r = min(tool.tip_radius, task.face_radius)
-        m = mech.patch_margins(w_tip, mu=mu, r=r, c=gr.c_disc)
-        ws.ineq(f"{name}/tool_tip_unilateral", m["unilateral"], k, scale=task.push_max)
-        ws.ineq(f"{name}/tool_tip_friction", m["friction"], k, scale=(mu * w_tip[2]) ** 2 + 1e-9)
-        ws.ineq(f"{name}/tool_tip_cop", m["cop"], k, scale=(r * w_tip[2]) ** 2 + 1e-12)
+        patch_terms(ws, k, f"{name}/tool_tip", w_tip, mu=mu, r=r, c=gr.c_disc,
+                    push_scale=task.push_max)
         # the hand exerts on the tool: the task wrench plus support of the tool's weight
         X_WO_t = frames["Otool"]
         p_com_t = X_WO_t[0] + X_WO_t[1] @ ca.DM(tool_obj.com_O)
         X_WT = frames["T"]
         w_support = ca.vertcat(ca.DM(tool_obj.mass * g_up), ca.DM.zeros(3))
         w_hand_W = move_wrench(w_task_W, pC, X_WT[0]) + move_wrench(w_support, p_com_t, X_WT[0])
-        m = mech.grasp_margins(in_frame(w_hand_W, X_WT), grip["exert"],
-                               mu=mu_param(ws, problem, gr.pad_material, tool.grasp.material),
-                               r=gr.pad_radius, c=gr.c_disc, round_axis="z",
-                               part_radius=tool.grasp.round_radius)
-        ws.ineq(f"{name}/tool_grasp_ellipsoid", m["ellipsoid"], k,
-                scale=(2 * grip["exert"] * 0.6) ** 2)
+        grasp_term(ws, k, f"{name}/tool_grasp_ellipsoid", in_frame(w_hand_W, X_WT),
+                   grip["exert"], mu=mu_param(ws, problem, gr.pad_material, tool.grasp.material),
+                   r=gr.pad_radius, c=gr.c_disc, round_axis="z",
+                   part_radius=tool.grasp.round_radius)
         out["ee_exert"] = w_hand_W
     else:
         raise ValueError(f"unknown contact {contact!r}")
@@ -182,11 +191,8 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         surf = problem.scene.surface(fixture)
         mu = mu_param(ws, problem, obj.base_material, surf.material)
         w_Cs = in_frame(w_fix_O, frames["O"])  # base patch frame = O (z up, into the object)
-        m = mech.patch_margins(w_Cs, mu=mu, r=obj.base_radius, c=gr.c_disc)
-        ws.ineq(f"{name}/{fixture}_unilateral", m["unilateral"], k, scale=task.push_max)
-        ws.ineq(f"{name}/{fixture}_friction", m["friction"], k,
-                scale=(mu * w_Cs[2]) ** 2 + 1e-9)
-        ws.ineq(f"{name}/{fixture}_cop", m["cop"], k, scale=(obj.base_radius * w_Cs[2]) ** 2)
+        patch_terms(ws, k, f"{name}/{fixture}", w_Cs, mu=mu, r=obj.base_radius, c=gr.c_disc,
+                    push_scale=task.push_max)
         return out
     # the supporting surface carries the compressive normal load, the fixture the rest
     w_surf = ca.vertcat(RO @ ca.vertcat(0, 0, N_surface), ca.DM.zeros(3))
@@ -195,22 +201,19 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
     if kind == "second_arm":
         X_WT2 = frames["T2"]
         w_T2_W = move_wrench(w_rest_O, pO, X_WT2[0])
-        m = mech.grasp_margins(in_frame(w_T2_W, X_WT2), grip["fixture"],
-                               mu=mu_param(ws, problem, gr.pad_material, grasp.material),
-                               r=gr.pad_radius, c=gr.c_disc, round_axis="x",
-                               part_radius=grasp.round_radius)
-        ws.ineq(f"{name}/{fixture}_hold_ellipsoid", m["ellipsoid"], k,
-                scale=(2 * grip["fixture"] * 0.6) ** 2)
+        grasp_term(ws, k, f"{name}/{fixture}_hold_ellipsoid", in_frame(w_T2_W, X_WT2),
+                   grip["fixture"], mu=mu_param(ws, problem, gr.pad_material, grasp.material),
+                   r=gr.pad_radius, c=gr.c_disc, round_axis="x",
+                   part_radius=grasp.round_radius)
         out["ee_fixture"] = w_T2_W
     else:
         vise = problem.scene.vise(fixture)
         X_WG = frames["G"]
         w_G = in_frame(move_wrench(w_rest_O, pO, X_WG[0]), X_WG)
         mu = mu_param(ws, problem, vise.jaw_material, obj.base_material)
-        m = mech.grasp_margins(w_G, vise.jaw_force, mu=mu, r=gr.pad_radius, c=gr.c_disc,
-                               round_axis="x", part_radius=grasp.round_radius)
-        ws.ineq(f"{name}/vise_ellipsoid", m["ellipsoid"], k,
-                scale=(2 * vise.jaw_force * mu) ** 2)
+        grasp_term(ws, k, f"{name}/vise_ellipsoid", w_G, vise.jaw_force, mu=mu,
+                   r=gr.pad_radius, c=gr.c_disc, round_axis="x",
+                   part_radius=grasp.round_radius)
     return out
 
 
@@ -304,12 +307,7 @@ class KeyframeTranslator:
                 names.append((obj.name, c.frame))
             caps[rname] = names
         world = []
-        for part in scene.world_parts():
-            if part.shape.kind.value == "box" and part.shape.dims[2] < 0.01 and part.name != \
-                    scene.table.name:
-                continue  # thin mats lie on the table top: the table covers them
-            if part.name.startswith("vise") and part.shape.dims[0] < 0.01:
-                continue
+        for part in scene.collision_parts():
             obj = CollisionObject(f"world/{part.name}", part.shape, None, part.X_OP)
             ws.add_geometry(obj, None)
             world.append(obj.name)
@@ -481,10 +479,9 @@ class KeyframeTranslator:
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
         round_axis = "z" if spec.kind is GraspKind.TOP else "x"
-        m = mech.grasp_margins(in_frame(w_T_W, X_WT), N, mu=mu_param(
-            ws, P, gr.pad_material, spec.material), r=gr.pad_radius, c=gr.c_disc,
-            round_axis=round_axis, part_radius=spec.round_radius)
-        ws.ineq(f"{name}/payload_ellipsoid", m["ellipsoid"], k, scale=(2 * N * 0.6) ** 2)
+        grasp_term(ws, k, f"{name}/payload_ellipsoid", in_frame(w_T_W, X_WT), N,
+                   mu=mu_param(ws, P, gr.pad_material, spec.material), r=gr.pad_radius,
+                   c=gr.c_disc, round_axis=round_axis, part_radius=spec.round_radius)
         ws.add_cost(f"{name}/grip", (N - gr.grip_max) / gr.grip_max, 0.01)
         rec.ee_wrench_W[robot] = w_T_W
         rec.torques[robot] = self.torque_terms(ws, k, name, robot, self._q_of(ws, robot, k),

@@ -17,6 +17,7 @@ import pinocchio as pin
 import pytest
 
 from lgp_force.collision import (
+    DecisionDistanceCallback,
     POSE_SIZE,
     CollisionObject,
     DistanceCallback,
@@ -414,6 +415,72 @@ def test_ipopt_exact_hessian_with_distance_callback(arms, kins):
     assert d_sol.min() >= margin - 1e-6
     assert np.all(q_sol >= left.q_lower - 1e-8) and np.all(q_sol <= left.q_upper + 1e-8)
     assert np.linalg.norm(q_sol - q_target) > 1e-3  # it had to move
+
+
+def _decision_callback(arms, kins, model):
+    """The planner's form: distances as a function of the decision vector (ql, qr, o)."""
+    left, right = arms
+    v = ca.SX.sym("v", 17)
+    poses = ca.vertcat(pose_vector(kins[0], left, v[:7]), pose_vector(kins[1], right, v[7:14]),
+                       _obj_pose_sx(v[14:]))
+    return DecisionDistanceCallback(model, ca.Function("poses", [v], [poses]), 17)
+
+
+def test_decision_callback_matches_pose_callback_and_is_sparse(arms, kins):
+    """x-level callback == pose-level callback composed with FK (values and Jacobian), its
+    Jacobian pattern is the structural product, and its second derivative is zero."""
+    model, _ = _scene(arms)
+    dcb = _decision_callback(arms, kins, model)
+    pose_cb = DistanceCallback(model)  # keep a reference: CasADi does not own callbacks
+    F = _scene_function(arms, kins, model, pose_cb)
+    X = ca.MX.sym("x", 17)
+    G = ca.Function("g", [X], [dcb(X), ca.jacobian(dcb(X), X)])
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        v = _random_v(arms, rng)
+        d1, J1 = (np.array(a) for a in F(v))
+        d2, J2 = (np.array(a) for a in G(v))
+        np.testing.assert_allclose(d2, d1, atol=1e-12)
+        np.testing.assert_allclose(J2, J1, atol=1e-9)
+    Jsp = G.sparsity_out(1)
+    # row k of a left-arm-vs-world pair depends on the 7 left joints only
+    assert Jsp.nnz() < 0.6 * Jsp.numel()
+    lam = ca.MX.sym("lam", model.npairs)
+    H = ca.hessian(ca.dot(lam, dcb(X)), X)[0]
+    assert H.sparsity().nnz() == 0
+
+
+def test_ipopt_converges_with_decision_callback(arms, kins):
+    """A keyframe-like NLP: both arms reach over the movable box (cost) while all
+    distances stay >= 1 cm; exact Hessians; re-checked with plain coal afterwards."""
+    left, right = arms
+    bodies = [_table(), _movable_box()]
+    geoms = [g for g in list(robot_geometries(left)) + list(robot_geometries(right))
+             if "link1" not in g.name and not g.world_fixed] + bodies  # link1 on the table
+    arm_geoms = geoms[:-2]
+    pairs = [(a.name, b.name) for a in arm_geoms for b in bodies] + [
+        (a.name, b.name) for a in arm_geoms for b in arm_geoms
+        if a.name.startswith("left") and b.name.startswith("right")]
+    sources = robot_sources(left) + robot_sources(right) + ("obj",)
+    model = DistanceModel(geoms, pairs, sources)
+    dcb = _decision_callback(arms, kins, model)
+    X = ca.MX.sym("x", 17)
+    p_tcp_l = kins[0].fk(left.ee_frame)(X[:7])[0]
+    p_tcp_r = kins[1].fk(right.ee_frame)(X[7:14])[0]
+    target = ca.vertcat(X[14], X[15], 0.2)
+    side = ca.DM([0.0, 0.12, 0.0])
+    f = (ca.sumsqr(p_tcp_l - target - side) + ca.sumsqr(p_tcp_r - target + side)
+         + 1e-3 * ca.sumsqr(X))
+    solver = ca.nlpsol("s", "ipopt", {"x": X, "f": f, "g": dcb(X)},
+                       {"ipopt.hessian_approximation": "exact", "ipopt.print_level": 0,
+                        "print_time": 0, "ipopt.sb": "yes"})
+    x0 = np.concatenate([left.q_home, right.q_home, [0.5, 0.0, 0.0]])
+    lbx = np.concatenate([left.q_lower, right.q_lower, [0.3, -0.3, -np.pi]])
+    ubx = np.concatenate([left.q_upper, right.q_upper, [0.7, 0.3, np.pi]])
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.01, ubg=ca.inf)
+    assert solver.stats()["return_status"] == "Solve_Succeeded"
+    x = np.array(sol["x"]).ravel()
+    assert _numeric_distances(arms, model, x).min() >= 0.01 - 1e-6
 
 
 # -------------------------------------------------------------------------- timing
