@@ -17,9 +17,9 @@ import pinocchio as pin
 import pytest
 
 from lgp_force.collision import (
-    DecisionDistanceCallback,
     POSE_SIZE,
     CollisionObject,
+    DecisionDistanceCallback,
     DistanceCallback,
     DistanceModel,
     cross_pairs,
