@@ -51,6 +51,7 @@ class NLPWorkspace:
     g_scale: list[ca.SX] = field(default_factory=list)
     terms: list[TermInfo] = field(default_factory=list)
     cost: list[tuple[str, ca.SX, float]] = field(default_factory=list)
+    linear_cost: list[tuple[str, ca.SX]] = field(default_factory=list)
     geometries: dict[str, CollisionObject] = field(default_factory=dict)
     source_exprs: dict[str, ca.SX] = field(default_factory=dict)
     pairs: list[tuple[str, str, float, int]] = field(default_factory=list)  # a, b, margin, k
@@ -89,7 +90,12 @@ class NLPWorkspace:
         self.terms.append(TermInfo(name, kind, expr.numel(), keyframe))
 
     def add_cost(self, name: str, expr, weight: float):
+        """Least-squares cost ``weight * ||expr||^2``."""
         self.cost.append((name, ca.SX(expr), float(weight)))
+
+    def add_linear_cost(self, name: str, expr):
+        """A scalar cost added as is (e.g. ``band_dir * F`` to push a force to a bound)."""
+        self.linear_cost.append((name, ca.SX(expr)))
 
     def add_geometry(self, obj: CollisionObject, source_expr: ca.SX | None):
         self.geometries[obj.name] = obj
@@ -126,11 +132,34 @@ class CompiledNLP:
     callbacks: list  # Python references to every Callback (CasADi does not own them)
     n_smooth: int
     x_slices: dict[str, slice]
+    problem: dict = field(default_factory=dict, repr=False)  # the nlpsol dict (MX)
+    options: dict = field(default_factory=dict, repr=False)
+    last: dict = field(default_factory=dict, repr=False)  # x, lam_x, lam_g of the last solve
+    _warm: list = field(default_factory=list, repr=False)
 
-    def solve(self, x0: np.ndarray, p: np.ndarray):
-        sol = self.solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+    def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None):
+        sol = self.solver(x0=x0, p=p, lbx=self.lbx if lbx is None else lbx,
+                          ubx=self.ubx if ubx is None else ubx, lbg=self.lbg, ubg=self.ubg)
         stats = self.solver.stats()
+        self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
+                     "lam_g": np.array(sol["lam_g"]).ravel()}
         return np.array(sol["x"]).ravel(), stats
+
+    def solve_warm(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None):
+        """Re-solve near a previous solution with IPOPT's warm start (its multipliers, a
+        small initial barrier); the warm solver is built once, on first use."""
+        if not self._warm:
+            opts = dict(self.options)
+            opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                         "ipopt.warm_start_bound_push": 1e-9,
+                         "ipopt.warm_start_mult_bound_push": 1e-9,
+                         "ipopt.mu_strategy": "monotone"})
+            self._warm.append(ca.nlpsol("warm", "ipopt", self.problem, opts))
+        solver = self._warm[0]
+        sol = solver(x0=x0, p=p, lbx=self.lbx if lbx is None else lbx,
+                     ubx=self.ubx if ubx is None else ubx, lbg=self.lbg, ubg=self.ubg,
+                     lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
+        return np.array(sol["x"]).ravel(), solver.stats()
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
         return {k: x[s] for k, s in self.x_slices.items()}
@@ -162,7 +191,8 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
     g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
     s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
-    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0))
+    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
+        (e for _, e in ws.linear_cost), ca.SX(0))
     eval_g = ca.Function("terms", [x_sx, p_sx], [g_sx, s_sx], ["x", "p"], ["g", "scale"])
     lbg, ubg = [], []
     for t in ws.terms:
@@ -211,5 +241,5 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         x0=np.concatenate(ws.x0), lbg=np.concatenate(lbg) if lbg else np.zeros(0),
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
         distance_model=dmodel, callbacks=callbacks, n_smooth=int(g_sx.numel()),
-        x_slices=slices,
+        x_slices=slices, problem=nlp, options=opts,
     )

@@ -83,6 +83,9 @@ class Plan:
                 if a.get("push_band"):
                     lo, hi = a["push_band"]
                     extra.append(f"feasible push {lo:.1f}-{hi:.1f} N")
+                elif a.get("statics_band"):
+                    lo, hi = a["statics_band"]
+                    extra.append(f"statics band {lo:.1f}-{hi:.1f} N (ends not verified)")
                 lines.append(f"  {i + 1}. {a['name']}({', '.join(a['args'])})"
                              + (f"  [{'; '.join(extra)}]" if extra else ""))
                 terms = a["keyframe"]["terms"]

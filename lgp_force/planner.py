@@ -137,6 +137,43 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
     return last
 
 
+def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict) -> dict[int, list | None]:
+    """Feasible push band of each forceful keyframe, verified with the full keyframe NLP.
+
+    The statics band (relaxation, kinematics dropped) is an outer bound of the true band;
+    each of its ends (0.1 % inside) is re-solved with the whole keyframe NLP (kinematics,
+    torques, collisions) with the push force fixed there, warm-started at the plan. Both ends
+    feasible -> the band holds for the full model; otherwise ``None`` (not verified).
+    """
+    out = {}
+    for key, sl in kf.nlp.x_slices.items():
+        if not key.startswith("push_k"):
+            continue
+        k = int(key[len("push_k"):])
+        band = statics.get(k)
+        if band is None:
+            out[k] = None
+            continue
+        # ends nudged 0.1 % of the band inward: at the exact end a friction term is active
+        # with zero slack for every remaining variable (degenerate for an interior point)
+        inset = 1e-3 * (band[1] - band[0])
+        ends = [band[0] + inset, band[1] - inset]
+        ok_all = True
+        for F in ends:
+            lbx, ubx = kf.nlp.lbx.copy(), kf.nlp.ubx.copy()
+            lbx[sl] = ubx[sl] = F
+            x0 = kf.x.copy()
+            x0[sl] = F
+            x, stats = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx)
+            worst = min((float(np.min(m)) for _, m in kf.nlp.term_margins(x, kf.p)),
+                        default=0.0)
+            ok_all &= stats["return_status"] in ("Solve_Succeeded",
+                                                 "Solved_To_Acceptable_Level") and \
+                worst >= -FEAS_TOL
+        out[k] = ends if ok_all else None
+    return out
+
+
 def _eval(nlp, x, p, expr):
     """Numeric value of an SX expression of the NLP's variables/parameters."""
     X = ca.vertcat(*nlp.ws.x)
@@ -169,7 +206,8 @@ def _body(name, shape, X, material):
             "material": material}
 
 
-def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, band: dict):
+def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, band: dict,
+                      full_band: dict):
     problem = ctx.problem
     nlp, x, p = kf.nlp, kf.x, kf.p
     by_kf: dict[int, list] = {}
@@ -200,7 +238,8 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
                  "contact": rec.contact, "fixture": rec.fixture, "forces": forces,
                  "keyframe": kfj}
         if _forceful(a):
-            entry["push_band"] = band.get(_forceful(a))
+            entry["push_band"] = full_band.get(rec.index)
+            entry["statics_band"] = band.get(_forceful(a))
         actions.append(entry)
     scene = problem.scene
     initial = {
@@ -338,7 +377,12 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                              "q": path.tolist()} for s, path in zip(specs, mres.paths,
                                                                     strict=True)]
         tried.append(Tried(strat, Status.SOLVED, ""))
-        data = extract_plan_data(ctx, skel, kf, motions_json, band)
+        t0 = time.perf_counter()
+        statics = {i: band.get(_forceful(a)) for i, a in enumerate(skel) if _forceful(a)}
+        full_band = push_bands(ctx, kf, statics)
+        timing["nlp_solve_s"] += time.perf_counter() - t0
+        timing["nlps_solved"] += 2 * len(full_band)
+        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band)
         found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
         if not collect or len(found) >= limit:
             break

@@ -129,20 +129,11 @@ def check_action(problem, contact: str, fixture: str) -> RelaxationResult:
                             "" if feasible else reason)
 
 
-def mu_values(problem, ws: NLPWorkspace) -> np.ndarray:
-    """Nominal friction for every ``mu_<a>_<b>`` parameter of a workspace."""
+def mu_values(problem, ws: NLPWorkspace, extra: dict[str, float] | None = None) -> np.ndarray:
+    """Values of a workspace's parameters: nominal friction for every ``mu_<a>_<b>``, and
+    ``extra[name]`` (default 0) for the others (e.g. ``band_dir``)."""
     P = problem.scene.params
-    out = []
-    for name in ws.p_names:
-        _, a, b = name.split("_", 2) if name.count("_") == 2 else _split_mu(name, P)
-        out.append(P[f"friction.{a}.{b}"])
-    return np.array(out)
-
-
-def _split_mu(name: str, P) -> tuple[str, str, str]:
-    body = name[len("mu_"):]
-    for key in P.keys():
-        if key.startswith("friction.") and "_".join(key.split(".")[1:]) == body:
-            _, a, b = key.split(".")
-            return "mu", a, b
-    raise KeyError(name)
+    extra = extra or {}
+    table = {"mu_" + "_".join(k.split(".")[1:]): P[k] for k in P.keys()
+             if k.startswith("friction.")}
+    return np.array([table[n] if n in table else extra.get(n, 0.0) for n in ws.p_names])

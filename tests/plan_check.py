@@ -77,6 +77,29 @@ def min_distances(robots, q, bodies, touching: set[tuple[str, str]], skip_bodies
     return worst
 
 
+def _tcp(robot, q) -> pin.SE3:
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, np.asarray(q, float))
+    return data.oMf[robot.frame_id(robot.ee_frame)]
+
+
+def _carried_clearance(robot, path, start, obj) -> float:
+    """Smallest distance between a carried object's parts (rigidly attached to the hand
+    at the start keyframe) and the table / vise jaws along a motion's interior waypoints."""
+    parts = [b for b in start["bodies"] if b["name"].split("/")[0] == obj]
+    fixed = [b for b in start["bodies"] if b["name"] == "table" or b["name"].startswith("vise/")]
+    X_T0 = _tcp(robot, path[0])
+    rel = [(b, X_T0.actInv(pin.XYZQUATToSE3(np.array(b["X_W"])))) for b in parts]
+    worst = np.inf
+    for q in path[1:-1]:
+        X_T = _tcp(robot, q)
+        for b, X_TB in rel:
+            for f in fixed:
+                worst = min(worst, _dist(_shape(b), X_T * X_TB, _shape(f),
+                                         pin.XYZQUATToSE3(np.array(f["X_W"]))))
+    return worst
+
+
 def check_torques(robots, keyframe):
     """Recompute joint torques; return max |difference| and the worst limit ratio."""
     diff, ratio = 0.0, 0.0
@@ -115,6 +138,15 @@ def check_plan(plan, *, penetration=0.002, term_tol=1e-5):
         out["min_keyframe_distance"] = min(out["min_keyframe_distance"], d)
         for t in kf["terms"]:
             assert t["margin"] >= -term_tol, (a["name"], t)
+    # what each robot carries after each action (from the strategy: pick ... place)
+    carrying_after: list[dict] = [{}]
+    for a in plan["actions"]:
+        c = dict(carrying_after[-1])
+        if a["name"] == "pick":
+            c[a["robot"]] = a["args"][1]
+        elif a["name"] in ("place", "place_in_vise"):
+            c.pop(a["robot"], None)
+        carrying_after.append(c)
     moved: dict[int, set] = {}  # robots that already moved in the step after keyframe k
     for m in plan["motions"]:
         k = m["after_action"]
@@ -132,6 +164,11 @@ def check_plan(plan, *, penetration=0.002, term_tol=1e-5):
             d, pair = min_distances(robots, q, start["bodies"], touching, skip_bodies=carried)
             assert d > -penetration, (m["robot"], k, pair, d)
             out["min_motion_distance"] = min(out["min_motion_distance"], d)
+        carried_obj = carrying_after[k + 1].get(m["robot"])
+        if carried_obj is not None:
+            d = _carried_clearance(robots[m["robot"]], m["q"], start, carried_obj)
+            assert d > -penetration, (m["robot"], k, carried_obj, d)
+            out["min_carried_distance"] = min(out.get("min_carried_distance", np.inf), d)
         assert np.allclose(m["q"][0], start["q"][m["robot"]], atol=1e-9)
         assert np.allclose(m["q"][-1], end["q"][m["robot"]], atol=1e-9)
     return out

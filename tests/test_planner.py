@@ -84,6 +84,10 @@ def test_push_twist_setting_all_contacts_fingertips_narrow(push_twist_plans):
             by_contact.setdefault(a["contact"], a)
     assert {"grasp", "fingertips", "palm", "tool"} <= set(by_contact)
     bands = {c: a["push_band"] for c, a in by_contact.items()}
+    assert all(b is not None for b in bands.values()), bands  # verified by the full NLP
+    for a in by_contact.values():  # the verified band lies inside the statics outer bound
+        assert a["statics_band"][0] <= a["push_band"][0] <= a["push_band"][1] <= \
+            a["statics_band"][1]
     # hand calculations: fingertips F >= 0.25 / (0.6 * 0.012 * 1.0) = 34.7 N, palm 26.0 N,
     # tool 23.1 N, grasp: the 10 N task minimum; all capped by the 40 N controller limit
     assert bands["fingertips"][0] == pytest.approx(34.72, abs=0.05)
