@@ -200,7 +200,8 @@ class DistanceModel:
         self._pair_gb = np.array(gb, dtype=int)
         self._pair_sa = self._geom_src[self._pair_ga] if ga else np.zeros(0, int)
         self._pair_sb = self._geom_src[self._pair_gb] if gb else np.zeros(0, int)
-        self._build_jacobian_pattern()
+        self._jac_sparsity: ca.Sparsity | None = None  # built on first use (plain distance
+        # checks never need it)
         self._default_ws: DistanceWorkspace | None = None
 
     # ------------------------------------------------------------------ sizes
@@ -234,6 +235,10 @@ class DistanceModel:
         return slice(POSE_SIZE * k, POSE_SIZE * (k + 1))
 
     # ----------------------------------------------------------- jacobian pattern
+    def _ensure_jacobian_pattern(self) -> None:
+        if self._jac_sparsity is None:
+            self._build_jacobian_pattern()
+
     def _build_jacobian_pattern(self) -> None:
         """CCS sparsity of dd/dposes: row k has the 12 columns of each of its moving sources.
 
@@ -271,6 +276,7 @@ class DistanceModel:
     @property
     def jacobian_sparsity(self) -> ca.Sparsity:
         """Sparsity (npairs x 12 nsources) of dd/dposes."""
+        self._ensure_jacobian_pattern()
         return self._jac_sparsity
 
     # ------------------------------------------------------------------ numerics
@@ -293,6 +299,7 @@ class DistanceModel:
         return Witnesses(w.d.copy(), w.p1.copy(), w.p2.copy(), w.n.copy())
 
     def jacobian_nonzeros(self, poses: np.ndarray, w: Witnesses | None = None) -> np.ndarray:
+        self._ensure_jacobian_pattern()
         """Nonzeros of dd/dposes in the CCS order of ``jacobian_sparsity``."""
         poses = np.asarray(poses, dtype=float).ravel()
         if w is None:
@@ -307,6 +314,7 @@ class DistanceModel:
         return np.array(ca.DM(self._jac_sparsity, nz).full())
 
     def _fill_jacobian(self, poses: np.ndarray, w: Witnesses, out: np.ndarray) -> None:
+        self._ensure_jacobian_pattern()
         """Write the witness-point Jacobian nonzeros into ``out`` (see module doc)."""
         P = poses.reshape(-1, POSE_SIZE)
         for mask, src, pts, sign, pos in (

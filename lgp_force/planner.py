@@ -96,7 +96,7 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
         t0 = time.perf_counter()
         ws = NLPWorkspace()
         records = translator.build(skeleton, ws, rng)
-        nlp = compile_nlp(ws, options=SolveOptions(max_iter=150,
+        nlp = compile_nlp(ws, options=SolveOptions(max_iter=100,
                                                     max_wall_time=max(1.0, time_left)))
         x0 = nlp.x0.copy()
         q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
@@ -174,16 +174,59 @@ def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict) -> dict[int, l
     return out
 
 
-def _eval(nlp, x, p, expr):
-    """Numeric value of an SX expression of the NLP's variables/parameters."""
-    X = ca.vertcat(*nlp.ws.x)
-    Pp = ca.vertcat(*nlp.ws.p) if nlp.ws.p else ca.SX(0, 1)
-    f = ca.Function("e", [X, Pp], [ca.SX(expr)])
-    return np.array(f(x, p))
+def record_values(kf: KeyframeSolution) -> list[dict]:
+    """Numeric values of every recorded expression (q, poses, wrenches, torques, forces) of
+    every keyframe, from ONE CasADi Function built for this solution."""
+    names, exprs = [], []
 
+    def reg(key, e):
+        names.append(key)
+        exprs.append(ca.vec(ca.SX(e)))
 
-def _se3(nlp, x, p, pose) -> pin.SE3:
-    return pin.SE3(_eval(nlp, x, p, pose[1]), _eval(nlp, x, p, pose[0]).ravel())
+    for i, rec in enumerate(kf.records):
+        for r, q in rec.q.items():
+            reg((i, "q", r), q)
+        for o, (pp, R) in rec.poses.items():
+            reg((i, "pose_p", o), pp)
+            reg((i, "pose_R", o), R)
+        for r, w in rec.ee_wrench_W.items():
+            reg((i, "ee", r), w)
+        for r, t in rec.torques.items():
+            reg((i, "tau", r), t)
+        for f, v in rec.forces.items():
+            reg((i, "force", f), v)
+        if rec.task_wrench_W is not None:
+            reg((i, "task_w", None), rec.task_wrench_W)
+            reg((i, "task_p", None), rec.task_point_W[0])
+            reg((i, "task_R", None), rec.task_point_W[1])
+    X = ca.vertcat(*kf.nlp.ws.x)
+    P = ca.vertcat(*kf.nlp.ws.p) if kf.nlp.ws.p else ca.SX(0, 1)
+    fn = ca.Function("plan_values", [X, P], [ca.vertcat(*exprs)])
+    flat = np.array(fn(kf.x, kf.p)).ravel()
+    out = [dict(q={}, poses={}, ee={}, tau={}, forces={}, task_w=None, task_X=None)
+           for _ in kf.records]
+    i0 = 0
+    raw: dict = {}
+    for key, e in zip(names, exprs, strict=True):
+        raw[key] = flat[i0:i0 + e.numel()]
+        i0 += e.numel()
+    for (i, kind, name), v in raw.items():
+        o = out[i]
+        if kind == "q":
+            o["q"][name] = v
+        elif kind == "pose_p":
+            o["poses"][name] = pin.SE3(raw[(i, "pose_R", name)].reshape(3, 3, order="F"), v)
+        elif kind == "ee":
+            o["ee"][name] = v
+        elif kind == "tau":
+            o["tau"][name] = v
+        elif kind == "force":
+            o["forces"][name] = float(v[0])
+        elif kind == "task_w":
+            o["task_w"] = v
+            o["task_X"] = pin.SE3(raw[(i, "task_R", None)].reshape(3, 3, order="F"),
+                                  raw[(i, "task_p", None)])
+    return out
 
 
 def _bodies_json(problem, poses: dict[str, pin.SE3], twist_angle: dict[str, float]):
@@ -209,27 +252,26 @@ def _body(name, shape, X, material):
 def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, band: dict,
                       full_band: dict):
     problem = ctx.problem
-    nlp, x, p = kf.nlp, kf.x, kf.p
+    values = record_values(kf)
     by_kf: dict[int, list] = {}
     for t, m in kf.margins:
         by_kf.setdefault(t.keyframe, []).append({
             "name": t.name, "kind": t.kind.value, "margin": float(np.min(m))})
     actions = []
     for rec, a in zip(kf.records, skeleton, strict=True):
-        q = {r: _eval(nlp, x, p, rec.q[r]).ravel().tolist() for r in ctx.robots}
-        poses = {o: _se3(nlp, x, p, pose) for o, pose in rec.poses.items()}
+        v = values[rec.index]
+        q = {r: v["q"][r].tolist() for r in ctx.robots}
+        poses = v["poses"]
         twist = {problem.data.task.obj: 0.6} if _forceful(a) else {}
-        ee = {r: _eval(nlp, x, p, w).ravel().tolist() for r, w in rec.ee_wrench_W.items()}
-        tq = {r: _eval(nlp, x, p, t).ravel().tolist() for r, t in rec.torques.items()}
-        forces = {k: float(_eval(nlp, x, p, v).ravel()[0]) for k, v in rec.forces.items()}
+        ee = {r: w.tolist() for r, w in v["ee"].items()}
+        tq = {r: t.tolist() for r, t in v["tau"].items()}
+        forces = v["forces"]
         kfj = {
             "q": q,
             "bodies": _bodies_json(problem, poses, twist),
             "contacts": [list(c) for c in rec.contacts],
-            "task_wrench_W": None if rec.task_wrench_W is None else
-            _eval(nlp, x, p, rec.task_wrench_W).ravel().tolist(),
-            "task_frame_W": None if rec.task_point_W is None else
-            pose7(_se3(nlp, x, p, rec.task_point_W)),
+            "task_wrench_W": None if v["task_w"] is None else v["task_w"].tolist(),
+            "task_frame_W": None if v["task_X"] is None else pose7(v["task_X"]),
             "ee_wrench_W": ee,
             "joint_torques": tq,
             "terms": by_kf.get(rec.index, []),
@@ -256,14 +298,14 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
 
 
 def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution) -> list[MotionSpec]:
-    nlp, x, p = kf.nlp, kf.x, kf.p
+    values = record_values(kf)
     q_prev = {r: m.q_home.copy() for r, m in ctx.robots.items()}
     poses_prev = {m.name: m.X_W_init for m in ctx.problem.scene.movables}
     carried_prev: dict[str, str] = {}
     specs = []
     for rec, a in zip(kf.records, skeleton, strict=True):
-        q_now = {r: _eval(nlp, x, p, rec.q[r]).ravel() for r in ctx.robots}
-        poses_now = {o: _se3(nlp, x, p, pose) for o, pose in rec.poses.items()}
+        q_now = values[rec.index]["q"]
+        poses_now = values[rec.index]["poses"]
         changed = [r for r in ctx.robots if not np.allclose(q_now[r], q_prev[r], atol=1e-7)]
         order = [r for r in changed if r != a.robot] + [r for r in changed if r == a.robot]
         q_during = dict(q_prev)
