@@ -7,7 +7,8 @@ Layout (W: table top z = 0, x away from the robots): two Pandas at (0, +-0.30, 0
 +x ("left" at +y); the table region spans x in [0.2, 0.9], y in [-0.6, 0.6]; the bottle
 starts at a seeded random pose in x in [0.42, 0.58], y in [-0.06, 0.06]; blue mat at
 (0.40, 0.25), red mat at (0.40, -0.22); the vise at (0.62, 0.24) (jaws close along y);
-the pusher tool stands upright in a rack at (0.30, 0.0).
+the pusher tool stands upright in a rack at (0.30, 0.0); each arm stands on a 0.24 m square
+steel pedestal, top at z = 0.
 
 Hand calculations (the margins the tests re-derive with the full model):
 * table torsion capacity at the largest push: c r mu (F + m g) =
@@ -86,6 +87,7 @@ MAT_SIZE = (0.14, 0.14)
 MAT_THICKNESS = 0.005
 VISE_XY = (0.62, 0.24)
 PUSHER_XY = (0.30, 0.0)
+PEDESTAL_SIZE = (0.24, 0.24, 0.70)
 
 
 def _tr(x, y, z, yaw=0.0) -> pin.SE3:
@@ -152,7 +154,12 @@ def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...]
     if pusher:
         movables.append(pusher_object(P))
     robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0)) for r in robots)
-    return Scene(robot_specs, table, tuple(surfaces), tuple(vises), tuple(movables), P)
+    # each arm stands on a steel pedestal whose top is level with the table top
+    pedestals = tuple(
+        Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
+             _tr(*ROBOT_BASES[r], -PEDESTAL_SIZE[2] / 2), "steel") for r in robots)
+    return Scene(robot_specs, table, tuple(surfaces), tuple(vises), tuple(movables), P,
+                 static_parts=pedestals)
 
 
 def gripper(P: ParamTable) -> GripperSpec:
