@@ -9,7 +9,6 @@ axes) is ``(f, tau_a + (a - b) x f)`` at point b (DESIGN section 3, via
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 import pinocchio as pin
 
 from lgp_force.mechanics import transport_wrench
@@ -29,11 +28,6 @@ def inverse(A: Pose) -> Pose:
     return -A[1].T @ A[0], A[1].T
 
 
-def rot_z(theta) -> ca.SX:
-    c, s = ca.cos(theta), ca.sin(theta)
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-
-
 def move_wrench(w_W, a, b):
     """Wrench in world axes about point a -> about point b (world axes)."""
     return transport_wrench(w_W, ca.SX.eye(3), a - b)
@@ -43,9 +37,3 @@ def in_frame(w_W, X_WF: Pose):
     """World-axes wrench about F's origin -> F's axes (rotation only)."""
     return transport_wrench(w_W, X_WF[1].T, ca.SX.zeros(3))
 
-
-def numeric(X: Pose, fn_inputs=None) -> pin.SE3:
-    """Evaluate a constant pose expression to ``pin.SE3``."""
-    p = np.array(ca.evalf(X[0])).ravel()
-    R = np.array(ca.evalf(X[1]))
-    return pin.SE3(R, p)

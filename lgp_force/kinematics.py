@@ -27,7 +27,6 @@ from functools import cached_property
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
 from lgp_force.robot import RobotModel
 
@@ -175,9 +174,3 @@ class SymbolicKinematics:
         """``Function('gravity', [q], [g])``: joint torques [N m] that hold the arm still."""
         return ca.Function("gravity", [self.q], [self.gravity_sx()], ["q"], ["g"])
 
-
-def numeric_frame_pose(robot: RobotModel, q: np.ndarray, frame: str) -> pin.SE3:
-    """Plain Pinocchio FK of ``frame`` (the reference the SX code is tested against)."""
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, np.asarray(q, dtype=float))
-    return data.oMf[robot.frame_id(frame)]

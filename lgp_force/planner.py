@@ -26,11 +26,11 @@ import pinocchio as pin
 from lgp_force.ik import best_ik
 from lgp_force.kinematics import SymbolicKinematics
 from lgp_force.motion import MotionSpec, solve_motions
-from lgp_force.nlp import NLPWorkspace, SolveOptions, TermKind, compile_nlp
+from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
 from lgp_force.plan import Plan, Status, Tried, pose7
 from lgp_force.relaxation import check_action, mu_values
 from lgp_force.robot import load_panda
-from lgp_force.translate import KeyframeTranslator, fixture_kind
+from lgp_force.translate import KeyframeTranslator
 from skeletons import ModeKind, SkeletonTree, simulate
 
 FEAS_TOL = 1e-5  # normalised margin tolerance for "holds"
@@ -479,8 +479,4 @@ def enumerate_strategies(problem, *, max_depth: int = 2, limit: int = 20, seed: 
     return [_finish(p, tried, timing) for p in found]
 
 
-def fixture_of(problem, fixture: str) -> str:
-    return fixture_kind(problem, fixture)
-
-
-__all__ = ["solve", "enumerate_strategies", "TermKind"]
+__all__ = ["enumerate_strategies", "solve"]
