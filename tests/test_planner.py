@@ -170,3 +170,66 @@ def test_cli_infeasible_exit_1_and_params():
 def test_time_limit_gives_typed_timeout():
     plan = lgp_force.solve(bottle.problem("fixturing"), seed=0, time_limit_s=0.0)
     assert plan.status is Status.TIMEOUT and "time limit" in plan.reason
+
+
+def _wrench_about(w, p_from, p_to):
+    """World-axes wrench about p_from -> about p_to (tau + (p_from - p_to) x f)."""
+    w = np.asarray(w, float)
+    return np.concatenate([w[:3], w[3:] + np.cross(np.asarray(p_from) - p_to, w[:3])])
+
+
+def test_two_arm_plan_balances_the_bottle(two_arm_plan):
+    """Statics of the bottle, recomputed with Pinocchio FK from the plan's q: the two hands'
+    wrenches plus the bottle's weight leave only a vertical compressive force for the table
+    (which carries the normal load and no friction when the second arm is the fixture)."""
+    import pinocchio as pin
+
+    from tests.plan_check import _tcp, robots_of
+
+    d = two_arm_plan.to_json()
+    robots = robots_of(d)
+    kf = [a for a in d["actions"] if a["contact"]][-1]["keyframe"]
+    bodies = {b["name"]: b for b in kf["bodies"]}
+    p_B = np.array(bodies["bottle/foot"]["X_W"][:3]) - np.array([0, 0, 0.005])
+    total = np.zeros(6)
+    for r, w in kf["ee_wrench_W"].items():
+        p_T = _tcp(robots[r], kf["q"][r]).translation
+        total += _wrench_about(w, p_T, p_B)
+    p = bottle.problem("fixturing", seed=0)
+    m = p.scene.movable("bottle")
+    X_WO = pin.XYZQUATToSE3(np.array(bodies["bottle/foot"]["X_W"])) * m.parts[0].X_OP.inverse()
+    p_com = X_WO.act(np.array(m.com_O))
+    total += _wrench_about([0, 0, -9.81 * m.mass, 0, 0, 0], p_com, p_B)
+    # what is left must be -(surface reaction): a pure push down on the table
+    assert np.allclose(total[[0, 1, 3, 4, 5]], 0.0, atol=1e-5), total
+    assert total[2] < 0.0  # compressive
+    # the hand on the cap applies the required 0.25 N m twist about the bottle axis
+    pusher = _forceful(two_arm_plan)["robot"]
+    w_push = _wrench_about(kf["ee_wrench_W"][pusher],
+                           _tcp(robots[pusher], kf["q"][pusher]).translation, p_B)
+    assert w_push[5] == pytest.approx(0.25, abs=1e-6)
+
+
+def test_mat_friction_holds_by_hand_calculation(push_twist_plans):
+    """On the red mat (no fixture arm) the hand's wrench plus the weight must lie inside the
+    mat's patch limit surface: (f_x^2+f_y^2)/(mu N)^2 + tau_z^2/(mu N c r)^2 <= 1."""
+    from tests.plan_check import _tcp, robots_of
+
+    p = bottle.problem("push-twist", without=("second_arm",), seed=0)
+    mu, m = p.scene.params["friction.bottle.red_mat"], p.scene.movable("bottle")
+    for plan in push_twist_plans:
+        d = plan.to_json()
+        robots = robots_of(d)
+        kf = [a for a in d["actions"] if a["contact"]][-1]["keyframe"]
+        bodies = {b["name"]: b for b in kf["bodies"]}
+        p_B = np.array(bodies["bottle/foot"]["X_W"][:3]) - np.array([0, 0, 0.005])
+        (r, w), = kf["ee_wrench_W"].items()
+        total = _wrench_about(w, _tcp(robots[r], kf["q"][r]).translation, p_B)
+        if "pusher" in [mv.name for mv in p.scene.movables] and any(
+                a["contact"] == "tool" for a in d["actions"]):
+            # the hand's wrench also carries the tool's weight (vertical: no tau_z, no shear)
+            total[2] -= 9.81 * p.scene.movable("pusher").mass
+        N = -(total[2] - 9.81 * m.mass)  # table normal force (push + weight)
+        lhs = (total[0] ** 2 + total[1] ** 2) / (mu * N) ** 2 + \
+            total[5] ** 2 / (mu * N * 0.6 * m.base_radius) ** 2
+        assert N > 0 and lhs <= 1.0 + 1e-6, (plan.strategy, lhs)
