@@ -1,14 +1,17 @@
 """Motion NLP: waypoints per moving arm between consecutive keyframes (DESIGN section 5).
 
-For action k with robot r, the motion goes from r's configuration at keyframe k-1 (the
-home configuration before the first action) to keyframe k, while every other arm stays
-where it is. Variables: ``n_waypoints - 2`` interior waypoints per motion (the ends are
-the keyframe solution). Cost: the sum of squared joint steps (smoothness, path length).
-Constraints at every interior waypoint: joint limits (bounds) and coal distances >=
-``margin`` against the table and vise, the other arm, resting objects, and for a carried
-object against the table and vise. The hand may touch the object it grasps or releases at
-either end of the motion (declared contact). Warm start: linear interpolation of the
-keyframes. All motions of a plan are ONE NLP with ONE batched distance Callback.
+For action k, every arm whose configuration changes between keyframes k-1 and k moves:
+first the idle arms that step out of the way, then the acting arm, each while the others
+stay where they are (the home configuration before the first action). Variables:
+``n_waypoints - 2`` interior waypoints per motion (the ends are the keyframe solution).
+Cost: the sum of squared joint steps (smoothness, path length). Constraints at every
+interior waypoint: joint limits (bounds) and coal distances >= ``margin`` against the
+table and vise, the other arm, resting objects, between the arm's own links (the link
+pairs the Panda SRDF leaves enabled), and for a carried object against the table and
+vise. The hand may touch the object it grasps or releases at either end of the motion
+(declared contact). Warm start: linear interpolation of the keyframes. All motions of a
+plan are ONE NLP with ONE batched distance Callback; pairs farther than
+``ACTIVE_DISTANCE`` at the warm start join only if the first solution brings them close.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import pinocchio as pin
 from lgp_force.collision import CollisionObject, symbolic_pose_vector
 from lgp_force.frames import compose, const
 from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
+from lgp_force.robot import self_collision_link_pairs
 from lgp_force.translate import BASE_LINKS, HAND_LINKS
 
 MOTION_MARGIN = 0.005  # [m]
@@ -133,6 +137,8 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints:
                     if owner is not None and owner in spec.touch and c.frame in HAND_LINKS:
                         continue
                     ws.distance(obj.name, sname, MOTION_MARGIN, m_i)
+            for a, b in self_collision_link_pairs(rm, BASE_LINKS):
+                ws.distance(f"m{m_i}/t{t}/{a.name}", f"m{m_i}/t{t}/{b.name}", MOTION_MARGIN, m_i)
             if spec.carried is not None:
                 X_WT = kin[spec.robot].fk(rm.ee_frame)(qv)
                 X_WO = compose(X_WT, const(spec.X_TO))
@@ -165,8 +171,10 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints:
         paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
     d = np.array(nlp.eval_d(x)).ravel() if nlp.eval_d is not None else np.array([np.inf])
     margins = np.array([m for _, _, m, _ in ws.pairs]) if ws.pairs else np.zeros(1)
-    ok = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and \
-        bool(np.all(d - margins >= -1e-5))
+    # accepted when every distance holds at the returned waypoints (also at the iteration
+    # limit: a collision-free path that is not yet the smoothest is still collision-free)
+    ok = bool(np.all(np.isfinite(x))) and nlp.bound_violation(x) < 1e-6 and \
+        bool(np.all(d - margins >= -1e-5)) and _all_pairs_hold(ws, all_pairs, x)
     return MotionResult(ok, paths, float(np.min(d)), int(stats.get("iter_count", 0)), t1 - t0,
                         t2 - t1)
 

@@ -124,8 +124,10 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
         solve_s += t2 - t1
         margins = nlp.term_margins(x, p)
         worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
-        ok = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and \
-            (not worst or worst[0][0] >= -FEAS_TOL) and nlp.bound_violation(x) < 1e-6
+        # accepted when every term holds at the returned point, whatever IPOPT's status
+        # (a feasible iterate at the iteration limit is a valid plan, only not cost-optimal)
+        ok = bool(np.all(np.isfinite(x))) and (not worst or worst[0][0] >= -FEAS_TOL) and \
+            nlp.bound_violation(x) < 1e-6
         viol = [f"{n} ({v:+.3g})" for v, n in worst[:3] if v < -FEAS_TOL]
         reason = "" if ok else ("keyframe NLP failed after restarts; worst terms: " +
                                 (", ".join(viol) if viol else stats["return_status"]))

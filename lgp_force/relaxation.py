@@ -110,15 +110,18 @@ def check_action(problem, contact: str, fixture: str) -> RelaxationResult:
         ok = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         margins = nlp.term_margins(x, p)
         viol = min((float(np.min(m)) for _, m in margins), default=0.0)
-        results[mode] = (ok and viol > -1e-6, x, nlp, margins)
-    ok, x, nlp, margins = results["max_tau"]
+        results[mode] = (ok and viol > -1e-6, x, nlp, margins, stats["return_status"])
+    ok, x, nlp, margins, status = results["max_tau"]
+    # a convex problem: its optimum, or IPOPT's infeasibility certificate, is a proof
+    proven = ok or status == "Infeasible_Problem_Detected"
     parts = nlp.split(x)
     tau_max = float(parts["tau"][0]) if ok else 0.0
     F_at = float(parts["push"][0])
     binding = min(margins, key=lambda tm: float(np.min(tm[1])))[0].name if margins else ""
-    feasible = ok and tau_max >= task.twist * (1 + 1e-6)
+    # only a proof prunes: an unconverged maximisation counts as feasible
+    feasible = (not proven) or (ok and tau_max >= task.twist * (1 + 1e-6))
     band = None
-    if feasible and results["min_push"][0] and results["max_push"][0]:
+    if ok and feasible and results["min_push"][0] and results["max_push"][0]:
         lo = float(results["min_push"][2].split(results["min_push"][1])["push"][0])
         hi = float(results["max_push"][2].split(results["max_push"][1])["push"][0])
         band = (lo, hi)

@@ -94,6 +94,7 @@ class RobotModel:
     tau_max: np.ndarray
     q_lower: np.ndarray
     q_upper: np.ndarray
+    disabled_pairs: frozenset = frozenset()  # SRDF link pairs that never/always touch
     ee_frame: str = EE_FRAME
     q_home: np.ndarray = field(
         default_factory=lambda: np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
@@ -223,8 +224,33 @@ def load_panda(name: str, X_W_base: pin.SE3 | None = None, *,
         tau_max=np.array(model.effortLimit, dtype=float).copy(),
         q_lower=np.array(model.lowerPositionLimit, dtype=float).copy(),
         q_upper=np.array(model.upperPositionLimit, dtype=float).copy(),
+        disabled_pairs=_srdf_disabled_pairs(),
         _cache={"finger_opening": finger_opening},
     )
+
+
+def _srdf_disabled_pairs() -> frozenset:
+    """Link pairs of ``panda.srdf``'s ``disable_collisions`` (adjacent, never or always in
+    contact); self-collision is checked between every other pair of links."""
+    import xml.etree.ElementTree as ET
+
+    path = os.path.join(example_robot_data_share(), "example-robot-data", "robots",
+                        "panda_description", "srdf", "panda.srdf")
+    root = ET.parse(path).getroot()
+    return frozenset(frozenset((e.get("link1"), e.get("link2")))
+                     for e in root.iter("disable_collisions"))
+
+
+def self_collision_link_pairs(robot: RobotModel, skip: tuple[str, ...] = ()) -> list:
+    """Pairs of capsules (a, b) of one arm to keep apart: different links, not disabled
+    by the SRDF, neither on a link in ``skip``."""
+    caps = [c for c in robot.capsules if c.frame not in skip]
+    out = []
+    for i, a in enumerate(caps):
+        for b in caps[i + 1:]:
+            if a.frame != b.frame and frozenset((a.frame, b.frame)) not in robot.disabled_pairs:
+                out.append((a, b))
+    return out
 
 
 def _lock_ids(full: pin.Model) -> list[int]:

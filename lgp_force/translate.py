@@ -17,8 +17,9 @@ Modes -> terms (names ``k<i>/<action>/<term>``):
   top / tool tip on the cap top), the push force ``F`` in ``[push_min, push_max]``, and both
   forceful chains of DESIGN section 3 via ``push_twist_chain`` -- the same function the
   statics relaxation (``relaxation.py``) evaluates on nominal frames.
-* every keyframe: coal distances >= 1 cm between arms, arms and scene parts, except the
-  declared contacts (a hand and the object it grasps/touches/carries).
+* every keyframe: coal distances >= 1 cm between arms, arms and scene parts, and between
+  the links of one arm (self-collision: every link pair the Panda SRDF does not disable),
+  except the declared contacts (a hand and the object it grasps/touches/carries).
 
 Friction coefficients are NLP *parameters* ``mu_<a>_<b>`` (robust variants replace them by
 decision variables).
@@ -37,7 +38,7 @@ from lgp_force.collision import CollisionObject, symbolic_pose_vector
 from lgp_force.frames import Pose, compose, const, in_frame, inverse, move_wrench
 from lgp_force.kinematics import GRAVITY_W, SymbolicKinematics
 from lgp_force.nlp import NLPWorkspace
-from lgp_force.robot import RobotModel
+from lgp_force.robot import RobotModel, self_collision_link_pairs
 from lgp_force.tasks import GraspKind, GraspSpec
 from skeletons import ModeKind
 
@@ -336,6 +337,8 @@ class KeyframeTranslator:
                         margin = COLLISION_MARGIN
                     for pn in parts:
                         ws.distance(gname, pn, margin, k)
+            for a, b in self_collision_link_pairs(self.robots[ra], BASE_LINKS):
+                ws.distance(f"k{k}/{a.name}", f"k{k}/{b.name}", COLLISION_MARGIN, k)
             for rb in rnames[i + 1:] + [r for r in rnames[:i] if r not in moving]:
                 for ga, fa in caps[ra]:
                     if fa in ("panda_link2", "panda_link3"):

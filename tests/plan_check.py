@@ -11,7 +11,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.robot import load_panda
+from lgp_force.robot import load_panda, self_collision_link_pairs
 
 HAND = ("panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_link7")
 BASE = ("panda_link0", "panda_link1")
@@ -66,6 +66,12 @@ def min_distances(robots, q, bodies, touching: set[tuple[str, str]], skip_bodies
                 d = _dist(g, X, _shape(b), pin.XYZQUATToSE3(np.array(b["X_W"])))
                 if d < worst[0]:
                     worst = (d, f"{c.name}|{b['name']}")
+    for rname, robot in robots.items():  # self-collision: link pairs the SRDF leaves enabled
+        X = {c.name: Xc for c, Xc in caps[rname]}
+        for a, b in self_collision_link_pairs(robot, BASE):
+            d = _dist(a.coal_geometry(), X[a.name], b.coal_geometry(), X[b.name])
+            if d < worst[0]:
+                worst = (d, f"{a.name}|{b.name}")
     names = list(caps)
     for i, a in enumerate(names):
         for b in names[i + 1:]:
