@@ -139,12 +139,21 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
     return last
 
 
+def _holds(nlp, x, p) -> bool:
+    """Every term of ``nlp`` holds at ``x`` (normalised margins >= -FEAS_TOL)."""
+    if not np.all(np.isfinite(x)):
+        return False
+    return min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0) >= -FEAS_TOL
+
+
 def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict) -> dict[int, list | None]:
     """Feasible push band of each forceful keyframe, verified with the full keyframe NLP.
 
     The statics band (relaxation, kinematics dropped) is an outer bound of the true band;
-    each of its ends (0.1 % inside) is re-solved with the whole keyframe NLP (kinematics,
-    torques, collisions) with the push force fixed there, warm-started at the plan. Both ends
+    each of its ends (0.1 % inside) is checked with the whole keyframe NLP (kinematics,
+    torques, collisions): first the plan itself with F moved there (and every grip force at
+    its maximum, which no grasp term penalises), else the NLP
+    re-solved with F fixed there, warm-started at the plan. Both ends
     feasible -> the band holds for the full model; otherwise ``None`` (not verified).
     """
     out = {}
@@ -166,12 +175,14 @@ def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict) -> dict[int, l
             lbx[sl] = ubx[sl] = F
             x0 = kf.x.copy()
             x0[sl] = F
-            x, stats = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx)
-            worst = min((float(np.min(m)) for _, m in kf.nlp.term_margins(x, kf.p)),
-                        default=0.0)
-            ok_all &= stats["return_status"] in ("Solve_Succeeded",
-                                                 "Solved_To_Acceptable_Level") and \
-                worst >= -FEAS_TOL
+            for name, gsl in kf.nlp.x_slices.items():  # a firmer grip never hurts a grasp
+                if name.startswith("grip_"):
+                    x0[gsl] = kf.nlp.ubx[gsl]
+            if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
+                continue
+            x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx)
+            ok_all &= _holds(kf.nlp, x, kf.p) and bool(
+                np.all(x >= lbx - 1e-6) and np.all(x <= ubx + 1e-6))
         out[k] = ends if ok_all else None
     return out
 

@@ -233,3 +233,17 @@ def test_mat_friction_holds_by_hand_calculation(push_twist_plans):
         lhs = (total[0] ** 2 + total[1] ** 2) / (mu * N) ** 2 + \
             total[5] ** 2 / (mu * N * 0.6 * m.base_radius) ** 2
         assert N > 0 and lhs <= 1.0 + 1e-6, (plan.strategy, lhs)
+
+
+def test_higher_table_friction_makes_table_fixturing_feasible():
+    """--set friction.bottle.table=0.3: the one-action table strategy appears, with a push
+    band starting at the hand-calculated 0.25 / (0.6 * 0.04 * 0.3) - 0.3 * 9.81 = 31.78 N."""
+    plan = lgp_force.solve(bottle.problem("fixturing", overrides={"friction.bottle.table": 0.3}),
+                           seed=0)
+    assert plan.status is Status.SOLVED and len(plan.strategy) == 1
+    act = _forceful(plan)
+    assert act["fixture"] == "surface:table"
+    assert act["statics_band"][0] == pytest.approx(0.25 / (0.6 * 0.04 * 0.3) - 0.3 * 9.81,
+                                                   abs=0.01)
+    assert act["push_band"] is not None and act["push_band"][0] >= act["statics_band"][0]
+    check_plan(plan.to_json())
