@@ -430,7 +430,26 @@ def _buffer(view, n: int) -> np.ndarray:
     return np.zeros(n) if view is None else np.frombuffer(view, dtype=np.float64, count=n)
 
 
-class DistanceJacobianCallback(ca.Callback):
+class _ZeroJacobian:
+    """Mixin for Jacobian callbacks: their own Jacobian is structurally zero (pattern and
+    value), so CasADi's Hessian of the Lagrangian drops the distance curvature."""
+
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        return ca.Sparsity(self.sparsity_out(oind).numel(), self.sparsity_in(iind).numel())
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        f = zero_jacobian(self, name, inames, onames)
+        self._keep.append(f)
+        return f
+
+
+class DistanceJacobianCallback(_ZeroJacobian, ca.Callback):
     """``(poses, out_d) -> dd/dposes`` (sparse, witness points), created by
     ``DistanceCallback``; its own Jacobian is declared structurally zero."""
 
@@ -466,19 +485,6 @@ class DistanceJacobianCallback(ca.Callback):
         m._fill_jacobian(poses, w, out)
         return 0
 
-    def has_jac_sparsity(self, oind, iind):
-        return True
-
-    def get_jac_sparsity(self, oind, iind, symmetric):
-        return ca.Sparsity(self.sparsity_out(oind).numel(), self.sparsity_in(iind).numel())
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        f = zero_jacobian(self, name, inames, onames)
-        self._keep.append(f)
-        return f
 
 
 def zero_jacobian(cb: ca.Callback, name, inames, onames) -> ca.Function:
@@ -638,7 +644,7 @@ class DecisionDistanceCallback(ca.Callback):
         return cb
 
 
-class _DistanceJacobianX(ca.Callback):
+class _DistanceJacobianX(_ZeroJacobian, ca.Callback):
     """``(x, out_d) -> dd/dx``; its own Jacobian is structurally zero."""
 
     def __init__(self, name: str, parent: DecisionDistanceCallback):
@@ -664,19 +670,6 @@ class _DistanceJacobianX(ca.Callback):
     def eval(self, arg):
         return [self.parent.jacobian_value(arg[0])]
 
-    def has_jac_sparsity(self, oind, iind):
-        return True
-
-    def get_jac_sparsity(self, oind, iind, symmetric):
-        return ca.Sparsity(self.sparsity_out(oind).numel(), self.sparsity_in(iind).numel())
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        f = zero_jacobian(self, name, inames, onames)
-        self._keep.append(f)
-        return f
 
 
 
