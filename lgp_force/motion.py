@@ -59,27 +59,31 @@ MOTION_OPTIONS = SolveOptions(max_iter=300)
 ACTIVE_DISTANCE = 0.15
 
 
-def _pair_distances(ws, pairs, x):
-    """Numeric distances of ``pairs`` at decision vector ``x`` (plain coal)."""
-    from lgp_force.collision import DistanceModel
+class _AllPairs:
+    """Plain coal distances of every candidate pair of a motion workspace as a function of
+    the decision vector (one DistanceModel and one pose Function, built once)."""
 
-    sources = list(ws.source_exprs)
-    model = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in pairs],
-                          sources)
-    xs = ca.vertcat(*ws.x)
-    pose = ca.Function("p", [xs], [ca.vertcat(*[ws.source_exprs[s] for s in sources])])
-    return model.distances(np.array(pose(x)).ravel())
+    def __init__(self, ws: NLPWorkspace, pairs):
+        from lgp_force.collision import DistanceModel
 
+        sources = list(ws.source_exprs)
+        self.pairs = list(pairs)
+        self.margins = np.array([m for _, _, m, _ in self.pairs])
+        self.model = DistanceModel(list(ws.geometries.values()),
+                                   [(a, b) for a, b, _, _ in self.pairs], sources)
+        xs = ca.vertcat(*ws.x)
+        self.pose = ca.Function("poses", [xs], [ca.vertcat(*[ws.source_exprs[s]
+                                                            for s in sources])])
 
-def _near_pairs(ws, pairs, cutoff):
-    x0 = np.concatenate(ws.x0)
-    d = _pair_distances(ws, pairs, x0)
-    return [pr for pr, di in zip(pairs, d, strict=True) if di < cutoff]
+    def distances(self, x) -> np.ndarray:
+        return self.model.distances(np.array(self.pose(x)).ravel())
 
+    def near(self, x, cutoff):
+        d = self.distances(x)
+        return [pr for pr, di in zip(self.pairs, d, strict=True) if di < cutoff]
 
-def _all_pairs_hold(ws, pairs, x) -> bool:
-    d = _pair_distances(ws, pairs, x)
-    return bool(np.all(d - np.array([m for _, _, m, _ in pairs]) >= -1e-5))
+    def hold(self, x) -> bool:
+        return bool(np.all(self.distances(x) - self.margins >= -1e-5))
 
 
 def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints: int = 8,
@@ -154,15 +158,18 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints:
             ws.add_cost(f"m{m_i}/smooth_{t}", path[t + 1] - path[t], 1.0)
         waypoints.append(qs)
     all_pairs = list(ws.pairs)
-    ws.pairs = _near_pairs(ws, all_pairs, ACTIVE_DISTANCE)
+    checker = _AllPairs(ws, all_pairs)
+    ws.pairs = checker.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
     nlp = compile_nlp(ws, options=options)
     t1 = time.perf_counter()
     x, stats = nlp.solve(nlp.x0, np.zeros(0))
-    if not _all_pairs_hold(ws, all_pairs, x):
+    all_hold = checker.hold(x)
+    if not all_hold:
         # a pair that was far at the warm start came close: solve again with every pair
         ws.pairs = all_pairs
         nlp = compile_nlp(ws, options=options)
         x, stats = nlp.solve(x, np.zeros(0))
+        all_hold = checker.hold(x)
     t2 = time.perf_counter()
     parts = nlp.split(x)
     paths = []
@@ -174,7 +181,8 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints:
     # accepted when every distance holds at the returned waypoints (also at the iteration
     # limit: a collision-free path that is not yet the smoothest is still collision-free)
     ok = bool(np.all(np.isfinite(x))) and nlp.bound_violation(x) < 1e-6 and \
-        bool(np.all(d - margins >= -1e-5)) and _all_pairs_hold(ws, all_pairs, x)
-    return MotionResult(ok, paths, float(np.min(d)), int(stats.get("iter_count", 0)), t1 - t0,
-                        t2 - t1)
+        bool(np.all(d - margins >= -1e-5)) and all_hold
+    d_all = checker.distances(x) if all_pairs else np.array([np.inf])
+    return MotionResult(ok, paths, float(np.min(d_all)), int(stats.get("iter_count", 0)),
+                        t1 - t0, t2 - t1)
 

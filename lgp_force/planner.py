@@ -91,16 +91,21 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
     last = None
     nlps = 0
     translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin)
+    nlp = records = None
     for r in range(restarts):
         rng = np.random.default_rng([seed, r])
         t0 = time.perf_counter()
-        ws = NLPWorkspace()
-        records = translator.build(skeleton, ws, rng)
-        nlp = compile_nlp(ws, options=SolveOptions(max_iter=100,
-                                                    max_wall_time=max(1.0, time_left)))
+        # the NLP's structure does not depend on the restart: compile it once; later
+        # restarts walk the skeleton again only for their (random) IK seed targets
+        ws_r = NLPWorkspace()
+        records_r = translator.build(skeleton, ws_r, rng)
+        if nlp is None:
+            ws, records = ws_r, records_r
+            nlp = compile_nlp(ws, options=SolveOptions(max_iter=100,
+                                                        max_wall_time=max(1.0, time_left)))
         x0 = nlp.x0.copy()
         q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
-        for rec in records:
+        for rec in records_r:
             for robot in ctx.robots:  # idle arms: start where they were
                 key = f"q_{robot}_k{rec.index}"
                 if robot not in rec.seeds and key in nlp.x_slices:
