@@ -51,7 +51,6 @@ class NLPWorkspace:
     g_scale: list[ca.SX] = field(default_factory=list)
     terms: list[TermInfo] = field(default_factory=list)
     cost: list[tuple[str, ca.SX, float]] = field(default_factory=list)
-    linear_cost: list[tuple[str, ca.SX]] = field(default_factory=list)
     geometries: dict[str, CollisionObject] = field(default_factory=dict)
     source_exprs: dict[str, ca.SX] = field(default_factory=dict)
     pairs: list[tuple[str, str, float, int]] = field(default_factory=list)  # a, b, margin, k
@@ -92,10 +91,6 @@ class NLPWorkspace:
     def add_cost(self, name: str, expr, weight: float):
         """Least-squares cost ``weight * ||expr||^2``."""
         self.cost.append((name, ca.SX(expr), float(weight)))
-
-    def add_linear_cost(self, name: str, expr):
-        """A scalar cost added as is (e.g. ``band_dir * F`` to push a force to a bound)."""
-        self.linear_cost.append((name, ca.SX(expr)))
 
     def add_geometry(self, obj: CollisionObject, source_expr: ca.SX | None):
         self.geometries[obj.name] = obj
@@ -191,8 +186,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
     g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
     s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
-    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
-        (e for _, e in ws.linear_cost), ca.SX(0))
+    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0))
     eval_g = ca.Function("terms", [x_sx, p_sx], [g_sx, s_sx], ["x", "p"], ["g", "scale"])
     lbg, ubg = [], []
     for t in ws.terms:

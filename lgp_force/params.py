@@ -124,6 +124,11 @@ class ParamTable:
         return FrictionSpec(m1, m2, self[key], Uncertainty.NORMAL, spread)
 
 
+def mu_param_name(friction_key: str) -> str:
+    """NLP parameter name of a friction coefficient: ``friction.a.b`` -> ``mu_a_b``."""
+    return "mu_" + "_".join(friction_key.split(".")[1:])
+
+
 def parse_overrides(items: Iterable[str]) -> dict[str, str]:
     """Parse ``KEY=VALUE`` strings (the CLI's ``--set``); malformed items raise."""
     out: dict[str, str] = {}

@@ -21,6 +21,7 @@ import pinocchio as pin
 
 from lgp_force.frames import const
 from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
+from lgp_force.params import mu_param_name
 from lgp_force.translate import fixture_kind, push_twist_chain
 
 
@@ -132,11 +133,8 @@ def check_action(problem, contact: str, fixture: str) -> RelaxationResult:
                             "" if feasible else reason)
 
 
-def mu_values(problem, ws: NLPWorkspace, extra: dict[str, float] | None = None) -> np.ndarray:
-    """Values of a workspace's parameters: nominal friction for every ``mu_<a>_<b>``, and
-    ``extra[name]`` (default 0) for the others (e.g. ``band_dir``)."""
+def mu_values(problem, ws: NLPWorkspace) -> np.ndarray:
+    """Nominal friction for every ``mu_<a>_<b>`` parameter of a workspace, in its order."""
     P = problem.scene.params
-    extra = extra or {}
-    table = {"mu_" + "_".join(k.split(".")[1:]): P[k] for k in P.keys()
-             if k.startswith("friction.")}
-    return np.array([table[n] if n in table else extra.get(n, 0.0) for n in ws.p_names])
+    table = {mu_param_name(k): P[k] for k in P.keys() if k.startswith("friction.")}
+    return np.array([table[n] for n in ws.p_names])

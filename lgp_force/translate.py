@@ -38,6 +38,7 @@ from lgp_force.collision import CollisionObject, symbolic_pose_vector
 from lgp_force.frames import Pose, compose, const, in_frame, inverse, move_wrench
 from lgp_force.kinematics import GRAVITY_W, SymbolicKinematics
 from lgp_force.nlp import NLPWorkspace
+from lgp_force.params import mu_param_name
 from lgp_force.robot import RobotModel, self_collision_link_pairs
 from lgp_force.tasks import GraspKind, GraspSpec
 from skeletons import ModeKind
@@ -56,8 +57,6 @@ class ObjState:
     carried_by: str | None = None
     X_TO: Pose | None = None
     held_by: str | None = None
-    in_vise: str | None = None
-    vise_closed: bool = False
 
 
 @dataclass
@@ -97,8 +96,7 @@ def fixture_label(problem, fixture: str) -> str:
 
 
 def mu_param(ws: NLPWorkspace, problem, a: str, b: str) -> ca.SX:
-    key = problem.scene.params.friction_key(a, b)
-    return ws.param("mu_" + "_".join(key.split(".")[1:]))
+    return ws.param(mu_param_name(problem.scene.params.friction_key(a, b)))
 
 
 def grasp_term(ws: NLPWorkspace, k: int, label: str, w_G, N, *, mu, r, c, round_axis,
@@ -405,7 +403,8 @@ class KeyframeTranslator:
                         st.carried_by = robot
                         st.X_TO = compose(inverse(X_WT), st.pose)
                         num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
-                        self.payload_terms(ws, k, name, robot, oname, X_WT, st.pose, rec)
+                        self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT,
+                                           st.pose, rec)
                     else:
                         st.held_by = robot
                         w0 = ca.DM.zeros(6)
@@ -417,7 +416,8 @@ class KeyframeTranslator:
                     st = objects[oname]
                     X_WT = self.tcp(robot, q_cur[robot])
                     X_WO = compose(X_WT, st.X_TO)
-                    self.payload_terms(ws, k, name, robot, oname, X_WT, X_WO, rec)
+                    self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, X_WO,
+                                       rec)
                     zO = X_WO[1][:, 2]
                     ws.eq(f"{name}/upright", ca.vertcat(zO[0], zO[1]), k)
                     ws.ineq(f"{name}/upright_sign", zO[2] - 0.5, k)
@@ -442,7 +442,6 @@ class KeyframeTranslator:
                         target = pin.SE3(num_pose[oname].rotation,
                                          np.array([*vise.bed.center_xy, vise.bed.top_z]))
                         st.support = vise.name
-                        st.in_vise = vise.name
                     rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
                     num_pose[oname] = target
                     st.pose = X_WO
@@ -451,10 +450,9 @@ class KeyframeTranslator:
                     rec.contacts.append((robot, oname))
                     allowed.add((robot, oname))
                 elif kindm is ModeKind.CLOSE_VISE:
-                    objects[mode.arg("obj")].vise_closed = True
+                    # the jaws' state is symbolic (Fixtured); the vise chain's terms enter
+                    # at the forceful keyframe whose fixture is the vise
                     rec.contacts.append((mode.arg("vise"), mode.arg("obj")))
-                elif kindm is ModeKind.OPEN_VISE:
-                    objects[mode.arg("obj")].vise_closed = False
                 elif kindm in (ModeKind.EXERT_WRENCH, ModeKind.TOOL_WRENCH):
                     self.forceful(ws, k, name, mode, robot, q_cur, objects, rec, num_pose,
                                   num_X_TO, rng, allowed)
@@ -471,7 +469,7 @@ class KeyframeTranslator:
             records.append(rec)
         return records
 
-    def payload_terms(self, ws, k, name, robot, oname, X_WT, X_WO, rec):
+    def payload_terms(self, ws, k, name, robot, q, oname, X_WT, X_WO, rec):
         """Carrying: the grasp holds the payload's weight; joint torques include it."""
         P = self.problem
         obj = P.scene.movable(oname)
@@ -487,12 +485,8 @@ class KeyframeTranslator:
                    c=gr.c_disc, round_axis=round_axis, part_radius=spec.round_radius)
         ws.add_cost(f"{name}/grip", (N - gr.grip_max) / gr.grip_max, 0.01)
         rec.ee_wrench_W[robot] = w_T_W
-        rec.torques[robot] = self.torque_terms(ws, k, name, robot, self._q_of(ws, robot, k),
-                                               w_T_W)
+        rec.torques[robot] = self.torque_terms(ws, k, name, robot, q, w_T_W)
         rec.forces[f"grip_{robot}"] = N
-
-    def _q_of(self, ws, robot, k):
-        return ws.x[ws.x_names.index(f"q_{robot}_k{k}")]
 
     def forceful(self, ws, k, name, mode, robot, q_cur, objects, rec, num_pose, num_X_TO, rng,
                  allowed):

@@ -71,6 +71,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from lgp_force.plan import PLAN_FORMAT  # the plan JSON format this module reads
+
 __all__ = [
     "PLAN_FORMAT",
     "close_viewer",
@@ -82,8 +84,6 @@ __all__ = [
     "write_html",
 ]
 
-#: The plan JSON format this module reads.
-PLAN_FORMAT = "lgp-force/plan@1"
 
 # --- timing [s] and kinematic speeds ---------------------------------------------------
 #: Joint speed of the fastest joint along a motion [rad/s] (before ``speed``).
