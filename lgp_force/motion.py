@@ -1,47 +1,98 @@
-"""Motion NLP: waypoints per moving arm between consecutive keyframes (DESIGN section 5).
+"""Motion NLP: waypoints of every motion of a plan, collision-free along every segment.
 
-For action k, every arm whose configuration changes between keyframes k-1 and k moves:
-first the idle arms that step out of the way, then the acting arm, each while the others
-stay where they are (the home configuration before the first action). Variables:
-``n_waypoints - 2`` interior waypoints per motion (the ends are the keyframe solution).
-Cost: the sum of squared joint steps (smoothness, path length). Constraints at every
-interior waypoint: joint limits (bounds) and coal distances >= ``margin`` against the
-table and vise, the other arm, resting objects, between the arm's own links (the link
-pairs the Panda SRDF leaves enabled), and for a carried object against the table and
-vise. The hand may touch the object it grasps or releases at either end of the motion
-(declared contact). Warm start: linear interpolation of the keyframes. All motions of a
-plan are ONE NLP with ONE batched distance Callback; pairs farther than
-``ACTIVE_DISTANCE`` at the warm start join only if the first solution brings them close.
+The planner splits the time between two keyframes into motions of one arm each (the others
+stand still): ``retreat`` (from a contact just broken, a straight TCP line back to the
+retreat pose of the keyframe NLP), ``transit`` / ``transfer`` (empty-handed / carrying), and
+``approach`` (a straight TCP line from the approach pose onto the contact). Variables: the
+interior waypoints of every motion; the ends are keyframe-NLP configurations.
+
+Constraints, per interior waypoint AND per segment midpoint (``clearance.add_clearance``,
+the same rules as the keyframe NLP, margin ``MOTION_MARGIN``): every link against every
+body, the other arms and their own links; a carried object against the scene. Approach and
+retreat waypoints: the TCP on the segment's straight line (at its fraction of the length)
+with the end's orientation; only there may the hand shapes touch the contact's object and a
+carried object its support. Carrying: the payload's grasp limit surface and the joint
+torques at every waypoint. Steps: each segment moves every joint by at most ``MAX_STEP``.
+
+Continuity between waypoints (why this is enough): the plan is executed as straight
+joint-space segments; the NLP keeps ``MOTION_MARGIN`` at the waypoints and at each
+segment's midpoint, so the shapes are checked every half step (<= 0.05 rad). The
+planner then runs the independent checker (``lgp_force.check``) densely along every
+segment (<= 0.02 rad) and, where a sample is in collision, splits that segment and solves
+again (``solve_motions(..., split=...)``): a dense check with repair. Cost: the sum of
+squared joint steps (smoothness, path length). All motions of a plan are ONE NLP with ONE
+batched distance Callback; pairs farther than ``ACTIVE_DISTANCE`` at the warm start join
+only if the solution brings them close (``PairScreen``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.collision import CollisionObject, symbolic_pose_vector
-from lgp_force.frames import compose, const
-from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
-from lgp_force.robot import self_collision_link_pairs
-from lgp_force.translate import BASE_LINKS, HAND_LINKS
+from lgp_force import mechanics as mech
+from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
+from lgp_force.frames import compose, const, in_frame, move_wrench
+from lgp_force.kinematics import GRAVITY_W
+from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 
 MOTION_MARGIN = 0.005  # [m]
+#: largest joint step of one segment [rad]; with midpoint checks: shapes checked every 0.1
+MAX_STEP = 0.2
+#: segments of an approach / retreat line
+LINE_SEGMENTS = 3
+#: pairs farther apart than this at the warm start are left out of the first solve [m]
+ACTIVE_DISTANCE = 0.06
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A carried object's load on the grasp: mass [kg], centre of mass in the TCP frame,
+    grip force per pad [N] and the grasp model's numbers (DESIGN 3(a))."""
+
+    obj: str
+    mass: float
+    com_T: tuple[float, float, float]
+    grip_N: float
+    mu: float
+    pad_radius: float
+    c: float
+    round_axis: str
+    round_radius: float
+
+    def to_json(self) -> dict:
+        return {"object": self.obj, "mass": self.mass, "com_T": list(self.com_T),
+                "grip_N": self.grip_N, "mu": self.mu, "pad_radius": self.pad_radius,
+                "c": self.c, "round_axis": self.round_axis, "round_radius": self.round_radius}
 
 
 @dataclass(frozen=True)
 class MotionSpec:
     robot: str
     after_action: int  # index of the keyframe the motion starts from (-1: initial)
+    phase: str  # transit | transfer | approach | retreat
     q_start: np.ndarray
     q_end: np.ndarray
-    others: dict  # robot -> q (static during the motion)
-    bodies: dict  # object -> pin.SE3 (static during the motion)
-    carried: str | None  # object moving with the hand
-    X_TO: pin.SE3 | None
-    touch: tuple[str, ...]  # objects the hand may touch (grasped/released at an end)
+    others: dict  # robot -> (q, opening), static during the motion
+    bodies: dict  # object -> pin.SE3 (static during the motion, the carried one at start)
+    opening: float
+    closed_vises: frozenset
+    carried: str | None = None  # object riding on the hand
+    X_TO: pin.SE3 | None = None
+    touch: str | None = None  # approach / retreat: object the hand shapes may touch
+    resting: frozenset = frozenset()  # (object, world body) pairs that may touch
+    touching: frozenset = frozenset()  # frozenset({obj, obj}) pairs that may touch
+    exempt_parts: frozenset = frozenset()
+    held: dict = field(default_factory=dict)  # object -> the other arm holding it
+    payload: Payload | None = None
+
+    @property
+    def line(self) -> bool:
+        return self.phase in ("approach", "retreat")
 
 
 @dataclass(frozen=True)
@@ -52,137 +103,145 @@ class MotionResult:
     iterations: int
     build_s: float
     solve_s: float
+    reason: str = ""
 
 
 MOTION_OPTIONS = SolveOptions(max_iter=300)
-#: pairs farther apart than this at the warm start are left out of the first solve [m]
-ACTIVE_DISTANCE = 0.15
 
 
-class _AllPairs:
-    """Plain coal distances of every candidate pair of a motion workspace as a function of
-    the decision vector (one DistanceModel and one pose Function, built once)."""
-
-    def __init__(self, ws: NLPWorkspace, pairs):
-        from lgp_force.collision import DistanceModel
-
-        sources = list(ws.source_exprs)
-        self.pairs = list(pairs)
-        self.margins = np.array([m for _, _, m, _ in self.pairs])
-        self.model = DistanceModel(list(ws.geometries.values()),
-                                   [(a, b) for a, b, _, _ in self.pairs], sources)
-        xs = ca.vertcat(*ws.x)
-        self.pose = ca.Function("poses", [xs], [ca.vertcat(*[ws.source_exprs[s]
-                                                            for s in sources])])
-
-    def distances(self, x) -> np.ndarray:
-        return self.model.distances(np.array(self.pose(x)).ravel())
-
-    def near(self, x, cutoff):
-        d = self.distances(x)
-        return [pr for pr, di in zip(self.pairs, d, strict=True) if di < cutoff]
-
-    def hold(self, x) -> bool:
-        return bool(np.all(self.distances(x) - self.margins >= -1e-5))
+def segment_count(spec: MotionSpec, split: int = 0) -> int:
+    """Segments of a motion: enough for ``MAX_STEP`` on the straight joint line (plus
+    margin for detours), at least 3; ``split`` doubles it that many times (repair)."""
+    if spec.line:
+        n = LINE_SEGMENTS
+    else:
+        span = float(np.max(np.abs(spec.q_end - spec.q_start)))
+        n = max(3, int(np.ceil(1.25 * span / MAX_STEP)))
+    return n * 2 ** split
 
 
-def solve_motions(problem, robots, kin, specs: list[MotionSpec], *, n_waypoints: int = 8,
+def _payload_terms(ws, m_i, t, robot, rm, kin, qv, X_WO, pl: Payload):
+    """Grasp limit surface and joint torques of the carried payload at one waypoint."""
+    X_WT = kin.fk(rm.ee_frame)(qv)
+    p_com = X_WT[0] + X_WT[1] @ ca.DM(pl.com_T)
+    w_W = move_wrench(ca.vertcat(ca.DM(pl.mass * -GRAVITY_W), ca.DM.zeros(3)), p_com, X_WT[0])
+    m = mech.grasp_margins(in_frame(w_W, X_WT), pl.grip_N, mu=pl.mu, r=pl.pad_radius, c=pl.c,
+                           round_axis=pl.round_axis, part_radius=pl.round_radius)
+    ws.ineq(f"m{m_i}/t{t}/payload_ellipsoid", m["ellipsoid"], m_i,
+            scale=(2 * pl.mu * pl.grip_N) ** 2)
+    tq = mech.joint_torque_margins(kin.gravity(qv), kin.jacobian(rm.ee_frame)(qv), w_W,
+                                   ca.DM(rm.tau_max))
+    ws.ineq(f"m{m_i}/t{t}/torque_upper", tq["tau_upper"], m_i, scale=ca.DM(rm.tau_max))
+    ws.ineq(f"m{m_i}/t{t}/torque_lower", tq["tau_lower"], m_i, scale=ca.DM(rm.tau_max))
+
+
+def _line_terms(ws, m_i, t, n, rm, kin, qv, X_a: pin.SE3, X_b: pin.SE3):
+    """TCP at fraction t/n of the straight line X_a -> X_b, orientation of X_b."""
+    p, R = kin.fk(rm.ee_frame)(qv)
+    s = t / n
+    target = (1 - s) * X_a.translation + s * X_b.translation
+    ws.eq(f"m{m_i}/t{t}/line", p - ca.DM(target), m_i)
+    E = R.T @ ca.DM(X_b.rotation)
+    ws.eq(f"m{m_i}/t{t}/orientation",
+          ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]), m_i)
+
+
+def _tcp(rm, q) -> pin.SE3:
+    data = rm.model.createData()
+    pin.framesForwardKinematics(rm.model, data, np.asarray(q, float))
+    return data.oMf[rm.frame_id(rm.ee_frame)]
+
+
+def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
+                  split: dict[int, int] | None = None,
                   options: SolveOptions = MOTION_OPTIONS) -> MotionResult:
-    import time
-
+    """Solve every motion of a plan in one NLP (see the module docstring). ``split``: motion
+    index -> how many times its segments were doubled by repair."""
     t0 = time.perf_counter()
     if not specs:
         return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
+    split = split or {}
     ws = NLPWorkspace()
-    scene = problem.scene
-    world = []
-    for part in scene.collision_parts():
-        obj = CollisionObject(f"world/{part.name}", part.shape, None, part.X_OP)
-        ws.add_geometry(obj, None)
-        world.append(obj.name)
     waypoints = []
     for m_i, spec in enumerate(specs):
         rm = robots[spec.robot]
-        # static geometry of this motion: other arms, resting objects
-        static = []
-        for other, q_o in spec.others.items():
-            data = robots[other].model.createData()
-            pin.framesForwardKinematics(robots[other].model, data, q_o)
-            for c in robots[other].capsules:
-                if c.frame in BASE_LINKS:
-                    continue
-                X = data.oMf[robots[other].frame_id(c.frame)] * c.X_FC
-                obj = CollisionObject(f"m{m_i}/{c.name}", c.coal_geometry(), None, X)
-                ws.add_geometry(obj, None)
-                static.append((obj.name, None))
-        for oname, X_WO in spec.bodies.items():
-            if oname == spec.carried:
-                continue
-            for part in scene.movable(oname).parts:
-                obj = CollisionObject(f"m{m_i}/{part.name}", part.shape, None, X_WO * part.X_OP)
-                ws.add_geometry(obj, None)
-                static.append((obj.name, oname))
+        n = segment_count(spec, split.get(m_i, 0))
+        X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
         qs = []
-        for t in range(1, n_waypoints - 1):
-            s = t / (n_waypoints - 1)
+        for t in range(1, n):
+            s = t / n
             q0 = (1 - s) * spec.q_start + s * spec.q_end
-            qv = ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3, q0)
-            qs.append(qv)
-            for c in rm.capsules:
-                if c.frame in BASE_LINKS:
-                    continue
-                src = f"m{m_i}/t{t}/{spec.robot}/{c.frame}"
-                p, R = kin[spec.robot].fk(c.frame)(qv)
-                obj = CollisionObject(f"m{m_i}/t{t}/{c.name}", c.coal_geometry(), src, c.X_FC)
-                ws.add_geometry(obj, symbolic_pose_vector(p, R))
-                for w in world:
-                    ws.distance(obj.name, w, MOTION_MARGIN, m_i)
-                for sname, owner in static:
-                    if owner is not None and owner in spec.touch and c.frame in HAND_LINKS:
-                        continue
-                    ws.distance(obj.name, sname, MOTION_MARGIN, m_i)
-            for a, b in self_collision_link_pairs(rm, BASE_LINKS):
-                ws.distance(f"m{m_i}/t{t}/{a.name}", f"m{m_i}/t{t}/{b.name}", MOTION_MARGIN, m_i)
-            if spec.carried is not None:
-                X_WT = kin[spec.robot].fk(rm.ee_frame)(qv)
-                X_WO = compose(X_WT, const(spec.X_TO))
-                src = f"m{m_i}/t{t}/{spec.carried}"
-                for part in scene.movable(spec.carried).parts:
-                    obj = CollisionObject(f"m{m_i}/t{t}/{part.name}", part.shape, src,
-                                          part.X_OP)
-                    ws.add_geometry(obj, symbolic_pose_vector(*X_WO))
-                    for w in world:
-                        ws.distance(obj.name, w, -0.001, m_i)
+            qs.append(ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
+                             q0))
         path = [ca.DM(spec.q_start), *qs, ca.DM(spec.q_end)]
-        for t in range(len(path) - 1):
-            ws.add_cost(f"m{m_i}/smooth_{t}", path[t + 1] - path[t], 1.0)
+        rules = ClearanceRules(
+            carried={**({spec.carried: spec.robot} if spec.carried else {}), **spec.held},
+            touch=frozenset({(spec.robot, spec.touch)} if spec.touch else set()) | frozenset(
+                (r, o) for o, r in spec.held.items()) | frozenset(
+                {(spec.robot, spec.carried)} if spec.carried else set()),
+            resting=spec.resting, exempt_parts=spec.exempt_parts,
+            touching_objects=spec.touching, closed_vises=spec.closed_vises)
+        others = {r: ArmConfig(q, op, False) for r, (q, op) in spec.others.items()}
+        bodies_static = {o: X for o, X in spec.bodies.items() if o != spec.carried}
+
+        def place(tag, qv, *, spec=spec, rm=rm, m_i=m_i, others=others, rules=rules,
+                  bodies_static=bodies_static):
+            objects = dict(bodies_static)
+            if spec.carried is not None:
+                objects[spec.carried] = compose(kin[spec.robot].fk(rm.ee_frame)(qv),
+                                                const(spec.X_TO))
+            add_clearance(ws, tag, m_i, problem=problem, robots=robots, kin=kin,
+                          arms={spec.robot: ArmConfig(qv, spec.opening, True), **others},
+                          objects=objects, rules=rules, margin=MOTION_MARGIN)
+
+        for t, qv in enumerate(qs, start=1):
+            place(f"m{m_i}/t{t}", qv)
+            if spec.line:
+                _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
+            if spec.payload is not None:
+                _payload_terms(ws, m_i, t, spec.robot, rm, kin[spec.robot], qv, None,
+                               spec.payload)
+        for t in range(n):
+            place(f"m{m_i}/t{t}h", 0.5 * (path[t] + path[t + 1]))
+            step = path[t + 1] - path[t]
+            ws.ineq(f"m{m_i}/s{t}/step", ca.vertcat(MAX_STEP - step, MAX_STEP + step), m_i,
+                    scale=MAX_STEP)
+            ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
         waypoints.append(qs)
+    screen = PairScreen(ws)
     all_pairs = list(ws.pairs)
-    checker = _AllPairs(ws, all_pairs)
-    ws.pairs = checker.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
+    ws.pairs = screen.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
     nlp = compile_nlp(ws, options=options)
     t1 = time.perf_counter()
     x, stats = nlp.solve(nlp.x0, np.zeros(0))
-    all_hold = checker.hold(x)
-    if not all_hold:
-        # a pair that was far at the warm start came close: solve again with every pair
-        ws.pairs = all_pairs
+    iters = int(stats.get("iter_count", 0))
+    for _ in range(2):
+        bad = screen.violated(x)
+        if not bad:
+            break
+        # pairs that were far at the warm start came close: add every pair near the solution
+        active = {(a, b) for a, b, _, _ in ws.pairs}
+        extra = [p for p in screen.near(x, ACTIVE_DISTANCE) if (p[0], p[1]) not in active]
+        if not extra:
+            break
+        ws.pairs = ws.pairs + extra
         nlp = compile_nlp(ws, options=options)
         x, stats = nlp.solve(x, np.zeros(0))
-        all_hold = checker.hold(x)
+        iters += int(stats.get("iter_count", 0))
     t2 = time.perf_counter()
     parts = nlp.split(x)
     paths = []
     for m_i, spec in enumerate(specs):
-        inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, n_waypoints - 1)]
+        inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, len(waypoints[m_i]) + 1)]
         paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
-    d = np.array(nlp.eval_d(x)).ravel() if nlp.eval_d is not None else np.array([np.inf])
-    margins = np.array([m for _, _, m, _ in ws.pairs]) if ws.pairs else np.zeros(1)
-    # accepted when every distance holds at the returned waypoints (also at the iteration
-    # limit: a collision-free path that is not yet the smoothest is still collision-free)
+    margins = nlp.term_margins(x, np.zeros(0))
+    worst = min(((float(np.min(m)), t.name) for t, m in margins), default=(np.inf, ""))
+    bad = screen.violated(x)
     ok = bool(np.all(np.isfinite(x))) and nlp.bound_violation(x) < 1e-6 and \
-        bool(np.all(d - margins >= -1e-5)) and all_hold
-    d_all = checker.distances(x) if all_pairs else np.array([np.inf])
-    return MotionResult(ok, paths, float(np.min(d_all)), int(stats.get("iter_count", 0)),
-                        t1 - t0, t2 - t1)
-
+        worst[0] >= -1e-5 and not bad
+    d_all = screen.distances(x, np.inf) if all_pairs else np.array([np.inf])
+    reason = "" if ok else (f"worst motion term {worst[1]} ({worst[0]:+.3g})" if
+                            worst[0] < -1e-5 else f"{len(bad)} collision pairs violated, "
+                            f"e.g. {bad[0][0]}|{bad[0][1]}" if bad else stats["return_status"])
+    return MotionResult(ok, paths, float(np.min(d_all - screen.margins)) if all_pairs
+                        else np.inf, iters, t1 - t0, t2 - t1, reason)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 import casadi as ca
+import coal
 import numpy as np
 
 from lgp_force.collision import CollisionObject, DecisionDistanceCallback, DistanceModel
@@ -54,6 +55,7 @@ class NLPWorkspace:
     geometries: dict[str, CollisionObject] = field(default_factory=dict)
     source_exprs: dict[str, ca.SX] = field(default_factory=dict)
     pairs: list[tuple[str, str, float, int]] = field(default_factory=list)  # a, b, margin, k
+    cache: dict = field(default_factory=dict, repr=False)  # derived SX (the Lagrangian Hessian)
 
     # ------------------------------------------------------------- variables
     def var(self, name: str, n: int, lo, hi, x0) -> ca.SX:
@@ -127,6 +129,7 @@ class CompiledNLP:
     callbacks: list  # Python references to every Callback (CasADi does not own them)
     n_smooth: int
     x_slices: dict[str, slice]
+    pairs: list = field(default_factory=list)  # the distance pairs of this NLP (a, b, m, k)
     problem: dict = field(default_factory=dict, repr=False)  # the nlpsol dict (MX)
     options: dict = field(default_factory=dict, repr=False)
     last: dict = field(default_factory=dict, repr=False)  # x, lam_x, lam_g of the last solve
@@ -171,13 +174,29 @@ class CompiledNLP:
             i += t.size
         if self.eval_d is not None:
             d = np.array(self.eval_d(x)).ravel()
-            for k, (a, b, margin, kf) in enumerate(self.ws.pairs):
+            for k, (a, b, margin, kf) in enumerate(self.pairs):
                 out.append((TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf),
                             np.array([d[k] - margin])))
         return out
 
     def bound_violation(self, x: np.ndarray) -> float:
         return float(max(0.0, np.max(self.lbx - x), np.max(x - self.ubx)))
+
+
+def _hess_lag(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, npairs: int) -> ca.Function:
+    """``triu(d^2/dx^2 (lam_f f + lam_g[:ng]^T g))`` as nlpsol's ``hess_lag`` Function
+    (inputs x, p, lam_f, lam_g with lam_g over the smooth terms then the ``npairs``
+    distances). The SX Hessian is built once per workspace and reused by recompiles."""
+    key = ("hess", x_sx.numel(), g_sx.numel())
+    if ws.cache.get("hess_key") != key:
+        lam_f = ca.SX.sym("lam_f")
+        lam_s = ca.SX.sym("lam_g", g_sx.numel())
+        H = ca.triu(ca.hessian(lam_f * f_sx + ca.dot(lam_s, g_sx), x_sx)[0])
+        ws.cache.update(hess_key=key, hess=(lam_f, lam_s, H))
+    lam_f, lam_s, H = ws.cache["hess"]
+    lam_g = ca.vertcat(lam_s, ca.SX.sym("lam_d", npairs))
+    return ca.Function("nlp_hess_l", [x_sx, p_sx, lam_f, lam_g], [H],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
 def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
@@ -215,6 +234,10 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         eval_d = ca.Function("distances", [X], [d_mx])
     nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
     opts = {
+        # the Hessian of the Lagrangian, built in SX (~4x faster to construct than CasADi's
+        # MX derivative of the embedded SX call); the distances' curvature is zero, as
+        # their Callback declares (DESIGN section 5)
+        "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_sx, len(ws.pairs)),
         "ipopt.print_level": options.print_level,
         "print_time": False,
         "ipopt.max_iter": options.max_iter,
@@ -235,5 +258,86 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         x0=np.concatenate(ws.x0), lbg=np.concatenate(lbg) if lbg else np.zeros(0),
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
         distance_model=dmodel, callbacks=callbacks, n_smooth=int(g_sx.numel()),
-        x_slices=slices, problem=nlp, options=opts,
+        x_slices=slices, pairs=list(ws.pairs), problem=nlp, options=opts,
     )
+
+
+def _bounding_radius(obj: CollisionObject) -> float:
+    """Radius [m] of a sphere about the geometry's frame origin that contains it."""
+    g = obj.coal_geometry()
+    if isinstance(g, coal.Capsule):
+        return g.radius + g.halfLength
+    if isinstance(g, coal.Sphere):
+        return g.radius
+    if isinstance(g, coal.Cylinder):
+        return float(np.hypot(g.radius, g.halfLength))
+    if isinstance(g, coal.Box):
+        return float(np.linalg.norm(g.halfSide))
+    raise TypeError(f"no bounding radius for {type(g).__name__}")
+
+
+class PairScreen:
+    """Broad phase over a workspace's candidate distance pairs (all of ``ws.pairs``).
+
+    ``near(x, cutoff)`` returns the pairs whose coal distance at the decision vector ``x``
+    is below ``cutoff``: a bounding-sphere lower bound ``|c_a - c_b| - r_a - r_b`` first
+    (vectorised), coal only for the pairs that bound does not clear. ``violated(x)`` lists
+    the pairs below their margin (every candidate, not only the active ones). Built once
+    per workspace; the source-pose Function is built once.
+    """
+
+    def __init__(self, ws: NLPWorkspace):
+        self.ws = ws
+        self.pairs = list(ws.pairs)
+        self.sources = list(ws.source_exprs)
+        geoms = list(ws.geometries.values())
+        gindex = {g.name: i for i, g in enumerate(geoms)}
+        sindex = {s: i for i, s in enumerate(self.sources)}
+        self._geoms = geoms
+        self._src = np.array([-1 if g.source is None else sindex[g.source] for g in geoms])
+        self._p_SG = np.array([g.X_SG.translation for g in geoms]).reshape(-1, 3)
+        self._rad = np.array([_bounding_radius(g) for g in geoms])
+        self._ga = np.array([gindex[a] for a, _, _, _ in self.pairs], dtype=int)
+        self._gb = np.array([gindex[b] for _, b, _, _ in self.pairs], dtype=int)
+        self.margins = np.array([m for _, _, m, _ in self.pairs])
+        xs = ca.vertcat(*ws.x)
+        self._pose = ca.Function("screen_poses", [xs], [ca.vertcat(*[ws.source_exprs[s]
+                                                                     for s in self.sources])])
+        self._models: dict[tuple, DistanceModel] = {}
+
+    def _centres(self, x):
+        poses = np.array(self._pose(x)).ravel()
+        P = poses.reshape(-1, 12)
+        c = self._p_SG.copy()  # world-fixed: X_SG is the pose in W
+        mv = self._src >= 0
+        s = self._src[mv]
+        R = P[s, 3:].reshape(-1, 3, 3).transpose(0, 2, 1)  # vec(R) column-major
+        c[mv] = P[s, :3] + np.einsum("kij,kj->ki", R, self._p_SG[mv])
+        return c, poses
+
+    def distances(self, x, cutoff: float) -> np.ndarray:
+        """Distances of every candidate pair; pairs the bound clears get the bound (a lower
+        bound >= cutoff) instead of their exact distance."""
+        c, poses = self._centres(x)
+        lb = np.linalg.norm(c[self._ga] - c[self._gb], axis=1) - self._rad[self._ga] - \
+            self._rad[self._gb]
+        d = lb.copy()
+        idx = np.flatnonzero(lb < cutoff)
+        if idx.size:
+            key = tuple(idx)
+            model = self._models.get(key)
+            if model is None:
+                model = DistanceModel(self._geoms, [self.pairs[i][:2] for i in idx],
+                                      self.sources)
+                self._models = {key: model}
+            d[idx] = model.distances(poses)
+        return d
+
+    def near(self, x, cutoff: float) -> list:
+        d = self.distances(x, cutoff)
+        return [p for p, di in zip(self.pairs, d, strict=True) if di < cutoff]
+
+    def violated(self, x, tol: float = 1e-5) -> list:
+        d = self.distances(x, float(np.max(self.margins, initial=0.0)) + 1e-3)
+        return [p for p, di, m in zip(self.pairs, d, self.margins, strict=True)
+                if di < m - tol]

@@ -32,16 +32,27 @@ class Param:
     hi: float = math.inf
     doc: str = ""
 
-    def checked(self, value: float) -> Param:
+    def checked(self, value: float | str) -> Param:
+        """This parameter with ``value``; a non-number, NaN, +-inf or a value outside
+        ``[lo, hi]`` raises ``ParameterError`` naming the key and the value as given."""
         try:
             v = float(value)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ParameterError(f"{self.key}={value!r}: not a number") from exc
-        if not math.isfinite(v) or not (self.lo <= v <= self.hi):
-            raise ParameterError(
-                f"{self.key}={value} {self.unit} is outside [{self.lo:g}, {self.hi:g}]"
-            )
+        shown = f"{self.key}={_shown(value)}" + (f" {self.unit}" if self.unit != "-" else "")
+        if not math.isfinite(v):
+            raise ParameterError(f"{shown} is not a finite number")
+        if not (self.lo <= v <= self.hi):
+            raise ParameterError(f"{shown} is outside [{self.lo:g}, {self.hi:g}]")
         return replace(self, value=v)
+
+
+def _shown(value) -> str:
+    """A value as the user gave it, on one line (strings stripped, control chars escaped)."""
+    if isinstance(value, str):
+        text = value.strip()
+        return text if text.isprintable() else repr(text)
+    return str(value)
 
 
 class Uncertainty(StrEnum):

@@ -9,7 +9,7 @@ from enum import Enum, StrEnum
 import numpy as np
 import pinocchio as pin
 
-PLAN_FORMAT = "lgp-force/plan@1"
+PLAN_FORMAT = "lgp-force/plan@2"
 #: substrings of the wrench-stability terms the summary lists (tightest first)
 PHYSICAL_TERMS = ("ellipsoid", "friction", "cop", "torque", "unilateral")
 

@@ -25,12 +25,14 @@ import pinocchio as pin
 
 from lgp_force.ik import best_ik
 from lgp_force.kinematics import SymbolicKinematics
-from lgp_force.motion import MotionSpec, solve_motions
-from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
-from lgp_force.plan import Plan, Status, Tried, pose7
+from lgp_force.motion import MotionSpec, Payload, solve_motions
+from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
+from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
 from lgp_force.relaxation import check_action, mu_values
-from lgp_force.robot import load_panda
-from lgp_force.translate import KeyframeTranslator
+from lgp_force.robot import MAX_OPENING_M, load_panda
+from lgp_force.tasks import GraspKind
+from lgp_force.timing import polyline_times
+from lgp_force.translate import STANDOFF, KeyframeTranslator
 from skeletons import ModeKind, SkeletonTree, simulate
 
 FEAS_TOL = 1e-5  # normalised margin tolerance for "holds"
@@ -85,63 +87,178 @@ class KeyframeSolution:
     nlps: int
 
 
-def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 3,
-                    time_left: float = 60.0) -> KeyframeSolution:
+#: keyframe pairs farther apart than this at the seed start outside the NLP [m]
+KF_ACTIVE_DISTANCE = 0.30
+
+
+class _Compiled:
+    """Keyframe NLPs of one skeleton, one per active pair set, rebuilt when the remaining
+    time budget is shorter than the one a solver was built with (IPOPT's max_wall_time)."""
+
+    def __init__(self, ws: NLPWorkspace):
+        self.ws = ws
+        self.screen = PairScreen(ws)
+        self.all_pairs = list(ws.pairs)
+        self._cache: dict = {}
+
+    def get(self, active: frozenset, wall: float):
+        hit = self._cache.get(active)
+        if hit is not None and hit[1] <= wall + 1e-9:
+            return hit[0]
+        self.ws.pairs = [self.all_pairs[i] for i in sorted(active)]
+        nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100, max_wall_time=wall))
+        self.ws.pairs = self.all_pairs
+        self._cache[active] = (nlp, wall)
+        return nlp
+
+    def near(self, x, cutoff) -> set[int]:
+        return set(np.flatnonzero(self.screen.distances(x, cutoff) < cutoff).tolist())
+
+
+def _x_slices(ws: NLPWorkspace) -> dict[str, slice]:
+    slices, i = {}, 0
+    for name, v in zip(ws.x_names, ws.x, strict=True):
+        slices[name] = slice(i, i + v.numel())
+        i += v.numel()
+    return slices
+
+
+def _solve_phase(comp: _Compiled, x0, p, deadline):
+    """One broad-phase solve: the pairs near ``x0``; when the solution brings another pair
+    below its margin, the pairs near the solution join and it is solved again from there
+    (at most twice). Returns (x, stats, nlp, ok, reason, margins, n_active, n_solves)."""
+    active = frozenset(comp.near(x0, KF_ACTIVE_DISTANCE))
+    x, stats, n = x0, {}, 0
+    for _ in range(3):
+        nlp = comp.get(active, min(max(0.05, deadline - time.perf_counter()), 60.0))
+        x, stats = nlp.solve(x, p)
+        n += 1
+        bad = set(_violated(comp, x))
+        if not bad or bad <= active:
+            break
+        active = active | frozenset(comp.near(x, KF_ACTIVE_DISTANCE)) | frozenset(bad)
+    margins = nlp.term_margins(x, p)
+    worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
+    bad = _violated(comp, x)
+    # accepted when every term holds at the returned point, whatever IPOPT's status
+    # (a feasible iterate at the iteration limit is a valid plan, only not cost-optimal)
+    ok = bool(np.all(np.isfinite(x))) and (not worst or worst[0][0] >= -FEAS_TOL) and \
+        nlp.bound_violation(x) < 1e-6 and not bad
+    viol = [f"{name} ({v:+.3g})" for v, name in worst[:3] if v < -FEAS_TOL]
+    if bad and not viol:
+        a_, b_, _, k_ = comp.all_pairs[bad[0]]
+        viol = [f"k{k_}/collision/{a_}|{b_}"]
+    reason = "" if ok else ("keyframe NLP failed after restarts; worst terms: " +
+                            (", ".join(viol) if viol else stats["return_status"]))
+    return x, stats, nlp, ok, reason, margins, len(active), n
+
+
+def _seed_x0(ctx, ws, records, rng, slices):
+    """Initial guess: numeric IK (damped least squares) for every keyframe's TCP target."""
+    x0 = np.concatenate(ws.x0)
+    q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
+    for rec in records:
+        for robot in ctx.robots:  # idle arms: start where they were
+            key = f"q_{robot}_k{rec.index}"
+            if robot not in rec.seeds and key in slices:
+                x0[slices[key]] = q_prev[robot]
+        for robot, targets in rec.seeds.items():
+            rm = ctx.robots[robot]
+            starts = [q_prev[robot], rm.q_home] + [
+                np.clip(rm.q_home + rng.normal(0, 0.5, rm.nq), rm.q_lower, rm.q_upper)
+                for _ in range(3)]
+            q, _ = best_ik(rm, targets[0], starts)
+            key = f"q_{robot}_k{rec.index}"
+            if key in slices:
+                x0[slices[key]] = q
+            q_prev[robot] = q
+    return x0
+
+
+def _seed_approach(ctx, ws1, x1, ws2, records2) -> np.ndarray:
+    """Phase-2 start: the phase-1 solution (by variable name), and every approach / retreat
+    pose by IK ``STANDOFF`` back from the solved keyframe TCP along its approach axis."""
+    s1, s2 = _x_slices(ws1), _x_slices(ws2)
+    x0 = np.concatenate(ws2.x0)
+    for name, sl in s2.items():
+        if name in s1:
+            x0[sl] = x1[s1[name]]
+    for rec in records2:
+        for aux in rec.aux:
+            rm = ctx.robots[aux.robot]
+            q = x0[s2[f"q_{aux.robot}_k{rec.index}"]]
+            data = rm.model.createData()
+            pin.framesForwardKinematics(rm.model, data, q)
+            X = data.oMf[rm.frame_id(rm.ee_frame)]
+            axis = X.rotation[:, 2] if aux.seed_axis is None else aux.seed_axis
+            qa, _ = best_ik(rm, pin.SE3(X.rotation, X.translation - STANDOFF * axis), [q])
+            x0[s2[f"q_{aux.robot}_k{rec.index}_{aux.role}"]] = qa
+    return x0
+
+
+def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
+                    deadline: float = np.inf) -> KeyframeSolution:
+    """Solve the keyframe NLP of ``skeleton``, in two phases from up to ``restarts`` seeded
+    IK starts: (1) the keyframes alone; (2) from its solution, the whole NLP with the
+    approach / retreat poses (seeded by IK along each contact's approach axis). Phase 2 is
+    the plan's NLP; phase 1 only gives it a start close to feasible (measured: the joint
+    NLP solved from IK seeds alone failed on about half the vise restarts).
+
+    Broad phase: only the distance pairs closer than ``KF_ACTIVE_DISTANCE`` at the start
+    enter the NLP (``_solve_phase``). Every solve gets the time left until ``deadline``
+    (``time.perf_counter()`` seconds) as IPOPT's ``max_wall_time``."""
     build_s = solve_s = 0.0
     last = None
     nlps = 0
     translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin)
-    nlp = records = None
+    comp1 = comp2 = None
     for r in range(restarts):
+        if time.perf_counter() >= deadline:
+            break
         rng = np.random.default_rng([seed, r])
         t0 = time.perf_counter()
-        # the NLP's structure does not depend on the restart: compile it once; later
+        # the NLP's structure does not depend on the restart: build it once; later
         # restarts walk the skeleton again only for their (random) IK seed targets
         ws_r = NLPWorkspace()
-        records_r = translator.build(skeleton, ws_r, rng)
-        if nlp is None:
-            ws, records = ws_r, records_r
-            nlp = compile_nlp(ws, options=SolveOptions(max_iter=100,
-                                                        max_wall_time=max(1.0, time_left)))
-        x0 = nlp.x0.copy()
-        q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
-        for rec in records_r:
-            for robot in ctx.robots:  # idle arms: start where they were
-                key = f"q_{robot}_k{rec.index}"
-                if robot not in rec.seeds and key in nlp.x_slices:
-                    x0[nlp.x_slices[key]] = q_prev[robot]
-            for robot, targets in rec.seeds.items():
-                rm = ctx.robots[robot]
-                starts = [q_prev[robot], rm.q_home] + [
-                    np.clip(rm.q_home + rng.normal(0, 0.5, rm.nq), rm.q_lower, rm.q_upper)
-                    for _ in range(3)]
-                q, _ = best_ik(rm, targets[0], starts)
-                key = f"q_{robot}_k{rec.index}"
-                if key in nlp.x_slices:
-                    x0[nlp.x_slices[key]] = q
-                q_prev[robot] = q
-        p = mu_values(ctx.problem, ws)
+        records_r = translator.build(skeleton, ws_r, rng, approach=False)
+        if comp1 is None:
+            comp1, ws1 = _Compiled(ws_r), ws_r
+            p1 = mu_values(ctx.problem, ws1)
+        x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
         t1 = time.perf_counter()
-        x, stats = nlp.solve(x0, p)
+        x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(comp1, x0, p1, deadline)
+        phase = 1
+        nlps += n
+        if ok:
+            if comp2 is None:
+                ws2 = NLPWorkspace()
+                records2 = translator.build(skeleton, ws2, np.random.default_rng([seed, 0]))
+                comp2 = _Compiled(ws2)
+                p2 = mu_values(ctx.problem, ws2)
+            x0 = _seed_approach(ctx, ws1, x, ws2, records2)
+            x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(comp2, x0, p2,
+                                                                         deadline)
+            phase = 2
+            nlps += n
         t2 = time.perf_counter()
-        nlps += 1
         build_s += t1 - t0
         solve_s += t2 - t1
-        margins = nlp.term_margins(x, p)
-        worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
-        # accepted when every term holds at the returned point, whatever IPOPT's status
-        # (a feasible iterate at the iteration limit is a valid plan, only not cost-optimal)
-        ok = bool(np.all(np.isfinite(x))) and (not worst or worst[0][0] >= -FEAS_TOL) and \
-            nlp.bound_violation(x) < 1e-6
-        viol = [f"{n} ({v:+.3g})" for v, n in worst[:3] if v < -FEAS_TOL]
-        reason = "" if ok else ("keyframe NLP failed after restarts; worst terms: " +
-                                (", ".join(viol) if viol else stats["return_status"]))
-        last = KeyframeSolution(ok, x, p, nlp, records, margins, reason, build_s, solve_s, nlps)
-        _say(ctx, f"    restart {r}: {stats['return_status']} in {stats['iter_count']} it, "
-                  f"{t2 - t1:.2f} s" + ("" if ok else f"; {reason}"))
+        last = KeyframeSolution(ok, x, p2 if phase == 2 else p1, nlp,
+                                records2 if phase == 2 else records_r, margins, reason,
+                                build_s, solve_s, nlps)
+        n_all = len((comp2 if phase == 2 else comp1).all_pairs)
+        _say(ctx, f"    restart {r} (phase {phase}): {stats['return_status']} in "
+                  f"{stats['iter_count']} it, {n_act}/{n_all} pairs, {t2 - t0:.2f} s"
+                  + ("" if ok else f"; {reason}"))
         if ok:
             return last
     return last
+
+
+def _violated(comp: _Compiled, x) -> list[int]:
+    """Indices of every candidate pair (active or not) below its margin at ``x``."""
+    d = comp.screen.distances(x, float(np.max(comp.screen.margins, initial=0.0)) + 1e-3)
+    return np.flatnonzero(d < comp.screen.margins - 1e-5).tolist()
 
 
 def _holds(nlp, x, p) -> bool:
@@ -213,6 +330,12 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
             reg((i, "tau", r), t)
         for f, v in rec.forces.items():
             reg((i, "force", f), v)
+        for aux in rec.aux:
+            reg((i, "aux", (aux.robot, aux.role)), aux.q)
+        for j, g in enumerate(rec.geometry):
+            if g.X_W is not None:
+                reg((i, "geom_p", j), g.X_W[0])
+                reg((i, "geom_R", j), g.X_W[1])
         if rec.task_wrench_W is not None:
             reg((i, "task_w", None), rec.task_wrench_W)
             reg((i, "task_p", None), rec.task_point_W[0])
@@ -221,8 +344,8 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
     P = ca.vertcat(*kf.nlp.ws.p) if kf.nlp.ws.p else ca.SX(0, 1)
     fn = ca.Function("plan_values", [X, P], [ca.vertcat(*exprs)])
     flat = np.array(fn(kf.x, kf.p)).ravel()
-    out = [dict(q={}, poses={}, ee={}, tau={}, forces={}, task_w=None, task_X=None)
-           for _ in kf.records]
+    out = [dict(q={}, poses={}, ee={}, tau={}, forces={}, task_w=None, task_X=None, aux={},
+                geom={}) for _ in kf.records]
     i0 = 0
     raw: dict = {}
     for key, e in zip(names, exprs, strict=True):
@@ -240,6 +363,10 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
             o["tau"][name] = v
         elif kind == "force":
             o["forces"][name] = float(v[0])
+        elif kind == "aux":
+            o["aux"][name] = v
+        elif kind == "geom_p":
+            o["geom"][name] = pin.SE3(raw[(i, "geom_R", name)].reshape(3, 3, order="F"), v)
         elif kind == "task_w":
             o["task_w"] = v
             o["task_X"] = pin.SE3(raw[(i, "task_R", None)].reshape(3, 3, order="F"),
@@ -247,30 +374,37 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
     return out
 
 
-def _bodies_json(problem, poses: dict[str, pin.SE3], twist_angle: dict[str, float]):
+def _bodies_json(problem, poses: dict[str, pin.SE3], closed_vises=frozenset()):
+    """Every body at its solved pose: world bodies (vise jaws in their state), objects."""
     scene = problem.scene
     out = []
-    for part in scene.world_parts():
-        out.append(_body(part.name, part.shape, part.X_OP, part.material))
+    for part in scene.world_parts(closed_vises):
+        out.append(_body(part.name, None, part.shape, part.X_OP, part.material))
     for m in scene.movables:
         X = poses[m.name]
         for part in m.parts:
-            Xp = X * part.X_OP
-            if part.name.endswith("/cap") and m.name in twist_angle:
-                Xp = Xp * pin.SE3(pin.rpy.rpyToMatrix(0, 0, twist_angle[m.name]), np.zeros(3))
-            out.append(_body(part.name, part.shape, Xp, part.material))
+            out.append(_body(part.name, m.name, part.shape, X * part.X_OP, part.material))
     return out
 
 
-def _body(name, shape, X, material):
-    return {"name": name, "shape": shape.kind.value, "dims": list(shape.dims), "X_W": pose7(X),
-            "material": material}
+def _body(name, owner, shape, X, material):
+    return {"name": name, "object": owner, "shape": shape.kind.value, "dims": list(shape.dims),
+            "X_W": pose7(X), "material": material}
+
+
+def _geometry_json(rec, v) -> list[dict]:
+    out = []
+    for j, g in enumerate(rec.geometry):
+        d = {"kind": g.kind, "robot": g.robot, "object": g.obj, "part": g.part}
+        if g.kind == "patch":
+            d.update(by=g.by, X_W=pose7(v["geom"][j]))
+        out.append(d)
+    return out
 
 
 def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, band: dict,
-                      full_band: dict):
+                      full_band: dict, values):
     problem = ctx.problem
-    values = record_values(kf)
     by_kf: dict[int, list] = {}
     for t, m in kf.margins:
         by_kf.setdefault(t.keyframe, []).append({
@@ -278,24 +412,21 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
     actions = []
     for rec, a in zip(kf.records, skeleton, strict=True):
         v = values[rec.index]
-        q = {r: v["q"][r].tolist() for r in ctx.robots}
-        poses = v["poses"]
-        twist = {problem.data.task.obj: 0.6} if _forceful(a) else {}
-        ee = {r: w.tolist() for r, w in v["ee"].items()}
-        tq = {r: t.tolist() for r, t in v["tau"].items()}
-        forces = v["forces"]
         kfj = {
-            "q": q,
-            "bodies": _bodies_json(problem, poses, twist),
+            "q": {r: v["q"][r].tolist() for r in ctx.robots},
+            "gripper_opening": dict(rec.opening),
+            "bodies": _bodies_json(problem, v["poses"], rec.closed_vises),
             "contacts": [list(c) for c in rec.contacts],
+            "contact_geometry": _geometry_json(rec, v),
+            "carried": {r: o for o, r in rec.carried.items()},
             "task_wrench_W": None if v["task_w"] is None else v["task_w"].tolist(),
             "task_frame_W": None if v["task_X"] is None else pose7(v["task_X"]),
-            "ee_wrench_W": ee,
-            "joint_torques": tq,
+            "ee_wrench_W": {r: w.tolist() for r, w in v["ee"].items()},
+            "joint_torques": {r: t.tolist() for r, t in v["tau"].items()},
             "terms": by_kf.get(rec.index, []),
         }
         entry = {"name": a.schema_name, "args": list(a.args), "robot": a.robot,
-                 "contact": rec.contact, "fixture": rec.fixture, "forces": forces,
+                 "contact": rec.contact, "fixture": rec.fixture, "forces": v["forces"],
                  "keyframe": kfj}
         if _forceful(a):
             entry["push_band"] = full_band.get(rec.index)
@@ -304,49 +435,197 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
     scene = problem.scene
     initial = {
         "q": {r: m.q_home.tolist() for r, m in ctx.robots.items()},
-        "bodies": _bodies_json(problem, {m.name: m.X_W_init for m in scene.movables}, {}),
+        "gripper_opening": {r: MAX_OPENING_M for r in ctx.robots},
+        "bodies": _bodies_json(problem, {m.name: m.X_W_init for m in scene.movables}),
     }
     return {
         "scene": {"robots": [{"name": r.name, "model": "panda", "X_W_base": pose7(r.X_W_base),
-                              "ee_frame": ctx.robots[r.name].ee_frame} for r in scene.robots]},
+                              "ee_frame": ctx.robots[r.name].ee_frame, "pedestal": r.pedestal}
+                             for r in scene.robots]},
         "initial": initial,
         "actions": actions,
         "motions": motions,
+        "execution_time_s": float(sum(m["duration_s"] for m in motions)),
     }
 
 
-def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution) -> list[MotionSpec]:
-    values = record_values(kf)
-    q_prev = {r: m.q_home.copy() for r, m in ctx.robots.items()}
-    poses_prev = {m.name: m.X_W_init for m in ctx.problem.scene.movables}
-    carried_prev: dict[str, str] = {}
-    specs = []
+def _payload(ctx, robot: str, obj: str, X_TO: pin.SE3, grip: float) -> Payload:
+    P = ctx.problem
+    m = P.scene.movable(obj)
+    spec = P.data.grasps[obj]
+    gr = P.data.gripper
+    params = P.scene.params
+    return Payload(obj, m.mass, tuple(X_TO.act(np.array(m.com_O)).tolist()), grip,
+                   params[params.friction_key(gr.pad_material, spec.material)],
+                   gr.pad_radius, gr.c_disc, "z" if spec.kind is GraspKind.TOP else "x",
+                   spec.round_radius)
+
+
+def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[MotionSpec]:
+    """Split the plan into one-arm motions, in execution order (``motion.py``): after
+    keyframe k-1 first the retreats of the contacts it broke, then the idle arms stepping
+    aside, then the acting arm's transit / transfer to its approach pose and the approach."""
+    P = ctx.problem
+    scene = P.scene
+    rmods = ctx.robots
+    q_cur = {r: m.q_home.copy() for r, m in rmods.items()}
+    op_cur = {r: MAX_OPENING_M for r in rmods}
+    poses = {m.name: m.X_W_init for m in scene.movables}
+    support = {m.name: frozenset({m.support, scene.table.name}) for m in scene.movables}
+    closed: frozenset = frozenset()
+    carried: dict[str, str] = {}  # object -> robot
+    held: dict[str, str] = {}
+    X_TO: dict[str, pin.SE3] = {}
+    grip: dict[str, float] = {}
+    specs: list[MotionSpec] = []
+    pending: list = []  # retreats of the keyframe just passed
+
+    def tcp(r, q):
+        data = rmods[r].model.createData()
+        pin.framesForwardKinematics(rmods[r].model, data, q)
+        return data.oMf[rmods[r].frame_id(rmods[r].ee_frame)]
+
+    def emit(r, k, phase, q_end, opening, *, touch=None, carry=None, resting=frozenset(),
+             touching=frozenset(), exempt_parts=frozenset()):
+        if np.allclose(q_end, q_cur[r], atol=1e-9):
+            return
+        obj = carry if carry is not None else next(
+            (o for o, rb in carried.items() if rb == r), None)
+        if phase == "transit" and obj is not None:
+            phase = "transfer"
+        others = {o: (q_cur[o], op_cur[o]) for o in rmods if o != r}
+        specs.append(MotionSpec(
+            r, k, phase, q_cur[r].copy(), np.asarray(q_end, float).copy(), others,
+            dict(poses), opening, closed, obj, X_TO.get(obj), touch, resting, touching,
+            exempt_parts, {o: rb for o, rb in held.items() if rb != r},
+            _payload(ctx, r, obj, X_TO[obj], grip[r]) if obj is not None else None))
+        q_cur[r] = np.asarray(q_end, float).copy()
+        if obj is not None:
+            poses[obj] = tcp(r, q_cur[r]) * X_TO[obj]
+
+    def retreats(k):
+        for aux, q in pending:
+            rs = support[aux.carried] if aux.carried else frozenset()
+            touching = _tool_touching(P, aux)
+            emit(aux.robot, k, "retreat", q, aux.opening, touch=aux.touch, carry=aux.carried,
+                 resting=frozenset((aux.carried, b) for b in rs), touching=touching,
+                 exempt_parts=_tool_parts(P, aux))
+            op_cur[aux.robot] = aux.opening
+        pending.clear()
+
     for rec, a in zip(kf.records, skeleton, strict=True):
-        q_now = values[rec.index]["q"]
-        poses_now = values[rec.index]["poses"]
-        changed = [r for r in ctx.robots if not np.allclose(q_now[r], q_prev[r], atol=1e-7)]
-        order = [r for r in changed if r != a.robot] + [r for r in changed if r == a.robot]
-        q_during = dict(q_prev)
-        for r in order:
-            carried = next((o for o, rb in carried_prev.items() if rb == r), None)
-            X_TO = None
-            if carried is not None:
-                data = ctx.robots[r].model.createData()
-                pin.framesForwardKinematics(ctx.robots[r].model, data, q_prev[r])
-                X_TO = data.oMf[ctx.robots[r].frame_id(ctx.robots[r].ee_frame)].actInv(
-                    poses_prev[carried])
-            touch = tuple(o for (rb, o) in rec.contacts if rb == r) + tuple(
-                o for o, rb in carried_prev.items() if rb == r)
-            if r == a.robot and a.schema_name == "push_twist_tool":
-                touch = touch + tuple(a.args)
-            specs.append(MotionSpec(r, rec.index - 1, q_prev[r], q_now[r],
-                                    {o: q_during[o] for o in ctx.robots if o != r},
-                                    dict(poses_prev), carried, X_TO, touch))
-            q_during[r] = q_now[r]
-        q_prev = q_now
-        poses_prev = poses_now
-        carried_prev = dict(rec.carried)
+        k = rec.index
+        v = values[k]
+        retreats(k - 1)
+        changed = [r for r in rmods if not np.allclose(v["q"][r], q_cur[r], atol=1e-7)]
+        pres = {aux.robot: aux for aux in rec.aux if aux.role == "pre"}
+        for r in [r for r in changed if r != a.robot] + [r for r in changed if r == a.robot]:
+            pre = pres.get(r)
+            if pre is None:
+                emit(r, k - 1, "transit", v["q"][r], op_cur[r])
+                continue
+            q_pre = v["aux"][(r, "pre")]
+            emit(r, k - 1, "transit", q_pre, pre.opening if pre.carried is None else op_cur[r])
+            lowering = pre.carried is not None and pre.carried != (P.data.tool.name if
+                                                                     P.data.tool else None)
+            rs = _place_support(P, a) if lowering else frozenset()
+            emit(r, k - 1, "approach", v["q"][r], pre.opening, touch=pre.touch,
+                 carry=pre.carried, resting=frozenset((pre.carried, b) for b in rs),
+                 touching=_tool_touching(P, pre), exempt_parts=_tool_parts(P, pre))
+        # the keyframe: grasps close, objects change hands, vises change state
+        for r in rmods:
+            q_cur[r] = np.asarray(v["q"][r], float).copy()
+            op_cur[r] = rec.opening[r]
+        poses = dict(v["poses"])
+        closed = rec.closed_vises
+        for mode in a.modes:
+            if mode.kind in (ModeKind.PLACE_ON, ModeKind.PLACE_IN_VISE):
+                support[mode.arg("obj")] = _place_support(P, a)
+        carried = {o: r for o, r in rec.carried.items()}
+        held.update({mode.arg("obj"): a.robot for mode in a.modes if mode.kind is ModeKind.HOLD})
+        for o, r in carried.items():
+            if o not in X_TO or a.robot == r and any(
+                    m.kind is ModeKind.GRASP and m.arg("obj") == o for m in a.modes):
+                X_TO[o] = tcp(r, q_cur[r]).actInv(poses[o])
+                grip[r] = v["forces"][f"grip_{r}"]
+        pending.extend((aux, v["aux"][(aux.robot, "post")]) for aux in rec.aux
+                       if aux.role == "post")
+    retreats(len(kf.records) - 1)
     return specs
+
+
+def _place_support(problem, action) -> frozenset:
+    """World bodies an object placed by ``action`` rests on (the surface and the table)."""
+    for mode in action.modes:
+        if mode.kind is ModeKind.PLACE_ON:
+            return frozenset({mode.arg("surface"), problem.scene.table.name})
+    return frozenset({problem.scene.table.name})
+
+
+def _tool_touching(problem, aux) -> frozenset:
+    tool = problem.data.tool
+    if tool is None or aux.carried != tool.name:
+        return frozenset()
+    return frozenset({frozenset((tool.name, problem.data.task.obj))})
+
+
+def _tool_parts(problem, aux) -> frozenset:
+    tool = problem.data.tool
+    if tool is None or aux.carried != tool.name:
+        return frozenset()
+    return frozenset({frozenset((tool.tip_part, problem.data.task.face_part))})
+
+
+def motions_json(ctx, specs, paths) -> list[dict]:
+    out = []
+    for s, path in zip(specs, paths, strict=True):
+        rm = ctx.robots[s.robot]
+        t = polyline_times(path, rm.v_max, rm.a_max)
+        out.append({"robot": s.robot, "after_action": s.after_action, "phase": s.phase,
+                    "q": path.tolist(), "t": t.tolist(), "duration_s": float(t[-1]),
+                    "gripper_opening": s.opening, "carried": s.carried, "touch": s.touch,
+                    "payload": s.payload.to_json() if s.payload else None})
+    return out
+
+
+#: repair rounds of the dense motion check (each splits the failing motions' segments)
+REPAIR_ROUNDS = 2
+
+
+def _motions_checked(ctx, skel, kf, specs, values, band, timing):
+    """Solve the motions, check the whole plan densely with the independent checker
+    (``lgp_force.check``), and split the segments of every motion it finds in collision;
+    at most ``REPAIR_ROUNDS`` times. Returns (result, motions JSON, report) or
+    (None, None, reason)."""
+    from lgp_force.check import check_plan
+
+    split: dict[int, int] = {}
+    for _attempt in range(REPAIR_ROUNDS + 1):
+        mres = solve_motions(ctx.problem, ctx.robots, ctx.kin, specs, split=split)
+        timing["nlp_build_s"] += mres.build_s
+        timing["nlp_solve_s"] += mres.solve_s
+        timing["nlps_solved"] += 1
+        _say(ctx, f"    motions: {'ok' if mres.ok else 'FAILED'} ({mres.iterations} it, "
+                  f"{sum(len(p) for p in mres.paths)} waypoints, min clearance "
+                  f"{mres.min_distance * 1000:.1f} mm beyond margin)"
+                  + ("" if mres.ok else f"; {mres.reason}"))
+        if not mres.ok:
+            return None, None, f"keyframes feasible but no collision-free motion: {mres.reason}"
+        motions = motions_json(ctx, specs, mres.paths)
+        t0 = time.perf_counter()
+        data = extract_plan_data(ctx, skel, kf, motions, band, {}, values)
+        report = check_plan({"format": PLAN_FORMAT, "status": "solved", **data})
+        timing["check_s"] = timing.get("check_s", 0.0) + time.perf_counter() - t0
+        if report.ok:
+            return mres, motions, report
+        bad = sorted(report.failed_motions)
+        _say(ctx, f"    dense check: {len(report.violations)} violations "
+                  f"({report.violations[0]}); splitting motions {bad}")
+        if not bad:
+            break
+        for i in bad:
+            split[i] = split.get(i, 0) + 1
+    return None, None, "plan fails the independent check: " + "; ".join(report.violations[:3])
 
 
 def is_minimal(problem, skeleton) -> bool:
@@ -410,8 +689,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             band[f] = list(rel.push_band) if rel.push_band else None
         if pruned:
             continue
-        kf = solve_keyframes(ctx, skel, seed=seed,
-                             time_left=time_limit_s - (time.perf_counter() - t_start))
+        kf = solve_keyframes(ctx, skel, seed=seed, deadline=t_start + time_limit_s)
+        if kf is None:
+            status = Status.TIMEOUT
+            break
         timing["nlp_build_s"] += kf.build_s
         timing["nlp_solve_s"] += kf.solve_s
         timing["nlps_solved"] += kf.nlps
@@ -419,30 +700,23 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             tree.label_infeasible(tuple(skel))
             tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
             continue
+        values = record_values(kf)
         motions_json = []
         if motions:
-            specs = motion_specs(ctx, skel, kf)
-            mres = solve_motions(problem, ctx.robots, ctx.kin, specs)
-            timing["nlp_build_s"] += mres.build_s
-            timing["nlp_solve_s"] += mres.solve_s
-            timing["nlps_solved"] += 1
-            _say(ctx, f"    motions: {'ok' if mres.ok else 'FAILED'} ({mres.iterations} it, "
-                      f"min distance {mres.min_distance:.4f} m)")
-            if not mres.ok:
-                tried.append(Tried(strat, Status.INFEASIBLE,
-                                   "keyframes feasible but no collision-free motion found"))
+            specs = motion_specs(ctx, skel, kf, values)
+            mres, motions_json, report = _motions_checked(ctx, skel, kf, specs, values, band,
+                                                          timing)
+            if mres is None:
+                tried.append(Tried(strat, Status.INFEASIBLE, report))
                 tree.label_infeasible(tuple(skel))
                 continue
-            motions_json = [{"robot": s.robot, "after_action": s.after_action,
-                             "q": path.tolist()} for s, path in zip(specs, mres.paths,
-                                                                    strict=True)]
         tried.append(Tried(strat, Status.SOLVED, ""))
         t0 = time.perf_counter()
         statics = {i: band.get(_forceful(a)) for i, a in enumerate(skel) if _forceful(a)}
         full_band = push_bands(ctx, kf, statics)
         timing["nlp_solve_s"] += time.perf_counter() - t0
         timing["nlps_solved"] += 2 * len(full_band)
-        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band)
+        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
         found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
         if not collect or len(found) >= limit:
             break

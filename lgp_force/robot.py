@@ -27,6 +27,20 @@ import pinocchio as pin
 EE_FRAME = "panda_hand_tcp"
 #: Maximum opening of the Panda hand between the pads [m] (two fingers x 0.04 m).
 MAX_OPENING_M = 0.08
+#: The hand frame the fingers slide on (finger capsules are mounted on it, see
+#: ``RobotModel.capsule_mount``).
+HAND_FRAME = "panda_hand"
+#: Links whose shapes may touch what the hand grasps or pushes (not panda_link7).
+HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+#: Depth [m] of the hand's collision face (the ``panda_hand`` cylinder of radius 0.05 at
+#: z = 0.03, i.e. its face at z = 0.08) behind the TCP (z = 0.1034): a part grasped between
+#: the pads must stay this close to the TCP along the approach axis.
+PALM_DEPTH = 0.1034 - 0.08
+#: Links bolted to (or standing on) the arm's pedestal.
+BASE_LINKS = ("panda_link0", "panda_link1")
+#: Joint acceleration limits [rad/s^2] (Franka Emika Panda datasheet, "Robot and interface
+#: specifications": qdd_max = 15, 7.5, 10, 12.5, 15, 20, 20); the URDF carries none.
+PANDA_ACCEL_LIMITS = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
 
 
 def example_robot_data_share() -> str:
@@ -95,6 +109,10 @@ class RobotModel:
     q_lower: np.ndarray
     q_upper: np.ndarray
     disabled_pairs: frozenset = frozenset()  # SRDF link pairs that never/always touch
+    v_max: np.ndarray = field(default_factory=lambda: np.zeros(7))  # [rad/s] URDF velocity
+    a_max: np.ndarray = field(default_factory=lambda: np.array(PANDA_ACCEL_LIMITS))
+    #: finger frame -> (X_HF at opening 0, travel of F in the hand frame per metre of opening)
+    finger_travel: dict = field(default_factory=dict, repr=False, compare=False)
     ee_frame: str = EE_FRAME
     q_home: np.ndarray = field(
         default_factory=lambda: np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
@@ -121,6 +139,17 @@ class RobotModel:
     @property
     def nq(self) -> int:
         return self.model.nq
+
+    def capsule_mount(self, c: CollisionCapsule, opening: float) -> tuple[str, pin.SE3]:
+        """``(frame F, X_FC)`` of capsule ``c`` with the fingers at ``opening`` [m] between
+        the pads: finger capsules ride on the hand frame, displaced along the finger joints'
+        axes by ``opening / 2`` each (the prismatic finger joints of the URDF); every other
+        capsule stays on its own link frame."""
+        if c.frame not in self.finger_travel:
+            return c.frame, c.X_FC
+        X0, travel = self.finger_travel[c.frame]
+        X_HF = pin.SE3(X0.rotation, X0.translation + travel * float(opening))
+        return HAND_FRAME, X_HF * c.X_FC
 
     def frame_id(self, frame: str) -> int:
         if not self.model.existFrame(frame):
@@ -216,6 +245,7 @@ def load_panda(name: str, X_W_base: pin.SE3 | None = None, *,
             geom_r.geometryObjects[gid] = g
     model.name = name
     capsules = _merge_capsules(name, model, geom_r)
+    finger_travel = _finger_travel(full)
     return RobotModel(
         name=name,
         X_W_base=X_W_base,
@@ -225,8 +255,24 @@ def load_panda(name: str, X_W_base: pin.SE3 | None = None, *,
         q_lower=np.array(model.lowerPositionLimit, dtype=float).copy(),
         q_upper=np.array(model.upperPositionLimit, dtype=float).copy(),
         disabled_pairs=_srdf_disabled_pairs(),
+        v_max=np.array(model.velocityLimit, dtype=float).copy(),
+        finger_travel=finger_travel,
         _cache={"finger_opening": finger_opening},
     )
+
+
+def _finger_travel(full: pin.Model) -> dict:
+    """Finger frame -> (pose in the hand frame at opening 0, its displacement in the hand
+    frame per metre of opening), from the full URDF model at openings 0 and 0.08 m."""
+    data = full.createData()
+    poses = []
+    for opening in (0.0, MAX_OPENING_M):
+        pin.framesForwardKinematics(full, data, _locked_q(full, opening))
+        X_WH = data.oMf[full.getFrameId(HAND_FRAME)]
+        poses.append({f: X_WH.actInv(data.oMf[full.getFrameId(f)])
+                      for f in ("panda_leftfinger", "panda_rightfinger")})
+    return {f: (poses[0][f], (poses[1][f].translation - poses[0][f].translation) / MAX_OPENING_M)
+            for f in poses[0]}
 
 
 def _srdf_disabled_pairs() -> frozenset:

@@ -73,20 +73,32 @@ class Movable:
 
 @dataclass(frozen=True)
 class Vise:
-    """A table-mounted two-jaw vise: grasp frame ``X_WG``, jaw force [N] (fixed), jaws."""
+    """A table-mounted two-jaw vise: grasp frame ``X_WG``, jaw force [N] (fixed), jaws.
+
+    The jaws stand open (``open_parts``: ``vise.open_width`` apart) until ``close_vise``,
+    closed on the object (``closed_parts``) after it, open again after ``open_vise``.
+    """
 
     name: str
     X_WG: pin.SE3
     jaw_force: float
     jaw_material: str
-    parts: tuple[Part, ...]
+    closed_parts: tuple[Part, ...]
+    open_parts: tuple[Part, ...]
     bed: SurfaceRegion
+
+    def jaws(self, closed: bool) -> tuple[Part, ...]:
+        return self.closed_parts if closed else self.open_parts
 
 
 @dataclass(frozen=True)
 class RobotSpec:
+    """An arm at ``X_W_base``, bolted to the static part named ``pedestal`` (its link0 and
+    link1 may touch that part, nothing else)."""
+
     name: str
     X_W_base: pin.SE3
+    pedestal: str | None = None
 
 
 @dataclass(frozen=True)
@@ -125,20 +137,10 @@ class Scene:
                 return v
         raise KeyError(f"unknown vise {name!r}")
 
-    def collision_parts(self) -> tuple[Part, ...]:
-        """World-fixed parts the arms must keep clear of: the table, vise jaws, obstacles.
-
-        Mats are left out: they are pads a few millimetres thick on the table top, so the
-        table's clearance covers them.
-        """
-        parts = [self.table.part()]
-        for v in self.vises:
-            parts.extend(v.parts)
-        return tuple(parts) + self.static_parts
-
-    def world_parts(self) -> tuple[Part, ...]:
-        """World-fixed collision parts: table, mats, vise jaws, other static obstacles."""
+    def world_parts(self, closed_vises: frozenset[str] = frozenset()) -> tuple[Part, ...]:
+        """World-fixed bodies (every one a collision body): table, mats, vise jaws (closed
+        for the vises in ``closed_vises``, else open), pedestals and other static obstacles."""
         parts = [s.part() for s in self.surfaces]
         for v in self.vises:
-            parts.extend(v.parts)
+            parts.extend(v.jaws(v.name in closed_vises))
         return tuple(parts) + self.static_parts

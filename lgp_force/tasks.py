@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
+import numpy as np
 import pinocchio as pin
 
 
@@ -27,9 +28,11 @@ class GraspSpec:
     """A family of grasps on a round part of an object.
 
     TOP: ``p_T = X_OF * (0, 0, h)``, ``z_T = -z_F``; the yaw about z_F is free.
-    SIDE: ``p_T = X_OF * (0, 0, h)`` (TCP on the axis), ``x_T = +-z_F``; the angle about
-    z_F is free. ``h`` in ``h_range`` [m]. The part is round about the grasp's a axis
-    (TOP: a = z, SIDE: a = x) with radius ``round_radius`` [m] (DESIGN 3(a)).
+    SIDE: ``p_T = X_OF * (0, 0, h) - depth z_T`` (the axis ``depth`` beyond the TCP, so a
+    part wider than the hand's palm clearance does not reach into the palm),
+    ``x_T = +-z_F``; the angle about z_F is free. ``h`` in ``h_range`` [m]. The part is
+    round about the grasp's a axis (TOP: a = z, SIDE: a = x) with radius ``round_radius``
+    [m] (DESIGN 3(a)).
     """
 
     obj: str
@@ -38,11 +41,20 @@ class GraspSpec:
     h_range: tuple[float, float]
     round_radius: float
     material: str  # material of the grasped surface (friction with the pads)
+    part: str = ""  # the body the pads touch (e.g. "bottle/cap")
+    depth: float = 0.0  # SIDE: the axis lies this far beyond the TCP along z_T [m]
+
+    @property
+    def width(self) -> float:
+        """Gripper opening [m] that closes the pads on the part: the chord of the part's
+        circle at the TCP, ``2 sqrt(R^2 - depth^2)`` (its diameter when depth = 0)."""
+        return 2.0 * float(np.sqrt(self.round_radius ** 2 - self.depth ** 2))
 
 
 @dataclass(frozen=True)
 class HandPatch:
-    """A patch of the hand pressed on a face (palm, fingertips): pose ``X_TH`` in T.
+    """A patch of the hand pressed on a face (palm, fingertips): pose ``X_TH`` in T, with
+    the fingers at ``opening`` [m] while it presses.
 
     The patch normal (into the touched object) is z_H = z_T.
     """
@@ -51,6 +63,7 @@ class HandPatch:
     X_TH: pin.SE3
     radius: float
     material: str
+    opening: float
 
 
 @dataclass(frozen=True)
@@ -62,6 +75,7 @@ class ToolSpec:
     X_OTip: pin.SE3
     tip_radius: float
     tip_material: str
+    tip_part: str = ""  # the tool's body that touches the target
 
 
 @dataclass(frozen=True)
@@ -82,6 +96,7 @@ class PushTwistTask:
     face_radius: float
     face_material: str
     grasp: GraspSpec  # the grasp used by the 'grasp' contact
+    face_part: str = ""  # the body whose face is pushed (e.g. "bottle/cap")
 
 
 @dataclass(frozen=True)

@@ -34,20 +34,21 @@ import numpy as np
 import pinocchio as pin
 
 from lgp_force import mechanics as mech
-from lgp_force.collision import CollisionObject, symbolic_pose_vector
+from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
 from lgp_force.frames import Pose, compose, const, in_frame, inverse, move_wrench
 from lgp_force.kinematics import GRAVITY_W, SymbolicKinematics
 from lgp_force.nlp import NLPWorkspace
 from lgp_force.params import mu_param_name
-from lgp_force.robot import RobotModel, self_collision_link_pairs
+from lgp_force.robot import MAX_OPENING_M, RobotModel
 from lgp_force.tasks import GraspKind, GraspSpec
 from skeletons import ModeKind
 
-COLLISION_MARGIN = 0.01  # [m] at keyframes
-#: capsules near the base never reach the workspace (skipped to keep the pair count low)
-BASE_LINKS = ("panda_link0", "panda_link1")
-#: capsules of the hand that may touch a grasped / pushed / carried object
-HAND_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_link7")
+COLLISION_MARGIN = 0.01  # [m] at keyframes and approach/retreat poses
+#: least and largest TCP travel of an approach / retreat segment [m]
+STANDOFF = 0.05
+STANDOFF_MAX = 0.12
+#: a carried object is lowered onto (lifted off) its support along -z_W (+z_W)
+DOWN = np.array([0.0, 0.0, -1.0])
 
 
 @dataclass
@@ -57,6 +58,66 @@ class ObjState:
     carried_by: str | None = None
     X_TO: Pose | None = None
     held_by: str | None = None
+    rests_on: frozenset = frozenset()  # world bodies it stands on while not carried
+
+
+@dataclass(frozen=True)
+class ContactGeometry:
+    """A hand (or tool) contact at a keyframe, for the plan JSON's ``contact_geometry``:
+    ``kind`` "grasp" (pads on ``part``) or "patch" (patch frame ``X_W``, z into ``part``,
+    pressed by the hand or the tool part ``by``)."""
+
+    kind: str
+    robot: str
+    obj: str
+    part: str
+    by: str | None
+    X_W: Pose | None
+
+
+@dataclass(frozen=True)
+class AuxPose:
+    """An approach (``role`` "pre") or retreat ("post") configuration of one arm at one
+    keyframe: the motion between it and the keyframe is a straight TCP line."""
+
+    robot: str
+    role: str
+    q: ca.SX
+    opening: float
+    touch: str | None  # object the hand shapes may touch on that segment
+    carried: str | None  # object riding on the hand on that segment
+    seed_axis: np.ndarray | None = None  # world approach direction for the IK seed; None: z_T
+
+
+@dataclass(frozen=True)
+class _AuxSpec:
+    robot: str
+    role: str
+    axis_W: object  # approach direction (unit, world): the TCP moves along +axis to contact
+    opening: float
+    touch: str | None
+    carried: str | None
+    X_TO: Pose | None = None
+    touching: tuple = ()
+    seed_axis: np.ndarray | None = None  # numeric approach direction for seeding (None: z_T)
+
+
+@dataclass
+class _KeyframeContacts:
+    """What a keyframe's modes declare about contacts (collects the clearance rules)."""
+
+    contacts: set = field(default_factory=set)
+    exempt: set = field(default_factory=set)
+    exempt_parts: set = field(default_factory=set)
+    touching: set = field(default_factory=set)
+    aux: list = field(default_factory=list)
+    released: list = field(default_factory=list)
+    #: phase 1 (no approach poses): the fingers stay as open as on the approach, which is
+    #: phase 2's clearance at the contact pose with the approach's opening
+    open_grasps: bool = False
+
+    def width(self, width: float) -> float:
+        return MAX_OPENING_M if self.open_grasps else width
 
 
 @dataclass
@@ -76,8 +137,13 @@ class ActionRecord:
     contacts: list[tuple[str, str]] = field(default_factory=list)
     seeds: dict[str, list[pin.SE3]] = field(default_factory=dict)  # IK targets per robot
     q: dict[str, ca.SX] = field(default_factory=dict)  # every robot's q at this keyframe
+    q_before: dict[str, ca.SX] = field(default_factory=dict)  # ... at the previous one
     poses: dict[str, Pose] = field(default_factory=dict)  # every object's pose at it
     carried: dict[str, str] = field(default_factory=dict)  # object -> robot after it
+    opening: dict[str, float] = field(default_factory=dict)  # gripper opening [m]
+    aux: list[AuxPose] = field(default_factory=list)  # approach / retreat poses
+    geometry: list[ContactGeometry] = field(default_factory=list)
+    closed_vises: frozenset = frozenset()
 
 
 def fixture_kind(problem, fixture: str) -> str:
@@ -232,10 +298,11 @@ class KeyframeTranslator:
         return p, R
 
     def grasp_geometry(self, ws, k, name, spec: GraspSpec, X_WO: Pose, X_WT: Pose, hvar):
-        """TOP: p_T = X_WF (0,0,h), z_T = -z_F. SIDE: p_T = X_WF (0,0,h), x_T = +-z_F."""
+        """TOP: p_T = X_WF (0,0,h), z_T = -z_F. SIDE: p_T = X_WF (0,0,h) - depth z_T,
+        x_T = +-z_F."""
         obj = self.problem.scene.movable(spec.obj)
         X_WF = compose(X_WO, const(obj.frame(spec.frame)))
-        p_target = X_WF[0] + X_WF[1][:, 2] * hvar
+        p_target = X_WF[0] + X_WF[1][:, 2] * hvar - spec.depth * X_WT[1][:, 2]
         ws.eq(f"{name}/grasp_position", X_WT[0] - p_target, k)
         zF = X_WF[1][:, 2]
         if spec.kind is GraspKind.TOP:
@@ -255,7 +322,7 @@ class KeyframeTranslator:
         """A nominal TCP target for IK seeding (numeric)."""
         obj = self.problem.scene.movable(spec.obj)
         X_WF = X_WO * obj.frame(spec.frame)
-        h = 0.5 * (spec.h_range[0] + spec.h_range[1])
+        h = _h_seed(spec)
         p = X_WF.act(np.array([0.0, 0.0, h]))
         if spec.kind is GraspKind.TOP:
             yaw = rng.uniform(-np.pi, np.pi)
@@ -273,7 +340,7 @@ class KeyframeTranslator:
         # than between the hand and the table; the other sign is tried occasionally
         x_T = X_WF.rotation[:, 2] * (1.0 if rng.uniform() < 0.15 else -1.0)
         y_T = np.cross(z_T, x_T)
-        return pin.SE3(np.column_stack([x_T, y_T, z_T]), p)
+        return pin.SE3(np.column_stack([x_T, y_T, z_T]), p - spec.depth * z_T)
 
     def torque_terms(self, ws, k, name, robot, q, w_ee_W):
         kin = self.kin[robot]
@@ -285,95 +352,77 @@ class KeyframeTranslator:
         ws.ineq(f"{name}/{robot}_torque_lower", m["tau_lower"], k, scale=tm)
         return mech.joint_torques(g, J, w_ee_W)
 
+    # -- approach and retreat -------------------------------------------------------
+    def aux_pose(self, ws, k, name, rec, *, robot, role, q_k, axis_W, opening, touch,
+                 carried, seed_axis=None) -> ca.SX:
+        """A configuration with the TCP ``s`` (>= ``STANDOFF``) back along the contact's
+        approach direction ``axis_W`` (unit, world; the TCP moves along +axis to make the
+        contact) and the keyframe's orientation: ``p_T(q_a) = p_T(q_k) - s axis_W``,
+        ``R_T(q_a) = R_T(q_k)`` (the skew part of ``R_a^T R_k`` zero, its trace >= 2).
+        The motion between it and the keyframe is a straight TCP line (motion NLP)."""
+        rm = self.robots[robot]
+        qa = ws.var(f"q_{robot}_k{k}_{role}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
+                    rm.q_home)
+        s = ws.var(f"standoff_{robot}_k{k}_{role}", 1, STANDOFF, STANDOFF_MAX, STANDOFF)
+        pk, Rk = self.tcp(robot, q_k)
+        pa, Ra = self.tcp(robot, qa)
+        ws.eq(f"{name}/{robot}_{role}_line", pa - (pk - s * axis_W), k)
+        E = Ra.T @ Rk
+        ws.eq(f"{name}/{robot}_{role}_orientation",
+              ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]), k)
+        ws.ineq(f"{name}/{robot}_{role}_orientation_sign", ca.trace(E) - 2.0, k)
+        ws.add_cost(f"{name}/{robot}_{role}_standoff", (s - STANDOFF) / STANDOFF, 0.01)
+        ws.add_cost(f"{name}/{robot}_{role}_displacement", qa - q_k, 0.05)
+        rec.aux.append(AuxPose(robot, role, qa, opening, touch, carried, seed_axis))
+        return qa
+
     # -- collisions ----------------------------------------------------------------
-    def collision_terms(self, ws, k, q_expr, objects, moving: set[str],
-                        allowed: set[tuple[str, str]]):
-        """Distances >= margin at keyframe k (robot sources are SX of the q variables)."""
-        scene = self.problem.scene
-        caps = {}
-        for rname, robot in self.robots.items():
-            names = []
-            fk_cache = {}
-            for c in robot.capsules:
-                if c.frame in BASE_LINKS:
-                    continue
-                src = f"k{k}/{rname}/{c.frame}"
-                if src not in fk_cache:
-                    p, R = self.kin[rname].fk(c.frame)(q_expr[rname])
-                    fk_cache[src] = symbolic_pose_vector(p, R)
-                obj = CollisionObject(f"k{k}/{c.name}", c.coal_geometry(), src, c.X_FC)
-                ws.add_geometry(obj, fk_cache[src])
-                names.append((obj.name, c.frame))
-            caps[rname] = names
-        world = []
-        for part in scene.collision_parts():
-            obj = CollisionObject(f"world/{part.name}", part.shape, None, part.X_OP)
-            ws.add_geometry(obj, None)
-            world.append(obj.name)
-        movables = {}
-        for oname, st in objects.items():
-            src = f"k{k}/{oname}"
-            names = []
-            for part in scene.movable(oname).parts:
-                obj = CollisionObject(f"k{k}/{part.name}", part.shape, src, part.X_OP)
-                ws.add_geometry(obj, symbolic_pose_vector(*st.pose))
-                names.append(obj.name)
-            movables[oname] = names
-        rnames = list(self.robots)
-        for i, ra in enumerate(rnames):
-            if ra not in moving:
-                continue
-            for gname, _frame in caps[ra]:
-                for w in world:
-                    ws.distance(gname, w, COLLISION_MARGIN, k)
-                for oname, parts in movables.items():
-                    if (ra, oname) in allowed and _frame in HAND_LINKS:
-                        continue
-                    if (ra, oname) in allowed:
-                        margin = 0.0
-                    else:
-                        margin = COLLISION_MARGIN
-                    for pn in parts:
-                        ws.distance(gname, pn, margin, k)
-            for a, b in self_collision_link_pairs(self.robots[ra], BASE_LINKS):
-                ws.distance(f"k{k}/{a.name}", f"k{k}/{b.name}", COLLISION_MARGIN, k)
-            for rb in rnames[i + 1:] + [r for r in rnames[:i] if r not in moving]:
-                for ga, fa in caps[ra]:
-                    if fa in ("panda_link2", "panda_link3"):
-                        continue
-                    for gb, fb in caps[rb]:
-                        if fb in ("panda_link2", "panda_link3"):
-                            continue
-                        ws.distance(ga, gb, COLLISION_MARGIN, k)
+    def clearance(self, ws, tag, k, q_cur, opening, objects, rules, *, margin):
+        arms = {r: ArmConfig(q, opening[r], not q.is_constant()) for r, q in q_cur.items()}
+        add_clearance(ws, tag, k, problem=self.problem, robots=self.robots, kin=self.kin,
+                      arms=arms, objects={o: st.pose for o, st in objects.items()},
+                      rules=rules, margin=margin)
+
+    def _rules(self, objects, contacts, exempt=(), exempt_parts=(), touching=(),
+               closed=frozenset()):
+        carried = {o: st.carried_by for o, st in objects.items() if st.carried_by}
+        carried.update({o: st.held_by for o, st in objects.items() if st.held_by})
+        resting = {(o, b) for o, st in objects.items() if not st.carried_by
+                   for b in st.rests_on}
+        return ClearanceRules(carried=carried, touch=frozenset(contacts),
+                              exempt=frozenset(exempt), resting=frozenset(resting),
+                              exempt_parts=frozenset(exempt_parts),
+                              touching_objects=frozenset(touching), closed_vises=closed)
 
     # -- the walk ------------------------------------------------------------------
-    def build(self, skeleton, ws: NLPWorkspace, rng) -> list[ActionRecord]:
+    def build(self, skeleton, ws: NLPWorkspace, rng, *, approach: bool = True
+              ) -> list[ActionRecord]:
+        """Walk ``skeleton`` into ``ws``. ``approach``: with the approach / retreat poses
+        (the full NLP); without them, the keyframes alone (the first phase of the solve)."""
         P = self.problem
         scene = P.scene
         data = P.data
         q_cur: dict[str, ca.SX] = {r: ca.SX(ca.DM(self.robots[r].q_home)) for r in self.robots}
-        objects = {m.name: ObjState(const(m.X_W_init), m.support) for m in scene.movables}
+        opening = {r: MAX_OPENING_M for r in self.robots}
+        objects = {m.name: ObjState(const(m.X_W_init), m.support,
+                                    rests_on=frozenset({m.support, scene.table.name}))
+                   for m in scene.movables}
+        closed: set[str] = set()
+        lingering: dict[str, tuple[str, str]] = {}
         records: list[ActionRecord] = []
         num_pose: dict[str, pin.SE3] = {m.name: m.X_W_init for m in scene.movables}
         num_X_TO: dict[str, pin.SE3] = {}
         for k, action in enumerate(skeleton):
             rec = ActionRecord(k, action, action.robot)
             name = f"k{k}/{action.schema_name}"
-            moving: set[str] = set()
-            allowed: set[tuple[str, str]] = set()
-            for rname, st in objects.items():
-                if st.carried_by:
-                    allowed.add((st.carried_by, rname))
-                if st.held_by:
-                    allowed.add((st.held_by, rname))
             robot = action.robot
+            q_before = dict(q_cur)
             if robot is not None:
                 rm = self.robots[robot]
                 qv = ws.var(f"q_{robot}_k{k}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
                             rm.q_home)
                 ws.add_cost(f"{name}/{robot}_displacement", qv - q_cur[robot], 0.05)
                 q_cur[robot] = qv
-                moving.add(robot)
             # while another arm acts, an idle arm with an empty hand may move out of its way
             # (it holds or carries nothing, so no object moves with it)
             busy = {st.held_by for st in objects.values()} | {
@@ -385,97 +434,212 @@ class KeyframeTranslator:
                             rm.q_home)
                 ws.add_cost(f"{name}/{other}_idle_displacement", qv - q_cur[other], 0.05)
                 q_cur[other] = qv
-                moving.add(other)
+            rec.q_before = q_before
+            kf = _KeyframeContacts(open_grasps=not approach)
+            # without approach poses (phase 1), a hand that let go stays where it let go
+            # until it moves again: it still touches what it released
+            for r, (o, part) in list(lingering.items()):
+                if q_cur[r] is not q_before[r] or (robot == r):
+                    del lingering[r]
+                else:
+                    kf.contacts.add((r, o))
+                    kf.exempt.add((r, part))
+            # every hold / carry that goes on through this keyframe keeps its pads on the part
+            for oname, st in objects.items():
+                holder = st.carried_by or st.held_by
+                if holder is not None:
+                    spec = data.grasps[oname]
+                    rec.geometry.append(_grasp_geometry(holder, oname, spec))
+                    kf.contacts.add((holder, oname))
+                    kf.exempt.add((holder, spec.part))
             for mode in action.modes:
                 kindm = mode.kind
                 if kindm in (ModeKind.GRASP, ModeKind.HOLD):
-                    oname = mode.arg("obj")
-                    st = objects[oname]
-                    spec = data.grasps[oname]
-                    h = ws.var(f"h_{oname}_k{k}", 1, spec.h_range[0], spec.h_range[1],
-                               np.mean(spec.h_range))
-                    X_WT = self.tcp(robot, q_cur[robot])
-                    self.grasp_geometry(ws, k, name, spec, st.pose, X_WT, h)
-                    rec.seeds[robot] = [self.seed_tcp(spec, num_pose[oname], robot, rng)]
-                    allowed.add((robot, oname))
-                    rec.contacts.append((robot, oname))
-                    if kindm is ModeKind.GRASP:
-                        st.carried_by = robot
-                        st.X_TO = compose(inverse(X_WT), st.pose)
-                        num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
-                        self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT,
-                                           st.pose, rec)
-                    else:
-                        st.held_by = robot
-                        w0 = ca.DM.zeros(6)
-                        rec.ee_wrench_W[robot] = w0
-                        rec.torques[robot] = self.torque_terms(ws, k, name, robot,
-                                                               q_cur[robot], w0)
+                    self.grasp_mode(ws, k, name, rec, kf, mode, robot, q_cur, opening, objects,
+                                    num_pose, num_X_TO, rng)
                 elif kindm in (ModeKind.PLACE_ON, ModeKind.PLACE_IN_VISE):
-                    oname = mode.arg("obj")
-                    st = objects[oname]
-                    X_WT = self.tcp(robot, q_cur[robot])
-                    X_WO = compose(X_WT, st.X_TO)
-                    self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, X_WO,
-                                       rec)
-                    zO = X_WO[1][:, 2]
-                    ws.eq(f"{name}/upright", ca.vertcat(zO[0], zO[1]), k)
-                    ws.ineq(f"{name}/upright_sign", zO[2] - 0.5, k)
-                    obj = scene.movable(oname)
-                    if kindm is ModeKind.PLACE_ON:
-                        surf = scene.surface(mode.arg("surface"))
-                        ws.eq(f"{name}/on_{surf.name}", X_WO[0][2] - surf.top_z, k)
-                        lo = np.array(surf.center_xy) - np.array(surf.size_xy) / 2 + obj.base_radius
-                        hi = np.array(surf.center_xy) + np.array(surf.size_xy) / 2 - obj.base_radius
-                        ws.ineq(f"{name}/in_{surf.name}", ca.vertcat(X_WO[0][0:2] - lo,
-                                                                      hi - X_WO[0][0:2]), k,
-                                scale=0.05)
-                        ws.add_cost(f"{name}/centre_{surf.name}",
-                                    (X_WO[0][0:2] - ca.DM(surf.center_xy)) / 0.05, 0.01)
-                        target = pin.SE3(num_pose[oname].rotation,
-                                         np.array([*surf.center_xy, surf.top_z]))
-                        st.support = surf.name
+                    self.place_mode(ws, k, name, rec, kf, mode, robot, q_cur, opening, objects,
+                                    num_pose, num_X_TO)
+                elif kindm in (ModeKind.CLOSE_VISE, ModeKind.OPEN_VISE):
+                    # the jaws close on (open off) the object: they touch it while closed
+                    vise = scene.vise(mode.arg("vise"))
+                    st = objects[mode.arg("obj")]
+                    jaws = frozenset(part.name for part in vise.closed_parts)
+                    if kindm is ModeKind.CLOSE_VISE:
+                        closed.add(vise.name)
+                        st.rests_on = st.rests_on | jaws
+                        rec.contacts.append((vise.name, mode.arg("obj")))
                     else:
-                        vise = scene.vise(mode.arg("vise"))
-                        ws.eq(f"{name}/in_vise", X_WO[0] - ca.DM([*vise.bed.center_xy,
-                                                                    vise.bed.top_z]), k)
-                        target = pin.SE3(num_pose[oname].rotation,
-                                         np.array([*vise.bed.center_xy, vise.bed.top_z]))
-                        st.support = vise.name
-                    rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
-                    num_pose[oname] = target
-                    st.pose = X_WO
-                    st.carried_by = None
-                    st.X_TO = None
-                    rec.contacts.append((robot, oname))
-                    allowed.add((robot, oname))
-                elif kindm is ModeKind.CLOSE_VISE:
-                    # the jaws' state is symbolic (Fixtured); the vise chain's terms enter
-                    # at the forceful keyframe whose fixture is the vise
-                    rec.contacts.append((mode.arg("vise"), mode.arg("obj")))
+                        closed.discard(vise.name)
+                        st.rests_on = st.rests_on - jaws
                 elif kindm in (ModeKind.EXERT_WRENCH, ModeKind.TOOL_WRENCH):
                     self.forceful(ws, k, name, mode, robot, q_cur, objects, rec, num_pose,
-                                  num_X_TO, rng, allowed)
+                                  num_X_TO, rng, kf, opening)
             for oname, st in objects.items():
                 if st.carried_by is not None and st.X_TO is not None and \
                         not any(m.kind is ModeKind.GRASP and m.arg("obj") == oname
                                 for m in action.modes):
                     st.pose = compose(self.tcp(st.carried_by, q_cur[st.carried_by]), st.X_TO)
-            if moving:
-                self.collision_terms(ws, k, q_cur, objects, moving, allowed)
+            rec.opening = dict(opening)
+            for r, o in kf.contacts:
+                if (r, o) not in rec.contacts:
+                    rec.contacts.append((r, o))
+            rules = self._rules(objects, kf.contacts, kf.exempt, kf.exempt_parts, kf.touching,
+                                frozenset(closed))
+            self.clearance(ws, f"k{k}", k, q_cur, opening, objects, rules,
+                           margin=COLLISION_MARGIN)
+            rec.closed_vises = frozenset(closed)
             rec.q = dict(q_cur)
             rec.poses = {o: st.pose for o, st in objects.items()}
+            # approach / retreat poses (after the keyframe's own terms: they reuse its q)
+            for spec in kf.aux:
+                self._aux_from_spec(ws, k, name, rec, spec, q_cur, opening, objects, closed,
+                                    with_pose=approach)
+            for r, obj, part in kf.released:
+                opening[r] = MAX_OPENING_M
+                if not approach:
+                    lingering[r] = (obj, part)
             rec.carried = {o: st.carried_by for o, st in objects.items() if st.carried_by}
             records.append(rec)
         return records
 
-    def payload_terms(self, ws, k, name, robot, q, oname, X_WT, X_WO, rec):
-        """Carrying: the grasp holds the payload's weight; joint torques include it."""
+    def _aux_from_spec(self, ws, k, name, rec, spec, q_cur, opening, objects, closed, *,
+                       with_pose: bool):
+        """The keyframe pose with the approach / retreat segment's gripper opening (e.g.
+        the fingers still open on arrival) must be clear; with ``with_pose`` also build the
+        approach (pre) or retreat (post) pose itself and its clearance and payload terms. A
+        post pose becomes the arm's configuration for the following keyframes."""
+        robot = spec.robot
+        op = dict(opening)
+        op[robot] = spec.opening
+
+        def states(q_arm):
+            objs = {o: ObjState(st.pose, st.support, st.carried_by, st.X_TO, st.held_by,
+                                st.rests_on) for o, st in objects.items()}
+            if spec.carried is not None and q_arm is not None:
+                st = objs[spec.carried]
+                st.X_TO = spec.X_TO if spec.X_TO is not None else st.X_TO
+                st.pose = compose(self.tcp(robot, q_arm), st.X_TO)
+                st.carried_by = robot
+            contacts = {(robot, spec.touch)} if spec.touch else set()
+            for o, st in objs.items():
+                holder = st.carried_by or st.held_by
+                if holder is not None:
+                    contacts.add((holder, o))
+            touching = {frozenset(p) for p in spec.touching}
+            return objs, self._rules(objs, contacts, touching=touching,
+                                     closed=frozenset(closed))
+
+        if spec.opening != rec.opening[robot]:
+            objs, rules = states(None)
+            self.clearance(ws, f"k{k}.{robot}.{spec.role}.at", k, rec.q, op, objs, rules,
+                           margin=COLLISION_MARGIN)
+        if not with_pose:
+            return
+        qa = self.aux_pose(ws, k, name, rec, robot=robot, role=spec.role, q_k=rec.q[robot],
+                           axis_W=spec.axis_W, opening=spec.opening, touch=spec.touch,
+                           carried=spec.carried, seed_axis=spec.seed_axis)
+        q_aux = dict(q_cur)
+        q_aux[robot] = qa
+        objs, rules = states(qa)
+        self.clearance(ws, f"k{k}.{robot}.{spec.role}", k, q_aux, op, objs, rules,
+                       margin=COLLISION_MARGIN)
+        if spec.carried is not None:
+            self.payload_terms(ws, k, f"{name}/{spec.role}", robot, qa, spec.carried,
+                               self.tcp(robot, qa), objs[spec.carried].pose, rec,
+                               grip=rec.forces.get(f"grip_{robot}"), record=False)
+        if spec.role == "post":
+            q_cur[robot] = qa
+
+    def grasp_mode(self, ws, k, name, rec, kf, mode, robot, q_cur, opening, objects,
+                   num_pose, num_X_TO, rng):
+        """pick (GRASP) / hold (HOLD): the pads close on the grasp part; approach along
+        z_T with the fingers open; a pick then lifts the object along +z_W."""
+        P = self.problem
+        kindm = mode.kind
+        oname = mode.arg("obj")
+        st = objects[oname]
+        spec = P.data.grasps[oname]
+        h = ws.var(f"h_{oname}_k{k}", 1, spec.h_range[0], spec.h_range[1], _h_seed(spec))
+        X_WT = self.tcp(robot, q_cur[robot])
+        self.grasp_geometry(ws, k, name, spec, st.pose, X_WT, h)
+        rec.seeds[robot] = [self.seed_tcp(spec, num_pose[oname], robot, rng)]
+        rec.geometry.append(_grasp_geometry(robot, oname, spec))
+        kf.contacts.add((robot, oname))
+        kf.exempt.add((robot, spec.part))
+        opening[robot] = kf.width(spec.width)
+        kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
+        if kindm is ModeKind.GRASP:
+            st.carried_by = robot
+            st.X_TO = compose(inverse(X_WT), st.pose)
+            num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
+            self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, st.pose, rec)
+            kf.aux.append(_AuxSpec(robot, "post", ca.DM(DOWN), opening[robot], None, oname,
+                                   seed_axis=DOWN))
+        else:
+            st.held_by = robot
+            w0 = ca.DM.zeros(6)
+            rec.ee_wrench_W[robot] = w0
+            rec.torques[robot] = self.torque_terms(ws, k, name, robot, q_cur[robot], w0)
+
+    def place_mode(self, ws, k, name, rec, kf, mode, robot, q_cur, opening, objects,
+                   num_pose, num_X_TO):
+        """place / place_in_vise: lowered along -z_W onto the support, upright; then the
+        hand opens and retreats along -z_T."""
+        P = self.problem
+        scene = P.scene
+        kindm = mode.kind
+        oname = mode.arg("obj")
+        st = objects[oname]
+        X_WT = self.tcp(robot, q_cur[robot])
+        X_WO = compose(X_WT, st.X_TO)
+        self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, X_WO, rec)
+        zO = X_WO[1][:, 2]
+        ws.eq(f"{name}/upright", ca.vertcat(zO[0], zO[1]), k)
+        ws.ineq(f"{name}/upright_sign", zO[2] - 0.5, k)
+        obj = scene.movable(oname)
+        if kindm is ModeKind.PLACE_ON:
+            surf = scene.surface(mode.arg("surface"))
+            ws.eq(f"{name}/on_{surf.name}", X_WO[0][2] - surf.top_z, k)
+            lo = np.array(surf.center_xy) - np.array(surf.size_xy) / 2 + obj.base_radius
+            hi = np.array(surf.center_xy) + np.array(surf.size_xy) / 2 - obj.base_radius
+            ws.ineq(f"{name}/in_{surf.name}", ca.vertcat(X_WO[0][0:2] - lo,
+                                                          hi - X_WO[0][0:2]), k, scale=0.05)
+            ws.add_cost(f"{name}/centre_{surf.name}",
+                        (X_WO[0][0:2] - ca.DM(surf.center_xy)) / 0.05, 0.01)
+            target = pin.SE3(num_pose[oname].rotation, np.array([*surf.center_xy, surf.top_z]))
+            st.support = surf.name
+            support_bodies = {surf.name, scene.table.name}
+        else:
+            vise = scene.vise(mode.arg("vise"))
+            ws.eq(f"{name}/in_vise", X_WO[0] - ca.DM([*vise.bed.center_xy,
+                                                        vise.bed.top_z]), k)
+            target = pin.SE3(num_pose[oname].rotation,
+                             np.array([*vise.bed.center_xy, vise.bed.top_z]))
+            st.support = vise.name
+            support_bodies = {scene.table.name}
+        rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
+        num_pose[oname] = target
+        # lowered onto the support: the pre-place pose is above it, object in hand
+        kf.aux.append(_AuxSpec(robot, "pre", ca.DM(DOWN), opening[robot], None, oname,
+                               X_TO=st.X_TO, seed_axis=DOWN))
+        st.pose = X_WO
+        st.rests_on = frozenset(support_bodies)
+        st.carried_by = None
+        st.X_TO = None
+        kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
+        kf.released.append((robot, oname, P.data.grasps[oname].part))
+
+    def payload_terms(self, ws, k, name, robot, q, oname, X_WT, X_WO, rec, *, grip=None,
+                      record=True):
+        """Carrying: the grasp holds the payload's weight; joint torques include it. ``grip``
+        reuses a grip force variable (the same grip along a carry) instead of a new one."""
         P = self.problem
         obj = P.scene.movable(oname)
         gr = P.data.gripper
         spec = P.data.grasps[oname]
-        N = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max, 0.6 * gr.grip_max)
+        N = grip if grip is not None else ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min,
+                                                 gr.grip_max, 0.6 * gr.grip_max)
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
@@ -483,13 +647,16 @@ class KeyframeTranslator:
         grasp_term(ws, k, f"{name}/payload_ellipsoid", in_frame(w_T_W, X_WT), N,
                    mu=mu_param(ws, P, gr.pad_material, spec.material), r=gr.pad_radius,
                    c=gr.c_disc, round_axis=round_axis, part_radius=spec.round_radius)
+        tau = self.torque_terms(ws, k, name, robot, q, w_T_W)
+        if not record:
+            return
         ws.add_cost(f"{name}/grip", (N - gr.grip_max) / gr.grip_max, 0.01)
         rec.ee_wrench_W[robot] = w_T_W
-        rec.torques[robot] = self.torque_terms(ws, k, name, robot, q, w_T_W)
+        rec.torques[robot] = tau
         rec.forces[f"grip_{robot}"] = N
 
     def forceful(self, ws, k, name, mode, robot, q_cur, objects, rec, num_pose, num_X_TO, rng,
-                 allowed):
+                 kf, opening):
         P = self.problem
         data = P.data
         task = data.task
@@ -512,6 +679,7 @@ class KeyframeTranslator:
         X_num_O = num_pose[oname]
         X_num_top = X_num_O * obj.frame(task.frame)
         flip = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0), np.zeros(3))
+        kf.contacts.add((robot, oname))
         if contact == "grasp":
             h = ws.var(f"h_cap_k{k}", 1, *task.grasp.h_range, np.mean(task.grasp.h_range))
             self.grasp_geometry(ws, k, name, task.grasp, X_WO, X_WT, h)
@@ -519,6 +687,12 @@ class KeyframeTranslator:
                                    0.6 * gr.grip_max)
             frames["C"] = (X_WFtop[0], X_WT[1])
             rec.seeds[robot] = [self.seed_tcp(task.grasp, X_num_O, robot, rng)]
+            rec.geometry.append(_grasp_geometry(robot, oname, task.grasp))
+            kf.exempt.add((robot, task.grasp.part))
+            opening[robot] = kf.width(task.grasp.width)
+            kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
+            kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
+            kf.released.append((robot, oname, task.grasp.part))
         elif contact in ("palm", "fingertips"):
             patch = data.patches[contact]
             X_WH = compose(X_WT, const(patch.X_TH))
@@ -532,6 +706,12 @@ class KeyframeTranslator:
             yaw = rng.uniform(-np.pi, np.pi)
             X_H = X_num_top * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw), np.zeros(3))
             rec.seeds[robot] = [X_H * patch.X_TH.inverse()]
+            rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part, "hand",
+                                                X_WH))
+            kf.exempt.add((robot, task.face_part))
+            opening[robot] = patch.opening
+            kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], patch.opening, oname, None))
+            kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], patch.opening, oname, None))
         else:
             tool = data.tool
             tst = objects[tool.name]
@@ -548,10 +728,17 @@ class KeyframeTranslator:
             X_Ot_target = pin.SE3(np.eye(3), X_num_top.translation) * pin.SE3(
                 pin.rpy.rpyToMatrix(0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
             rec.seeds[robot] = [X_Ot_target * num_X_TO[tool.name].inverse()]
-            allowed.add((robot, tool.name))
             rec.contacts.append((tool.name, oname))
-        allowed.add((robot, oname))
-        rec.contacts.append((robot, oname))
+            rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part,
+                                                tool.tip_part, X_WTip))
+            kf.exempt_parts.add(frozenset((tool.tip_part, task.face_part)))
+            kf.touching.add(frozenset((tool.name, oname)))
+            # the tool tip approaches along its own axis (into the cap), the tool in hand
+            for role in ("pre", "post"):
+                kf.aux.append(_AuxSpec(robot, role, X_WTip[1][:, 2], opening[robot], None,
+                                       tool.name, X_TO=tst.X_TO,
+                                       touching=((tool.name, oname),),
+                                       seed_axis=-np.asarray(X_num_top.rotation[:, 2])))
         kind = fixture_kind(P, fixture)
         N_surface = 0.0
         if kind == "second_arm":
@@ -580,4 +767,15 @@ class KeyframeTranslator:
             rec.ee_wrench_W[fixture] = out["ee_fixture"]
             rec.torques[fixture] = self.torque_terms(ws, k, name, fixture, q_cur[fixture],
                                                      out["ee_fixture"])
-            rec.contacts.append((fixture, oname))
+            kf.contacts.add((fixture, oname))
+
+
+def _h_seed(spec: GraspSpec) -> float:
+    """Seed of the grasp height: the middle for TOP grasps; for SIDE grasps three quarters
+    up, where the fingers and the palm clear what the object stands on or in (vise jaws)."""
+    lo, hi = spec.h_range
+    return lo + (0.75 if spec.kind is GraspKind.SIDE else 0.5) * (hi - lo)
+
+
+def _grasp_geometry(robot: str, oname: str, spec: GraspSpec) -> ContactGeometry:
+    return ContactGeometry("grasp", robot, oname, spec.part, None, None)

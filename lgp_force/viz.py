@@ -1,17 +1,25 @@
 """Plan playback with meshcat: a live replay, and one self-contained HTML file per plan.
 
 Users look at a plan before they trust it. This module turns a plan (a ``Plan`` object,
-anything with ``.to_json()``, or the ``lgp-force/plan@1`` dict itself) into a meshcat scene
-and one meshcat ``Animation`` that plays the whole plan:
+anything with ``.to_json()``, or the plan dict itself: ``lgp-force/plan@2``, see
+``docs/plan_format.md``; ``lgp-force/plan@1`` files still play) into a meshcat scene and one
+meshcat ``Animation`` that plays the whole plan:
 
 * both Panda arms with their visual meshes from example-robot-data (``.dae`` files, the
-  links' poses by Pinocchio forward kinematics at every animation sample);
+  links' poses by Pinocchio forward kinematics of the full URDF at every animation sample),
+  the fingers at ``gripper_opening / 2`` each (``panda_finger_joint1/2``): the keyframe's
+  opening, then the next motion's; a gripper opens or closes during the keyframe's pause;
 * every scene body (table, mats, vise jaws, bottle parts, cap, tools...) as a primitive
   (box, cylinder, sphere, capsule) coloured by its material (:func:`material_color`);
-* held objects moving with the hand: a body is carried by an arm during a motion when the
-  arm picked it (``pick*`` action naming the body, until a ``place*``/``release*``), or when
-  its pose relative to the arm's hand is the same at both ends of the motion while its
-  world pose changes; its pose then follows the hand (``X_WB = X_WE(q) * X_EB``);
+* carried objects moving with the hand: a motion's ``carried`` object (all bodies whose
+  ``object`` it is) rides rigidly on the moving hand (``X_WB = X_WE(q) * X_EB``, ``X_EB``
+  at the motion's first waypoint); the other bodies stay at the last keyframe's poses, and
+  bodies that are at other poses in the next keyframe without being carried (the vise
+  jaws closing) move there during its pause. plan@1 (no ``carried``): a body is carried by
+  an arm when the arm picked it (``pick*`` action naming the body, until a
+  ``place*``/``release*``), or when its pose relative to the arm's hand is the same at both
+  ends of the motion while its world pose changes; other bodies that move are
+  interpolated along the motion;
 * a pause on each keyframe; at every forceful keyframe (a task wrench, or a hand exerting
   a force) arrows for the task wrench's force (thin, tail at the task frame) and for each
   hand's exerted force (thick, head at the ee frame), ``ARROW_M_PER_N`` long per newton,
@@ -23,14 +31,19 @@ and one meshcat ``Animation`` that plays the whole plan:
   equalities, the clearances (``distance``) and the grasp-geometry inequalities
   (``.../grasp_axis_sign``, ``.../grasp_approach``);
 * at a twisting keyframe (action name containing ``twist``), the twist is played during the
-  pause: the cap (a body named ``...cap``/``nut``/``lid`` near the task frame) and the acting
-  hand (its last joint, when that axis is the twist axis) turn by ``TWIST_ANGLE`` in the
-  direction of the task torque; the turn is kept afterwards (the cap has a marker stripe so
-  the turn is visible), and the arm's wrist unwinds along its next motion.
+  pause, by the replay only (the plan's bodies are at their solved poses): the cap (a body
+  named ``...cap``/``nut``/``lid`` near the task frame) and the acting hand (its last joint,
+  when that axis is the twist axis) turn by ``TWIST_ANGLE`` in the direction of the task
+  torque; the turn is kept afterwards (the cap has a marker stripe so the turn is visible),
+  and the arm's wrist unwinds along its next motion.
 
-Timing: motions run at ``JOINT_SPEED`` rad/s (largest joint) with eased start and stop,
-keyframes pause ``PAUSE_S`` (forceful: ``FORCEFUL_PAUSE_S``); all divided by ``speed``.
-Between two keyframes without a motion an arm moves on a straight line in joint space.
+Timing: a motion with waypoint times ``t`` (plan@2) plays in real time: each waypoint at
+its time, linear in joint space between waypoints (the executed polyline); the motions
+after a keyframe play one after another. Untimed motions (plan@1) run together at
+``JOINT_SPEED`` rad/s (largest joint) with eased start and stop; between two keyframes
+without a motion an arm moves on a straight line in joint space (the same timing).
+Keyframes pause ``PAUSE_S`` (forceful: ``FORCEFUL_PAUSE_S``, plus ``TWIST_S`` for a twist).
+All times are divided by ``speed``.
 
 Two outputs, the same scene:
 
@@ -71,10 +84,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.plan import PLAN_FORMAT  # the plan JSON format this module reads
+from lgp_force.plan import PLAN_FORMAT  # the plan JSON format the planner writes
+from lgp_force.robot import MAX_OPENING_M
 
 __all__ = [
     "PLAN_FORMAT",
+    "PLAN_FORMATS",
     "close_viewer",
     "load_plan_json",
     "margin_color",
@@ -85,17 +100,26 @@ __all__ = [
 ]
 
 
+#: The plan formats this module reads: plan@2 (motions timed, carried objects and gripper
+#: openings given) and plan@1 (motions untimed: played at ``JOINT_SPEED``, carried bodies
+#: inferred, grippers fully open).
+PLAN_V1 = "lgp-force/plan@1"
+PLAN_V2 = "lgp-force/plan@2"
+PLAN_FORMATS = tuple(dict.fromkeys((PLAN_FORMAT, PLAN_V2, PLAN_V1)))
+
 # --- timing [s] and kinematic speeds ---------------------------------------------------
-#: Joint speed of the fastest joint along a motion [rad/s] (before ``speed``).
+#: Joint speed of the fastest joint along an untimed (plan@1) motion [rad/s].
 JOINT_SPEED = 0.8
 #: Largest joint step between two animation samples [rad] (denser than most motions).
 MAX_JOINT_STEP = 0.05
-#: Shortest motion segment [s].
+#: Shortest motion segment [s] (plan@1).
 MIN_SEGMENT_S = 0.6
 #: Pause on a keyframe without forces [s].
 PAUSE_S = 0.8
 #: Pause on a forceful keyframe (arrows shown) [s].
 FORCEFUL_PAUSE_S = 2.0
+#: Duration of a gripper or vise jaw change at the start (and end) of a keyframe pause [s].
+GRIP_S = 0.3
 #: Duration of the visual twist at a twisting keyframe [s], and its angle [rad].
 TWIST_S = 1.2
 TWIST_ANGLE = math.pi / 2
@@ -118,6 +142,8 @@ HAND_COLOR = 0xB3B3B3
 #: Commands larger than this [bytes] are gzip-compressed in the HTML file.
 _COMPRESS_ABOVE = 32 * 1024
 _FORCEFUL_CONTACTS = {"grasp", "fingertips", "palm", "tool"}
+#: The full URDF's finger joints (each at ``gripper_opening / 2``).
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 _TWISTABLE = re.compile(r"(^|[/:_.\-])(cap|nut|lid)($|[/:_.\-])", re.IGNORECASE)
 
 Pose7 = list  # [x, y, z, qx, qy, qz, qw]
@@ -129,7 +155,7 @@ Pose7 = list  # [x, y, z, qx, qy, qz, qw]
 
 
 def load_plan_json(path: str | os.PathLike) -> dict:
-    """Read a saved plan (``lgp-force/plan@1`` JSON) and return it as a dict.
+    """Read a saved plan (``lgp-force/plan@2`` or ``@1`` JSON) and return it as a dict.
 
     Raises ``ValueError`` with a readable message when the file is not such a plan.
     """
@@ -145,15 +171,16 @@ def _check_plan(data: Any, where: str = "plan") -> dict:
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a JSON object, got {type(data).__name__}")
     fmt = data.get("format", PLAN_FORMAT)
-    if fmt != PLAN_FORMAT:
-        raise ValueError(f"{where}: format {fmt!r} is not {PLAN_FORMAT!r}")
+    if fmt not in PLAN_FORMATS:
+        raise ValueError(f"{where}: format {fmt!r} is not one of "
+                         f"{', '.join(repr(f) for f in PLAN_FORMATS)}")
     missing = [k for k in ("scene", "actions") if k not in data]
     if missing and data.get("status") not in (None, "solved"):
         reason = f": {data['reason']}" if data.get("reason") else ""
         raise ValueError(f"{where}: the plan is {data['status']}{reason}; there is nothing to "
                          "replay")
     if missing:
-        raise ValueError(f"{where}: not an {PLAN_FORMAT} plan (missing {', '.join(missing)})")
+        raise ValueError(f"{where}: not an {fmt} plan (missing {', '.join(missing)})")
     robots = data["scene"].get("robots") if isinstance(data["scene"], dict) else None
     if not robots:
         raise ValueError(f"{where}: scene.robots is empty")
@@ -321,8 +348,7 @@ def _panda_template(model_name: str):
     """One Panda loaded at the identity base (``load_panda``), shared by all arms of a plan.
 
     ``load_panda`` folds the base pose into the model, so FK of an arm at ``X_W_base`` is
-    ``X_W_base * FK_identity(q)``: loading once (about 1 s, mostly mesh parsing) serves
-    every arm.
+    ``X_W_base * FK_identity(q)``: loading once serves every arm.
     """
     if model_name != "panda":
         raise ValueError(f"robot model {model_name!r} is not supported (only 'panda')")
@@ -331,35 +357,65 @@ def _panda_template(model_name: str):
     return load_panda("panda", pin.SE3.Identity())
 
 
+@functools.lru_cache(maxsize=1)
+def _panda_visuals():
+    """The full Panda URDF (the arm and ``panda_finger_joint1/2``) and its visual meshes.
+
+    The arm models of ``load_panda`` lock the fingers; the replay moves them, so the meshes
+    are placed by this model, with each finger joint at ``gripper_opening / 2`` (about 1 s,
+    mostly mesh parsing; loaded once for every arm).
+    """
+    from lgp_force.robot import example_robot_data_share, panda_urdf_path
+
+    urdf = panda_urdf_path(True)
+    full = pin.buildModelFromUrdf(urdf)
+    visual = pin.buildGeomFromUrdf(full, urdf, pin.VISUAL,
+                                   package_dirs=[example_robot_data_share()])
+    fingers = [full.joints[full.getJointId(j)].idx_q for j in FINGER_JOINTS]
+    return full, visual, fingers
+
+
 @dataclass
 class _Arm:
     name: str
     X_W_base: pin.SE3
     ee_frame: str
-    rob: Any  # lgp_force.robot.RobotModel at the identity base
+    rob: Any  # lgp_force.robot.RobotModel at the identity base (7 joints, fingers locked)
     data: Any = field(init=False)
-    vdata: Any = field(init=False)
     ee_id: int = field(init=False)
+    full: Any = field(init=False)  # the full URDF model (fingers free), for the meshes
+    visual: Any = field(init=False)
+    full_data: Any = field(init=False)
+    visual_data: Any = field(init=False)
+    arm_q: list[int] = field(init=False)  # the arm's joints in the full configuration
+    finger_q: list[int] = field(init=False)
 
     def __post_init__(self) -> None:
         self.data = self.rob.model.createData()
-        self.vdata = pin.GeometryData(self.rob.visual_model)
         self.ee_id = self.rob.frame_id(self.ee_frame)
+        self.full, self.visual, self.finger_q = _panda_visuals()
+        self.full_data = self.full.createData()
+        self.visual_data = pin.GeometryData(self.visual)
+        model = self.rob.model
+        self.arm_q = [self.full.joints[self.full.getJointId(model.names[j])].idx_q
+                      for j in range(1, model.njoints)]
 
     @property
     def geoms(self) -> list:
-        return list(self.rob.visual_model.geometryObjects)
+        return list(self.visual.geometryObjects)
 
     def ee(self, q: np.ndarray) -> pin.SE3:
         pin.framesForwardKinematics(self.rob.model, self.data, q)
         return self.X_W_base * self.data.oMf[self.ee_id]
 
-    def links(self, q: np.ndarray) -> list[pin.SE3]:
-        """World poses of the visual geometries at ``q``."""
-        pin.forwardKinematics(self.rob.model, self.data, q)
-        pin.updateGeometryPlacements(self.rob.model, self.data, self.rob.visual_model,
-                                     self.vdata)
-        return [self.X_W_base * M for M in self.vdata.oMg]
+    def links(self, q: np.ndarray, opening: float = MAX_OPENING_M) -> list[pin.SE3]:
+        """World poses of the visual geometries at ``q``, fingers ``opening`` [m] apart."""
+        q_full = pin.neutral(self.full)
+        q_full[self.arm_q] = q
+        q_full[self.finger_q] = float(np.clip(opening, 0.0, MAX_OPENING_M)) / 2.0
+        pin.forwardKinematics(self.full, self.full_data, q_full)
+        pin.updateGeometryPlacements(self.full, self.full_data, self.visual, self.visual_data)
+        return [self.X_W_base * M for M in self.visual_data.oMg]
 
     def clamp(self, q: np.ndarray) -> np.ndarray:
         return np.clip(q, self.rob.q_lower, self.rob.q_upper)
@@ -381,8 +437,11 @@ def _arms(plan: dict) -> dict[str, _Arm]:
 
 @dataclass
 class _State:
+    """The plan's state (no visual offset): joints, body poses, gripper openings."""
+
     q: dict[str, np.ndarray]
     X: dict[str, pin.SE3]
+    opening: dict[str, float]
 
 
 @dataclass
@@ -399,6 +458,7 @@ class _Timeline:
     t: list[float] = field(default_factory=list)
     q: dict[str, list[np.ndarray]] = field(default_factory=dict)
     X: dict[str, list[pin.SE3]] = field(default_factory=dict)
+    opening: dict[str, list[float]] = field(default_factory=dict)
     arrows: list[_Arrow] = field(default_factory=list)
     shown: dict[str, tuple[float, float]] = field(default_factory=dict)  # arrow key -> [t0, t1)
     steps: list[tuple[float, float, int, str]] = field(default_factory=list)
@@ -407,18 +467,21 @@ class _Timeline:
     def duration(self) -> float:
         return self.t[-1] if self.t else 0.0
 
-    def emit(self, t: float, q: dict[str, np.ndarray], X: dict[str, pin.SE3]) -> None:
-        if self.t and abs(t - self.t[-1]) < 1e-9:  # same instant: the later state wins
-            for r in self.q:
-                self.q[r][-1] = q[r]
-            for b in self.X:
-                self.X[b][-1] = X[b]
-            return
-        self.t.append(t)
-        for r in self.q:
-            self.q[r].append(q[r])
-        for b in self.X:
-            self.X[b].append(X[b])
+    def emit(self, t: float, q: dict[str, np.ndarray], X: dict[str, pin.SE3],
+             opening: dict[str, float]) -> None:
+        new = not (self.t and abs(t - self.t[-1]) < 1e-9)  # same instant: the later state wins
+        if new:
+            self.t.append(t)
+        for series, values in ((self.q, q), (self.X, X), (self.opening, opening)):
+            for k, v in series.items():
+                if new:
+                    v.append(values[k])
+                else:
+                    v[-1] = values[k]
+
+    def last(self) -> tuple[dict, dict, dict]:
+        return ({r: v[-1] for r, v in self.q.items()}, {b: v[-1] for b, v in self.X.items()},
+                {r: v[-1] for r, v in self.opening.items()})
 
 
 def _action_label(i: int, a: dict) -> str:
@@ -459,35 +522,231 @@ def _along(W: np.ndarray, s: float) -> np.ndarray:
     return (1 - u) * W[j] + u * W[j + 1]
 
 
+def _at_time(W: np.ndarray, T: np.ndarray, tau: float) -> np.ndarray:
+    """The polyline ``W`` at time ``tau``: linear in joint space between waypoint times ``T``."""
+    j = int(np.clip(np.searchsorted(T, tau, side="right") - 1, 0, len(W) - 2))
+    dt = T[j + 1] - T[j]
+    u = 1.0 if dt <= 1e-12 else float(np.clip((tau - T[j]) / dt, 0.0, 1.0))
+    return (1 - u) * W[j] + u * W[j + 1]
+
+
 def _interp_pose(A: pin.SE3, B: pin.SE3, s: float) -> pin.SE3:
     return A * pin.exp6(s * pin.log6(A.actInv(B)))
 
 
-class _Builder:
-    """Samples the plan into a :class:`_Timeline` (plan -> states over time)."""
+def _ease(u: float) -> float:
+    """Smooth start and stop on [0, 1] (clamped outside)."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
-    def __init__(self, plan: dict, arms: dict[str, _Arm], speed: float):
+
+# -- timing ---------------------------------------------------------------------------
+
+
+@dataclass
+class _Sample:
+    """One animation sample of a segment."""
+
+    tau: float  # seconds from the segment's start (``speed`` applied)
+    s: float  # progress through the segment in [0, 1] (a wrist twist unwinds with it)
+    q: dict[str, np.ndarray]  # the moving robots' joints
+    opening: dict[str, float] = field(default_factory=dict)  # openings that change
+
+
+class _Clock:
+    """When things happen: keyframe pauses, plan@1 eased segments, real-time motions.
+
+    Every duration is divided by ``speed``.
+    """
+
+    def __init__(self, speed: float):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
-        self.plan, self.arms, self.speed = plan, arms, float(speed)
+        self.speed = float(speed)
+
+    def __call__(self, seconds: float) -> float:
+        """Animation time of ``seconds`` of plan (or nominal viewer) time."""
+        return seconds / self.speed
+
+    @property
+    def grip(self) -> float:
+        """Duration of a gripper (and vise jaw) change during a keyframe pause."""
+        return self(GRIP_S)
+
+    def pause(self, forceful: bool, twist: bool) -> tuple[float, float]:
+        """(duration of a keyframe's pause, start of the twist in it)."""
+        hold = self(FORCEFUL_PAUSE_S if forceful else PAUSE_S)
+        return hold + (self(TWIST_S) if twist else 0.0), 0.4 * hold
+
+    def eased(self, paths: dict[str, np.ndarray],
+              openings: dict[str, tuple[float, float]] | None = None) -> list[_Sample]:
+        """plan@1 timing: every path at once along its arc length, the fastest joint at
+        ``JOINT_SPEED`` (at least ``MIN_SEGMENT_S``), with eased start and stop."""
+        length = {r: float(np.abs(np.diff(W, axis=0)).max(axis=1).sum()) if len(W) > 1 else 0.0
+                  for r, W in paths.items()}
+        L = max(length.values(), default=0.0)
+        n = max([len(W) for W in paths.values()] + [math.ceil(L / MAX_JOINT_STEP) + 1, 2])
+        n = int(min(n, 400))
+        duration = self(max(MIN_SEGMENT_S, L / JOINT_SPEED))
+        ramp = min(self.grip, duration)
+        out = []
+        for j in range(1, n):
+            u = j / (n - 1)
+            s = _ease(u)
+            o = {r: a + (b - a) * min(1.0, u * duration / ramp)
+                 for r, (a, b) in (openings or {}).items()}
+            out.append(_Sample(u * duration, s, {r: _along(W, s) for r, W in paths.items()}, o))
+        return out
+
+    def real_time(self, robot: str, W: np.ndarray, T: np.ndarray,
+                  opening: tuple[float, float]) -> list[_Sample]:
+        """A motion at its own times: a key at every waypoint ``W[j]`` at ``T[j]``, linear in
+        joint space (and time) between them, subdivided so that no joint moves more than
+        ``MAX_JOINT_STEP`` between keys (meshcat interpolates the links' poses, not the
+        joints). A gripper change ramps over the motion's first ``GRIP_S``."""
+        T = np.asarray(T, dtype=float) / self.speed
+        times = set(T.tolist())
+        for j in range(len(W) - 1):
+            k = math.ceil(float(np.abs(W[j + 1] - W[j]).max()) / MAX_JOINT_STEP)
+            times.update(T[j] + (T[j + 1] - T[j]) * u / k for u in range(1, k))
+        o0, o1 = opening
+        ramp = min(self.grip, float(T[-1]))
+        if abs(o1 - o0) > 1e-9 and ramp > 0:
+            times.add(ramp)
+        end = float(T[-1])
+        out = []
+        for tau in sorted(times):
+            o = o1 if ramp <= 0 else o0 + (o1 - o0) * min(1.0, tau / ramp)
+            out.append(_Sample(tau, 1.0 if end <= 0 else tau / end,
+                               {robot: _at_time(W, T, tau)}, {robot: o}))
+        return out
+
+
+def _waypoint_times(m: dict, n: int) -> np.ndarray | None:
+    """A motion's ``t`` (one time per waypoint, non-decreasing), else None (plan@1)."""
+    t = m.get("t")
+    if t is None or len(t) != n or n < 2:
+        return None
+    T = np.asarray(t, dtype=float)
+    return T if np.all(np.diff(T) >= -1e-9) and np.all(np.isfinite(T)) else None
+
+
+# -- bodies ---------------------------------------------------------------------------
+
+
+class _Bodies:
+    """The plan's bodies: shapes, owning objects, what each hand holds, visual offsets.
+
+    ``X_off[b]`` is the replay's own offset of body ``b`` (displayed pose ``X * X_off``):
+    the twist's turn, kept afterwards.
+    """
+
+    def __init__(self, plan: dict, robots: list[str]):
+        self.shapes: dict[str, dict] = {}
+        sources = [plan.get("initial") or {}] + [a.get("keyframe") or {}
+                                                  for a in plan.get("actions") or []]
+        for src in sources:  # every body, at its first known pose
+            for b in src.get("bodies") or []:
+                self.shapes.setdefault(b["name"], b)
+        self.names = list(self.shapes)
+        self.owner = {b: d.get("object") for b, d in self.shapes.items() if "object" in d}
+        self.held: dict[str, set[str]] = {r: set() for r in robots}
+        self.X_off = {b: pin.SE3.Identity() for b in self.names}
+
+    def of(self, obj: str | None) -> set[str]:
+        """The bodies of object ``obj`` (plan@2: their ``object``; else by name prefix)."""
+        if not obj:
+            return set()
+        owned = {b for b, o in self.owner.items() if o == obj}
+        return owned or _bodies_named([obj], self.names)
+
+    def shown(self, b: str, X: pin.SE3) -> pin.SE3:
+        return X * self.X_off[b]
+
+    def after_keyframe(self, act: dict) -> None:
+        """Update what each hand holds after action ``act``: its keyframe's ``carried``
+        (plan@2), else inferred from the action (``pick*`` ... ``place*``/``release*``)."""
+        kf = act.get("keyframe") or {}
+        if isinstance(kf.get("carried"), dict):
+            self.held = {r: self.of(kf["carried"].get(r)) for r in self.held}
+            return
+        robot = act.get("robot")
+        if robot not in self.held:
+            return
+        name = str(act.get("name", "")).lower()
+        named = _bodies_named(act.get("args") or [], self.names)
+        if name.startswith("pick"):
+            self.held[robot] |= named
+        elif name.startswith(("place", "release", "drop", "put", "stow")):
+            self.held[robot] -= named or set(self.held[robot])
+
+
+# -- arrows ---------------------------------------------------------------------------
+
+
+def _arrow_length(f: np.ndarray) -> float:
+    return float(np.clip(ARROW_M_PER_N * np.linalg.norm(f), ARROW_MIN_M, ARROW_MAX_M))
+
+
+def _keyframe_arrows(i: int, act: dict, arms: dict[str, _Arm],
+                     q: dict[str, np.ndarray]) -> list[_Arrow]:
+    """Arrows of keyframe ``i``: the task force (tail at the task frame) and each hand's
+    exerted force (head at its TCP), coloured by the limiting margin."""
+    kf = act.get("keyframe") or {}
+    terms = list(kf.get("terms") or [])
+    acting = act.get("robot")
+    key = f"k{i}"
+    out = []
+    w = kf.get("task_wrench_W")
+    frame = kf.get("task_frame_W")
+    if w is not None and frame is not None:
+        f = np.asarray(w[:3], dtype=float)
+        if np.linalg.norm(f) > 1e-3:
+            m = _keyframe_margin(terms, i, acting)
+            out.append(_Arrow(key, "task", _se3(frame).translation, f, margin_color(m)))
+    for r, wr in (kf.get("ee_wrench_W") or {}).items():
+        if wr is None or r not in arms:
+            continue
+        f = np.asarray(wr[:3], dtype=float)
+        if np.linalg.norm(f) <= 1e-3:
+            continue
+        m = _hand_margin(terms, i, r, acting, list(arms))
+        p = arms[r].ee(q[r]).translation
+        L = _arrow_length(f)
+        out.append(_Arrow(key, f"hand:{r}", p - L * f / np.linalg.norm(f), f, margin_color(m)))
+    return out
+
+
+# -- the whole plan -------------------------------------------------------------------
+
+
+class _Builder:
+    """Samples the plan into a :class:`_Timeline` (plan -> states over time).
+
+    plan@2 (motions with ``t``): the motions after keyframe k play one after another at
+    their own times, carrying their ``carried`` object; the other bodies stay at keyframe
+    k's poses and move to keyframe k + 1's (the vise jaws) during its pause. plan@1: the
+    motions after keyframe k play together with eased timing, carried bodies inferred,
+    moving bodies interpolated along the way.
+    """
+
+    def __init__(self, plan: dict, arms: dict[str, _Arm], speed: float):
+        self.clock = _Clock(speed)
+        self.plan, self.arms, self.speed = plan, arms, self.clock.speed
+        self.v2 = plan.get("format", PLAN_FORMAT) != PLAN_V1
         self.actions = list(plan.get("actions") or [])
         self.motions = defaultdict(list)
         for m in plan.get("motions") or []:
             self.motions[int(m["after_action"])].append(m)
-        self.shapes: dict[str, dict] = {}
+        self.bodies = _Bodies(plan, list(arms))
+        self.shapes = self.bodies.shapes
         self.initial = self._initial_state()
-        self.tl = _Timeline(q={r: [] for r in arms}, X={b: [] for b in self.shapes})
-        self.q_off = {r: np.zeros(a.rob.nq) for r, a in arms.items()}
-        self.X_off = {b: pin.SE3.Identity() for b in self.shapes}
-        self.held: dict[str, set[str]] = {r: set() for r in arms}
+        self.tl = _Timeline(q={r: [] for r in arms}, X={b: [] for b in self.shapes},
+                            opening={r: [] for r in arms})
+        self.q_off = {r: np.zeros(a.rob.nq) for r, a in arms.items()}  # the wrists' twist
 
     # -- states ------------------------------------------------------------------------
     def _initial_state(self) -> _State:
-        sources = [self.plan.get("initial") or {}] + [a.get("keyframe") or {}
-                                                       for a in self.actions]
-        for src in sources:  # every body, at its first known pose
-            for b in src.get("bodies") or []:
-                self.shapes.setdefault(b["name"], b)
         init = self.plan.get("initial") or {}
         q: dict[str, np.ndarray] = {}
         for r, arm in self.arms.items():
@@ -502,32 +761,76 @@ class _Builder:
             q[r] = np.asarray(kq[0], dtype=float) if kq else arm.rob.q_home.copy()
         X = {n: _se3(b["X_W"]) for n, b in self.shapes.items()}
         X.update({b["name"]: _se3(b["X_W"]) for b in init.get("bodies") or []})
-        return _State(q, X)
+        opening = {r: MAX_OPENING_M for r in self.arms}
+        opening.update({r: float(o) for r, o in (init.get("gripper_opening") or {}).items()
+                        if r in self.arms and o is not None})
+        return _State(q, X, opening)
 
-    @staticmethod
-    def _next_state(kf: dict, prev: _State) -> _State:
+    def _next_state(self, kf: dict, prev: _State) -> _State:
         q = dict(prev.q)
         q.update({r: np.asarray(v, dtype=float) for r, v in (kf.get("q") or {}).items()})
         X = dict(prev.X)
         X.update({b["name"]: _se3(b["X_W"]) for b in kf.get("bodies") or []})
-        return _State(q, X)
+        opening = dict(prev.opening)
+        opening.update({r: float(o) for r, o in (kf.get("gripper_opening") or {}).items()
+                        if r in self.arms and o is not None})
+        return _State(q, X, opening)
 
-    def _emit(self, t: float, q: dict[str, np.ndarray], X: dict[str, pin.SE3],
-              carried: dict[str, tuple[str, pin.SE3]] | None = None) -> None:
-        """Emit plan-space state with the visual offsets (twists) applied."""
-        qd = {r: self.arms[r].clamp(q[r] + self.q_off[r]) for r in self.arms}
-        Xd = {}
-        for b in self.tl.X:
-            if carried and b in carried:
-                r, X_EB = carried[b]
-                Xd[b] = self.arms[r].ee(qd[r]) * X_EB * self.X_off[b]
-            else:
-                Xd[b] = X[b] * self.X_off[b]
-        self.tl.emit(t, qd, Xd)
+    def _shown_q(self, r: str, q: np.ndarray) -> np.ndarray:
+        return self.arms[r].clamp(q + self.q_off[r])
 
-    # -- segments ----------------------------------------------------------------------
-    def _segment(self, t0: float, prev: _State, nxt: _State, motions: list[dict]) -> float:
-        """Sample the transition prev -> nxt (motions, else joint-space lines); returns its end."""
+    def _emit(self, t: float, st: _State, shown: dict[str, pin.SE3] | None = None) -> None:
+        """Emit a plan state as displayed: wrist twists and body offsets applied (``shown``:
+        displayed poses of carried bodies)."""
+        q = {r: self._shown_q(r, st.q[r]) for r in self.arms}
+        X = {b: (shown[b] if shown and b in shown else self.bodies.shown(b, st.X[b]))
+             for b in self.tl.X}
+        self.tl.emit(t, q, X, st.opening)
+
+    # -- arms moving -------------------------------------------------------------------
+    def _sweep(self, t0: float, cur: _State, samples: list[_Sample], carried: dict[str, str],
+               moved: dict[str, tuple[pin.SE3, pin.SE3]] | None = None) -> tuple[float, _State]:
+        """Emit ``samples`` from state ``cur`` at ``t0``; returns (end time, end state).
+
+        ``carried`` bodies (body -> robot) ride rigidly on their robot's hand as it is at
+        the start; ``moved`` bodies are interpolated; the rest stay. A wrist twist of a
+        moving arm unwinds along the segment.
+        """
+        if not samples:
+            return t0, cur
+        movers = {r for smp in samples for r in smp.q}
+        q_off0 = {r: self.q_off[r].copy() for r in movers}
+        E_plan = {r: self.arms[r].ee(cur.q[r]) for r in set(carried.values())}
+        E_shown = {r: self.arms[r].ee(self._shown_q(r, cur.q[r])) for r in E_plan}
+        X0 = {b: E_plan[r].actInv(cur.X[b]) for b, r in carried.items()}  # X_EB of the plan
+        S0 = {b: E_shown[r].actInv(self.bodies.shown(b, cur.X[b])) for b, r in carried.items()}
+        opening = dict(cur.opening)
+        st, shown = cur, {}
+        for smp in samples:
+            q = dict(cur.q)
+            q.update(smp.q)
+            opening.update(smp.opening)
+            for r in movers:
+                self.q_off[r] = q_off0[r] * (1.0 - smp.s)
+            X = dict(cur.X)
+            for b, (Xa, Xb) in (moved or {}).items():
+                X[b] = _interp_pose(Xa, Xb, smp.s)
+            shown = {}
+            for b, r in carried.items():
+                X[b] = self.arms[r].ee(q[r]) * X0[b]
+                shown[b] = self.arms[r].ee(self._shown_q(r, q[r])) * S0[b]
+            st = _State(q, X, dict(opening))
+            self._emit(t0 + smp.tau, st, shown)
+        for r in movers:
+            self.q_off[r][:] = 0.0
+        for b in carried:  # keep the displayed pose (e.g. a held tool turned by the twist)
+            self.bodies.X_off[b] = st.X[b].actInv(shown[b])
+        return t0 + samples[-1].tau, st
+
+    def _segment(self, t0: float, prev: _State, nxt: _State,
+                 motions: list[dict]) -> tuple[float, _State]:
+        """plan@1: the transition prev -> nxt, the motions (else joint-space lines) all at
+        once with eased timing, carried bodies inferred, other moving bodies interpolated."""
         paths: dict[str, np.ndarray] = {}
         for m in motions:
             if m["robot"] in self.arms and m.get("q"):
@@ -535,87 +838,153 @@ class _Builder:
         for r in self.arms:
             if r not in paths and np.max(np.abs(nxt.q[r] - prev.q[r])) > 1e-9:
                 paths[r] = np.stack([prev.q[r], nxt.q[r]])
-        length = {r: float(np.abs(np.diff(W, axis=0)).max(axis=1).sum()) if len(W) > 1 else 0.0
-                  for r, W in paths.items()}
-        L = max(length.values(), default=0.0)
-        moving = [r for r in paths if length[r] > 1e-9]
-        n = max([len(W) for W in paths.values()] + [math.ceil(L / MAX_JOINT_STEP) + 1, 2])
-        n = int(min(n, 400))
-        duration = max(MIN_SEGMENT_S, L / JOINT_SPEED) / self.speed
-        carried, moved = self._carriers(prev, nxt, moving)
-        q_off0 = {r: self.q_off[r].copy() for r in moving}
-        for j in range(1, n):
-            u = j / (n - 1)
-            s = u * u * (3.0 - 2.0 * u)  # eased start and stop
-            q = {r: (_along(paths[r], s) if r in paths else nxt.q[r]) for r in self.arms}
-            for r in moving:  # unwind a visual twist along the arm's next motion
-                self.q_off[r] = q_off0[r] * (1.0 - s)
-            X = dict(nxt.X)
-            for b, (Xa, Xb) in moved.items():
-                X[b] = _interp_pose(Xa, Xb, s)
-            self._emit(t0 + u * duration, q, X, carried)
-        for r in moving:
-            self.q_off[r][:] = 0.0
-        return t0 + duration
+        moving = [r for r, W in paths.items() if len(W) > 1 and np.ptp(W, axis=0).max() > 1e-9]
+        carried, moved = self._inferred_carriers(prev, nxt, moving)
+        return self._sweep(t0, prev, self.clock.eased(paths), carried, moved)
 
-    def _carriers(self, prev: _State, nxt: _State, moving: list[str]):
-        """Bodies carried by a moving arm (body -> (robot, X_EB)), others that move (interp)."""
-        carried: dict[str, tuple[str, pin.SE3]] = {}
+    def _inferred_carriers(self, prev: _State, nxt: _State, moving: list[str]):
+        """plan@1: bodies carried by a moving arm (body -> robot): the ones it holds, or
+        whose pose in its hand is the same at both ends while their world pose changes;
+        other bodies that move (body -> (start, end) poses)."""
+        carried: dict[str, str] = {}
         moved: dict[str, tuple[pin.SE3, pin.SE3]] = {}
         for b in self.tl.X:
             Xa, Xb = prev.X[b], nxt.X[b]
-            holder = next((r for r in moving if b in self.held[r]), None)
+            holder = next((r for r in moving if b in self.bodies.held[r]), None)
             if holder is None and not _close(Xa, Xb):
                 for r in moving:
                     Ea, Eb = self.arms[r].ee(prev.q[r]), self.arms[r].ee(nxt.q[r])
                     if _close(Ea.actInv(Xa), Eb.actInv(Xb)):
                         holder = r
                         break
-            if holder is not None:  # X_EB at the start, with the hand as displayed
-                arm = self.arms[holder]
-                E = arm.ee(arm.clamp(prev.q[holder] + self.q_off[holder]))
-                carried[b] = (holder, E.actInv(Xa))
+            if holder is not None:
+                carried[b] = holder
             elif not _close(Xa, Xb, 1e-6, 1e-6):
                 moved[b] = (Xa, Xb)
         return carried, moved
 
-    # -- keyframes ---------------------------------------------------------------------
-    def _pause(self, t: float, i: int, act: dict, st: _State) -> float:
-        """Emit the pause on keyframe ``i`` (arrows, twist); returns its end time."""
-        forceful = _is_forceful(act)
-        self._emit(t, st.q, st.X)
-        if not forceful:
-            t_end = t + PAUSE_S / self.speed
-            self._emit(t_end, st.q, st.X)
-            return t_end
-        twist = self._twist_setup(act, st) if "twist" in str(act.get("name", "")).lower() else None
-        hold = FORCEFUL_PAUSE_S / self.speed
-        t_end = t + hold + (TWIST_S / self.speed if twist else 0.0)
-        if twist:
-            t_a = t + 0.4 * hold
-            self._emit(t_a, st.q, st.X)
-            robot, alpha, bodies, carried = twist
-            q_off0 = self.q_off[robot].copy() if robot else None
-            X_off0 = {b: self.X_off[b] for b in bodies}
-            n = 16
-            for j in range(1, n + 1):
-                u = j / n
-                s = u * u * (3.0 - 2.0 * u)
-                if robot:
-                    self.q_off[robot] = q_off0.copy()
-                    self.q_off[robot][-1] += alpha * s
-                for b, w in bodies.items():
-                    self.X_off[b] = X_off0[b] * pin.SE3(pin.exp3(w * s), np.zeros(3))
-                self._emit(t_a + u * TWIST_S / self.speed, st.q, st.X, carried)
-            self._emit(t_end, st.q, st.X, carried)
+    def _motion(self, t0: float, cur: _State, m: dict) -> tuple[float, _State]:
+        """plan@2: one motion, at its waypoint times (eased when it has none), carrying its
+        ``carried`` object from its first waypoint."""
+        r = m["robot"]
+        W = np.asarray(m["q"], dtype=float)
+        cur = _State({**cur.q, r: W[0]}, cur.X, cur.opening)  # it starts at its first waypoint
+        o0 = cur.opening[r]
+        o1 = o0 if m.get("gripper_opening") is None else float(m["gripper_opening"])
+        T = _waypoint_times(m, len(W))
+        if T is not None:
+            samples = self.clock.real_time(r, W, T, (o0, o1))
         else:
-            self._emit(t_end, st.q, st.X)
-        self._arrows(i, act, st)
-        self.tl.shown[f"k{i}"] = (t, t_end)
-        return t_end
+            samples = self.clock.eased({r: W}, {r: (o0, o1)})
+        bodies = self.bodies.of(m["carried"]) if "carried" in m else self.bodies.held[r]
+        return self._sweep(t0, cur, samples, {b: r for b in bodies})
+
+    def _moves(self, t: float, after: int, st: _State, target: _State | None, step: int,
+               label: str) -> tuple[float, _State]:
+        """The motions after keyframe ``after`` (then, to ``target``'s joints, lines for
+        the arms not there yet); returns (end time, state on arrival). Their steps in the
+        overlay: ``label`` (and the motion's robot and phase), strategy item ``step``."""
+        motions = [m for m in self.motions.get(after, [])
+                   if m.get("robot") in self.arms and m.get("q")]
+        if not self.v2:
+            if target is None:  # after the last keyframe: go to the motions' ends
+                if not motions:
+                    return t, st
+                q = dict(st.q)
+                q.update({m["robot"]: np.asarray(m["q"][-1], dtype=float) for m in motions})
+                target = _State(q, st.X, st.opening)
+            t0 = t
+            t, st = self._segment(t, st, target, motions)
+            self.tl.steps.append((t0, t, step, label))
+            return t, st
+        for m in motions:
+            t0 = t
+            t, st = self._motion(t, st, m)
+            phase = f" ({m['robot']} {m['phase']})" if m.get("phase") else ""
+            self.tl.steps.append((t0, t, step, label + phase))
+        if target is not None:
+            rest = {r: np.stack([st.q[r], target.q[r]]) for r in self.arms
+                    if np.max(np.abs(target.q[r] - st.q[r])) > 1e-9}
+            if rest:  # no motion brings this arm to the keyframe: a joint-space line
+                carried = {b: r for r in rest for b in self.bodies.held[r]}
+                t0 = t
+                t, st = self._sweep(t, st, self.clock.eased(rest), carried)
+                self.tl.steps.append((t0, t, step, label))
+        return t, st
+
+    # -- keyframes ---------------------------------------------------------------------
+    def _opening_after(self, i: int, kf: _State) -> dict[str, float]:
+        """Each gripper's opening for the motions after keyframe ``i`` (its first one)."""
+        out = dict(kf.opening)
+        for r in self.arms:
+            m = next((m for m in self.motions.get(i, []) if m.get("robot") == r), None)
+            if m is not None and m.get("gripper_opening") is not None:
+                out[r] = float(m["gripper_opening"])
+        return out
+
+    def _pause(self, t: float, i: int, act: dict, arrive: _State,
+               kf: _State) -> tuple[float, _State]:
+        """The pause on keyframe ``i``; returns (its end, the state after it).
+
+        In it: the grippers go from their arrival opening to the keyframe's and the bodies
+        that moved without a hand (the vise jaws) to their keyframe poses (first
+        ``GRIP_S``); a twist turns the cap and the hand; the grippers go to the next
+        motions' opening (last ``GRIP_S``); force arrows are shown throughout.
+        """
+        forceful = _is_forceful(act)
+        twist = None
+        if forceful and "twist" in str(act.get("name", "")).lower():
+            twist = self._twist_setup(act, kf)
+        duration, twist_at = self.clock.pause(forceful, twist is not None)
+        t_end, grip, t_twist = t + duration, self.clock.grip, t + twist_at
+        robot, alpha, turn, held = twist or (None, 0.0, {}, set())
+        moved = {b: (arrive.X[b], kf.X[b]) for b in self.tl.X
+                 if b not in held and not _close(arrive.X[b], kf.X[b], 1e-6, 1e-6)}
+        o_in, o_kf, o_out = arrive.opening, kf.opening, self._opening_after(i, kf)
+        times = {t, t_end}
+        if moved or any(abs(o_in[r] - o_kf[r]) > 1e-9 for r in self.arms):
+            times.update(t + grip * j / 8 for j in range(1, 9))
+        if any(abs(o_out[r] - o_kf[r]) > 1e-9 for r in self.arms):
+            times.update(t_end - grip + grip * j / 8 for j in range(0, 9))
+        if twist:
+            times.update(t_twist + self.clock(TWIST_S) * j / 16 for j in range(0, 17))
+        q_off0 = self.q_off[robot].copy() if robot else None
+        X_off0 = {b: self.bodies.X_off[b] for b in turn}
+        hand = act.get("robot")
+        E0 = self.arms[hand].ee(self._shown_q(hand, kf.q[hand])) if held else None
+        S0 = {b: E0.actInv(self.bodies.shown(b, kf.X[b])) for b in held}
+        st, shown = kf, {}
+        for tau in sorted(times):
+            s_grip = _ease((tau - t) / grip)
+            s_rel = _ease((tau - (t_end - grip)) / grip)
+            s_turn = _ease((tau - t_twist) / self.clock(TWIST_S)) if twist else 0.0
+            opening = {r: o_in[r] + (o_kf[r] - o_in[r]) * s_grip + (o_out[r] - o_kf[r]) * s_rel
+                       for r in self.arms}
+            X = dict(kf.X)
+            for b, (Xa, Xb) in moved.items():
+                X[b] = _interp_pose(Xa, Xb, s_grip)
+            if robot:
+                self.q_off[robot] = q_off0.copy()
+                self.q_off[robot][-1] += alpha * s_turn
+            for b, w in turn.items():
+                self.bodies.X_off[b] = X_off0[b] * pin.SE3(pin.exp3(w * s_turn), np.zeros(3))
+            shown = {b: self.arms[hand].ee(self._shown_q(hand, kf.q[hand])) * S0[b]
+                     for b in held}
+            st = _State(kf.q, X, opening)
+            self._emit(tau, st, shown)
+        for b in held:  # a held tool stays turned with the hand
+            self.bodies.X_off[b] = kf.X[b].actInv(shown[b])
+        if forceful:
+            self.tl.arrows.extend(_keyframe_arrows(i, act, self.arms, kf.q))
+            self.tl.shown[f"k{i}"] = (t, t_end)
+        return t_end, _State(kf.q, kf.X, dict(st.opening))
 
     def _twist_setup(self, act: dict, st: _State):
-        """(robot or None, wrist angle, {body: local rotation vector}, carried) of a twist."""
+        """(robot or None, wrist angle, {body: local rotation vector}, held bodies) of the
+        twist at a keyframe: the cap-like body near the task frame turns by
+        ``TWIST_ANGLE`` about the task frame's z axis, in the direction of the task torque;
+        the acting hand turns with it when its last joint's axis is that axis (and what
+        it holds with it)."""
         kf = act.get("keyframe") or {}
         robot = act.get("robot")
         frame = kf.get("task_frame_W")
@@ -634,7 +1003,7 @@ class _Builder:
             sign = -1.0 if tau < 0 else 1.0
         theta = sign * TWIST_ANGLE
         alpha = 0.0
-        carried: dict[str, tuple[str, pin.SE3]] = {}
+        held: set[str] = set()
         if robot in self.arms:
             arm = self.arms[robot]
             q = st.q[robot] + self.q_off[robot]
@@ -653,89 +1022,45 @@ class _Builder:
                 else:
                     theta = theta * abs(alpha_c) / abs(alpha)
                     alpha = alpha_c
-            for b in self.held[robot]:  # a held tool turns with the hand
-                carried[b] = (robot, E0.actInv(st.X[b]))
+                held = set(self.bodies.held[robot])  # a held tool turns with the hand
         bodies = {}
         for b in names:
-            Xb = st.X[b] * self.X_off[b]
+            if b in held:
+                continue
+            Xb = self.bodies.shown(b, st.X[b])
             if np.linalg.norm(np.cross(Xb.translation - centre, axis)) < 0.05 and \
                     np.linalg.norm(Xb.translation - centre) < 0.1:
                 bodies[b] = (Xb.rotation.T @ axis) * theta
         if not bodies and abs(alpha) < 1e-9:
             return None
-        return (robot if abs(alpha) > 1e-9 else None), alpha, bodies, carried
-
-    def _arrows(self, i: int, act: dict, st: _State) -> None:
-        kf = act.get("keyframe") or {}
-        terms = list(kf.get("terms") or [])
-        acting = act.get("robot")
-        key = f"k{i}"
-        w = kf.get("task_wrench_W")
-        frame = kf.get("task_frame_W")
-        if w is not None and frame is not None:
-            f = np.asarray(w[:3], dtype=float)
-            if np.linalg.norm(f) > 1e-3:
-                m = _keyframe_margin(terms, i, acting)
-                self.tl.arrows.append(_Arrow(key, "task", _se3(frame).translation, f,
-                                             margin_color(m)))
-        for r, wr in (kf.get("ee_wrench_W") or {}).items():
-            if wr is None or r not in self.arms:
-                continue
-            f = np.asarray(wr[:3], dtype=float)
-            if np.linalg.norm(f) <= 1e-3:
-                continue
-            m = _hand_margin(terms, i, r, acting, list(self.arms))
-            p = self.arms[r].ee(st.q[r]).translation
-            L = _arrow_length(f)
-            self.tl.arrows.append(_Arrow(key, f"hand:{r}", p - L * f / np.linalg.norm(f), f,
-                                         margin_color(m)))
-
-    def _update_held(self, act: dict, st: _State) -> None:
-        robot = act.get("robot")
-        if robot not in self.held:
-            return
-        name = str(act.get("name", "")).lower()
-        named = _bodies_named(act.get("args") or [], list(self.tl.X))
-        if name.startswith("pick"):
-            self.held[robot] |= named
-        elif name.startswith(("place", "release", "drop", "put", "stow")):
-            self.held[robot] -= named or set(self.held[robot])
+        return (robot if abs(alpha) > 1e-9 else None), alpha, bodies, held
 
     # -- whole plan --------------------------------------------------------------------
     def build(self) -> _Timeline:
-        tl, sp = self.tl, self.speed
+        tl = self.tl
         st = self.initial
-        self._emit(0.0, st.q, st.X)
-        t = START_HOLD_S / sp
-        self._emit(t, st.q, st.X)
+        self._emit(0.0, st)
+        t = self.clock(START_HOLD_S)
+        self._emit(t, st)
         tl.steps.append((0.0, t, -1, "initial state"))
         for i, act in enumerate(self.actions):
-            nxt = self._next_state(act.get("keyframe") or {}, st)
+            label = _action_label(i, act)
+            kfd = act.get("keyframe") or {}
+            target = self._next_state(kfd, st)
+            t, st = self._moves(t, i - 1, st, target, i, "moving to " + label)
             t0 = t
-            t = self._segment(t, st, nxt, self.motions.get(i - 1, []))
-            tl.steps.append((t0, t, i, "moving to " + _action_label(i, act)))
-            t0 = t
-            t = self._pause(t, i, act, nxt)
-            tl.steps.append((t0, t, i, _action_label(i, act)))
-            self._update_held(act, nxt)
-            st = nxt
-        tail = self.motions.get(len(self.actions) - 1, []) if self.actions else []
-        if tail:  # a motion after the last keyframe (e.g. a retreat)
-            q = dict(st.q)
-            q.update({m["robot"]: np.asarray(m["q"][-1], dtype=float) for m in tail})
-            t0 = t
-            t = self._segment(t, st, _State(q, st.X), tail)
-            tl.steps.append((t0, t, len(self.actions) - 1, "final motion"))
+            t, st = self._pause(t, i, act, st, self._next_state(kfd, st))
+            tl.steps.append((t0, t, i, label))
+            self.bodies.after_keyframe(act)
+        if self.actions:  # motions after the last keyframe (e.g. a retreat)
+            last = len(self.actions) - 1
+            t, st = self._moves(t, last, st, None, last, "final motion")
         t0 = t
-        tl.emit(t + END_HOLD_S / sp, {r: tl.q[r][-1] for r in tl.q},
-                {b: tl.X[b][-1] for b in tl.X})
+        q, X, opening = tl.last()
+        tl.emit(t + self.clock(END_HOLD_S), q, X, opening)
         tl.steps.append((t0, tl.duration, len(self.actions) - 1 if self.actions else -1,
                          "end of plan"))
         return tl
-
-
-def _arrow_length(f: np.ndarray) -> float:
-    return float(np.clip(ARROW_M_PER_N * np.linalg.norm(f), ARROW_MIN_M, ARROW_MAX_M))
 
 
 # =====================================================================================
@@ -803,7 +1128,7 @@ def _build_scene(plan: dict, speed: float, loop: bool) -> _Scene:
     anim_nodes: dict[Path, list[np.ndarray]] = {}
     for r, arm in arms.items():
         names = [g.name for g in arm.geoms]
-        per_frame = [arm.links(q) for q in tl.q[r]]
+        per_frame = [arm.links(q, o) for q, o in zip(tl.q[r], tl.opening[r], strict=True)]
         for k, g in enumerate(arm.geoms):
             path = P("robots", _seg(r), _seg(names[k]))
             col = HAND_COLOR if ("hand" in g.name or "finger" in g.name) else ARM_COLOR
@@ -1135,7 +1460,7 @@ def write_html(plan: Any, path: str | os.PathLike, *, speed: float = 1.0,
                loop: bool = True) -> pathlib.Path:
     """Write ONE self-contained HTML file that plays ``plan`` offline; returns its path.
 
-    ``plan``: a ``Plan`` (anything with ``.to_json()``) or the ``lgp-force/plan@1`` dict.
+    ``plan``: a ``Plan`` (anything with ``.to_json()``) or the plan dict (plan@2 or @1).
     The page (meshcat's viewer and the plan's commands, built without a server) loads no
     script or file from the network and autoplays the animation (in a loop when ``loop``)
     at ``speed`` times the nominal pace.

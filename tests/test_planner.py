@@ -10,7 +10,7 @@ import pytest
 import domains.bottle as bottle
 import lgp_force
 from lgp_force.plan import Status
-from tests.plan_check import check_plan
+from tests.checking import assert_executable, tcp
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_two_arms_table_friction_proven_infeasible_second_arm_fixtures(two_arm_p
     assert plan.strategy[0].startswith("hold(")
     act = _forceful(plan)
     assert act["fixture"] == "second_arm" and act["contact"] == "grasp"
-    check_plan(plan.to_json())
+    assert_executable(plan)
 
 
 def test_second_arm_removed_relocates_to_mat_or_vise(one_arm_plan):
@@ -63,7 +63,7 @@ def test_second_arm_removed_relocates_to_mat_or_vise(one_arm_plan):
     assert names[0] == "pick" and names[1] in ("place", "place_in_vise")
     fixture = _forceful(plan)["fixture"]
     assert fixture in ("surface:blue_mat", "surface:red_mat", "vise")
-    check_plan(plan.to_json())
+    assert_executable(plan)
 
 
 def test_mats_removed_uses_the_vise(vise_plan):
@@ -72,7 +72,7 @@ def test_mats_removed_uses_the_vise(vise_plan):
     assert [s.split("(")[0] for s in plan.strategy] == [
         "pick", "place_in_vise", "close_vise", "push_twist"]
     assert _forceful(plan)["fixture"] == "vise"
-    check_plan(plan.to_json())
+    assert_executable(plan)
 
 
 def test_push_twist_setting_all_contacts_fingertips_narrow(push_twist_plans):
@@ -98,14 +98,14 @@ def test_push_twist_setting_all_contacts_fingertips_narrow(push_twist_plans):
     assert width["fingertips"] == min(width.values()) and width["fingertips"] < 6.0
     assert [len(p.strategy) for p in plans] == sorted(len(p.strategy) for p in plans)
     for p in plans:
-        check_plan(p.to_json())
+        assert_executable(p)
 
 
 def test_json_format(two_arm_plan, tmp_path):
     path = tmp_path / "plan.json"
     two_arm_plan.dump(str(path))
     d = json.loads(path.read_text())
-    assert d["format"] == "lgp-force/plan@1" and d["status"] == "solved"
+    assert d["format"] == "lgp-force/plan@2" and d["status"] == "solved"
     assert {r["name"] for r in d["scene"]["robots"]} == {"left", "right"}
     for r in d["scene"]["robots"]:
         assert len(r["X_W_base"]) == 7 and r["model"] == "panda"
@@ -184,16 +184,13 @@ def test_two_arm_plan_balances_the_bottle(two_arm_plan):
     (which carries the normal load and no friction when the second arm is the fixture)."""
     import pinocchio as pin
 
-    from tests.plan_check import _tcp, robots_of
-
     d = two_arm_plan.to_json()
-    robots = robots_of(d)
     kf = [a for a in d["actions"] if a["contact"]][-1]["keyframe"]
     bodies = {b["name"]: b for b in kf["bodies"]}
     p_B = np.array(bodies["bottle/foot"]["X_W"][:3]) - np.array([0, 0, 0.005])
     total = np.zeros(6)
     for r, w in kf["ee_wrench_W"].items():
-        p_T = _tcp(robots[r], kf["q"][r]).translation
+        p_T = tcp(d, r, kf["q"][r]).translation
         total += _wrench_about(w, p_T, p_B)
     p = bottle.problem("fixturing", seed=0)
     m = p.scene.movable("bottle")
@@ -206,25 +203,22 @@ def test_two_arm_plan_balances_the_bottle(two_arm_plan):
     # the hand on the cap applies the required 0.25 N m twist about the bottle axis
     pusher = _forceful(two_arm_plan)["robot"]
     w_push = _wrench_about(kf["ee_wrench_W"][pusher],
-                           _tcp(robots[pusher], kf["q"][pusher]).translation, p_B)
+                           tcp(d, pusher, kf["q"][pusher]).translation, p_B)
     assert w_push[5] == pytest.approx(0.25, abs=1e-6)
 
 
 def test_mat_friction_holds_by_hand_calculation(push_twist_plans):
     """On the red mat (no fixture arm) the hand's wrench plus the weight must lie inside the
     mat's patch limit surface: (f_x^2+f_y^2)/(mu N)^2 + tau_z^2/(mu N c r)^2 <= 1."""
-    from tests.plan_check import _tcp, robots_of
-
     p = bottle.problem("push-twist", without=("second_arm",), seed=0)
     mu, m = p.scene.params["friction.bottle.red_mat"], p.scene.movable("bottle")
     for plan in push_twist_plans:
         d = plan.to_json()
-        robots = robots_of(d)
         kf = [a for a in d["actions"] if a["contact"]][-1]["keyframe"]
         bodies = {b["name"]: b for b in kf["bodies"]}
         p_B = np.array(bodies["bottle/foot"]["X_W"][:3]) - np.array([0, 0, 0.005])
         (r, w), = kf["ee_wrench_W"].items()
-        total = _wrench_about(w, _tcp(robots[r], kf["q"][r]).translation, p_B)
+        total = _wrench_about(w, tcp(d, r, kf["q"][r]).translation, p_B)
         if "pusher" in [mv.name for mv in p.scene.movables] and any(
                 a["contact"] == "tool" for a in d["actions"]):
             # the hand's wrench also carries the tool's weight (vertical: no tau_z, no shear)
@@ -246,4 +240,4 @@ def test_higher_table_friction_makes_table_fixturing_feasible():
     assert act["statics_band"][0] == pytest.approx(0.25 / (0.6 * 0.04 * 0.3) - 0.3 * 9.81,
                                                    abs=0.01)
     assert act["push_band"] is not None and act["push_band"][0] >= act["statics_band"][0]
-    check_plan(plan.to_json())
+    assert_executable(plan)

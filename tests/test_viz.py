@@ -30,9 +30,9 @@ import pytest
 from lgp_force import viz
 
 try:  # tests/ is a package
-    from tests._sample_plan import sample_plan
+    from tests._sample_plan import ON_BODY, ON_CAP, OPEN, as_plan1, jaw_poses, sample_plan
 except ImportError:  # pragma: no cover - tests/ run as loose files
-    from _sample_plan import sample_plan
+    from _sample_plan import ON_BODY, ON_CAP, OPEN, as_plan1, jaw_poses, sample_plan
 
 #: meshcat 0.3.2 imports pyzmq's deprecated ioloop module.
 pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")
@@ -174,6 +174,12 @@ def test_load_plan_json_round_trip(plan_json, tmp_path):
     text = json.dumps(plan_json, default=lambda o: o.tolist())  # as Plan.dump writes it
     p.write_text(text)
     assert viz.load_plan_json(p) == json.loads(text)
+    for fmt in ("lgp-force/plan@2", "lgp-force/plan@1"):  # plan@1 files still play
+        sample = sample_plan("hold") if fmt.endswith("@2") else as_plan1(sample_plan("hold"))
+        assert sample["format"] == fmt
+        p.write_text(json.dumps(sample))
+        assert viz.load_plan_json(p)["format"] == fmt
+    assert viz.PLAN_FORMAT in viz.PLAN_FORMATS
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"format": "other@2", "scene": {}, "actions": []}))
     with pytest.raises(ValueError, match="format"):
@@ -211,19 +217,47 @@ def _timeline(plan: dict, speed: float = 1.0):
     return viz._Builder(plan, arms, speed).build(), arms
 
 
-def test_held_bottle_moves_with_the_hand():
-    plan = sample_plan("relocate")
+def _as(fmt: str, plan: dict) -> dict:
+    return as_plan1(plan) if fmt == "plan@1" else plan
+
+
+def _body_pose(keyframe: dict, name: str) -> pin.SE3:
+    X = next(b["X_W"] for b in keyframe["bodies"] if b["name"] == name)
+    return pin.XYZQUATToSE3(np.array(X))
+
+
+def _step(tl, prefix: str) -> tuple[float, float]:
+    """[start, end] of the overlay steps whose label starts with ``prefix`` (contiguous)."""
+    spans = [(a, b) for a, b, i, s in tl.steps if s.startswith(prefix)]
+    assert spans, f"no step {prefix!r} in {[s for *_, s in tl.steps]}"
+    return spans[0][0], spans[-1][1]
+
+
+def _at(tl, t: float) -> int:
+    """Index of the sample at time ``t`` (there must be one)."""
+    j = int(np.argmin(np.abs(np.asarray(tl.t) - t)))
+    assert abs(tl.t[j] - t) < 1e-9, (t, tl.t[j])
+    return j
+
+
+def _same(A: pin.SE3, B: pin.SE3, tol: float = 1e-6) -> bool:
+    return float(np.linalg.norm(pin.log6(A.actInv(B)).vector)) < tol
+
+
+@pytest.mark.parametrize("fmt", ["plan@2", "plan@1"])
+def test_held_bottle_moves_with_the_hand(fmt):
+    plan = _as(fmt, sample_plan("relocate"))
     tl, arms = _timeline(plan)
-    X_pick = pin.XYZQUATToSE3(np.array(plan["actions"][0]["keyframe"]["bodies"][-2]["X_W"]))
-    t0, t1 = next((a, b) for a, b, i, s in tl.steps if s.startswith("moving to k1"))
+    X_pick = _body_pose(plan["actions"][0]["keyframe"], "bottle/body")
+    t0, t1 = _step(tl, "moving to k1")
     idx = [j for j, t in enumerate(tl.t) if t0 <= t <= t1]
     rel = [arms["right"].ee(tl.q["right"][j]).actInv(tl.X["bottle/body"][j]) for j in idx]
-    for X in rel:  # constant in the hand
-        assert np.linalg.norm(pin.log6(rel[0].actInv(X)).vector) < 1e-6
+    for X in rel:  # constant in the hand (to the sample's IK tolerance)
+        assert np.linalg.norm(pin.log6(rel[0].actInv(X)).vector) < 1e-5
     lift = max(tl.X["bottle/body"][j].translation[2] for j in idx)
     assert lift > X_pick.translation[2] + 0.1  # and carried through the air
     end = tl.X["bottle/body"][idx[-1]]
-    X_place = pin.XYZQUATToSE3(np.array(plan["actions"][1]["keyframe"]["bodies"][-2]["X_W"]))
+    X_place = _body_pose(plan["actions"][1]["keyframe"], "bottle/body")
     assert np.linalg.norm(end.translation - X_place.translation) < 1e-3
     # before the pick it stays put
     before = [j for j, t in enumerate(tl.t) if t < t0]
@@ -231,10 +265,118 @@ def test_held_bottle_moves_with_the_hand():
         assert np.allclose(tl.X["bottle/body"][j].translation, X_pick.translation)
 
 
-def test_cap_turns_with_the_hand_during_the_twist():
-    plan = sample_plan("hold")
+def test_carried_objects_come_from_the_plan():
+    """plan@2: what a motion carries is its ``carried`` object, never inferred."""
+    plan = sample_plan("relocate")
+    for m in plan["motions"]:
+        m["carried"] = None
+    for a in plan["actions"]:
+        a["keyframe"]["carried"] = {}
+    tl, _ = _timeline(plan)
+    X_pick = _body_pose(plan["actions"][0]["keyframe"], "bottle/body")
+    X_place = _body_pose(plan["actions"][1]["keyframe"], "bottle/body")
+    t0, t1 = _step(tl, "moving to k1")
+    for j, t in enumerate(tl.t):  # stays at k0's pose while the hand moves away
+        if t <= t1:
+            assert _same(tl.X["bottle/body"][j], X_pick)
+    p0, p1 = _step(tl, "k1: place")  # and moves to k1's pose during its pause
+    assert _same(tl.X["bottle/body"][_at(tl, p0 + viz.GRIP_S)], X_place)
+
+
+@pytest.mark.parametrize("speed", [1.0, 2.0])
+def test_motions_play_at_their_own_times(speed):
+    """plan@2: every waypoint at its time, linear in joint space in between; one motion
+    after the other."""
+    plan = sample_plan("relocate")
+    tl, _ = _timeline(plan, speed)
+    moving = [s for s in tl.steps if s[3].startswith(("moving to", "final motion"))]
+    assert len(moving) == len(plan["motions"])
+    ts = np.asarray(tl.t)
+    for (t0, t1, _, label), m in zip(moving, plan["motions"], strict=True):
+        assert label.endswith(f"({m['robot']} {m['phase']})")
+        assert t1 - t0 == pytest.approx(m["duration_s"] / speed)
+        Q, W, T = np.asarray(tl.q[m["robot"]]), np.asarray(m["q"]), np.asarray(m["t"])
+        assert np.allclose(Q[_at(tl, t1)], W[-1])
+        if m["after_action"] == len(plan["actions"]) - 1:
+            continue  # the final retreat also unwinds the twist's wrist turn
+        for tj, qj in zip(T, W, strict=True):
+            assert np.allclose(Q[_at(tl, t0 + tj / speed)], qj)
+        inside = np.nonzero((ts > t0) & (ts < t1))[0]
+        assert len(inside) >= len(W) - 2
+        for j in inside:
+            tau = (ts[j] - t0) * speed
+            k = min(int(np.searchsorted(T, tau, side="right")) - 1, len(T) - 2)
+            u = (tau - T[k]) / (T[k + 1] - T[k])
+            assert np.allclose(Q[j], (1 - u) * W[k] + u * W[k + 1])
+    # the pauses keep their nominal length
+    p0, p1 = _step(tl, "k0: pick")
+    assert p1 - p0 == pytest.approx(viz.PAUSE_S / speed)
+
+
+def test_plan1_motions_keep_the_eased_timing():
+    plan = as_plan1(sample_plan("relocate"))
+    tl, _ = _timeline(plan)
+    moving = [s for s in tl.steps if s[3].startswith(("moving to", "final motion"))]
+    assert len(moving) == len(plan["motions"])
+    for (t0, t1, _, _), m in zip(moving, plan["motions"], strict=True):
+        L = np.abs(np.diff(np.asarray(m["q"]), axis=0)).max(axis=1).sum()
+        assert t1 - t0 == pytest.approx(max(viz.MIN_SEGMENT_S, L / viz.JOINT_SPEED))
+    assert set(np.round(tl.opening["right"], 9)) == {viz.MAX_OPENING_M}  # grippers open
+
+
+def test_grippers_open_and_close_during_the_keyframe_pauses():
+    plan = sample_plan("relocate")
     tl, arms = _timeline(plan)
-    t0, t1 = next((a, b) for a, b, i, s in tl.steps if s.startswith("k1: push_twist"))
+    o = np.asarray(tl.opening["right"])
+    ts = np.asarray(tl.t)
+
+    def opening(t):
+        return o[_at(tl, t)]
+
+    g = viz.GRIP_S
+    pick, place, twist = _step(tl, "k0: pick"), _step(tl, "k1: place"), _step(tl, "k2: push_twist")
+    assert np.all(o[ts <= pick[0]] == OPEN)  # open on the way to the bottle
+    assert opening(pick[0]) == OPEN and opening(pick[0] + g) == pytest.approx(ON_BODY)
+    assert OPEN > opening(pick[0] + g / 2) > ON_BODY  # closing on it
+    assert np.allclose(o[(ts >= pick[0] + g) & (ts <= place[1] - g)], ON_BODY)  # carried
+    assert opening(place[1]) == pytest.approx(OPEN)  # released before the retreat
+    assert opening(twist[0] + g) == pytest.approx(ON_CAP)
+    assert opening(twist[1]) == pytest.approx(OPEN)  # the final retreat's opening
+    assert np.all(np.asarray(tl.opening["left"]) == OPEN)
+    # the finger meshes: each at opening / 2 along the hand's y axis (finger joints 1, 2)
+    arm = arms["right"]
+    names = [g.name for g in arm.geoms]
+    for width in (0.0, ON_CAP, OPEN):
+        links = arm.links(arm.rob.q_home, width)
+        H = links[names.index("panda_hand_0")]
+        left = H.actInv(links[names.index("panda_leftfinger_0")]).translation
+        right = H.actInv(links[names.index("panda_rightfinger_0")]).translation
+        assert left[1] == pytest.approx(width / 2) and right[1] == pytest.approx(-width / 2)
+        assert left[2] == pytest.approx(0.0584) and right[2] == pytest.approx(0.0584)
+
+
+def test_vise_jaws_close_during_the_keyframe_pause():
+    plan = sample_plan("vise")
+    tl, _ = _timeline(plan)
+    t0, t1 = _step(tl, "k0: close_vise")
+    for name in ("vise/jaw_a", "vise/jaw_b"):
+        X = tl.X[name]
+        X_open, X_closed = jaw_poses(True)[name], jaw_poses(False)[name]
+        for j, t in enumerate(tl.t):
+            if t <= t0:
+                assert _same(X[j], X_open)
+            elif t >= t0 + viz.GRIP_S:
+                assert _same(X[j], X_closed)  # closed from then on, the motions included
+        y = X[_at(tl, t0 + viz.GRIP_S / 2)].translation[1]
+        assert min(X_open.translation[1], X_closed.translation[1]) < y < \
+            max(X_open.translation[1], X_closed.translation[1])
+
+
+@pytest.mark.parametrize("fmt", ["plan@2", "plan@1"])
+def test_cap_turns_with_the_hand_during_the_twist(fmt):
+    plan = _as(fmt, sample_plan("hold"))
+    tl, arms = _timeline(plan)
+    t0, t1 = _step(tl, "k1: push_twist")
     j0 = tl.t.index(t0)
     j1 = max(j for j, t in enumerate(tl.t) if t <= t1)
     R0, R1 = tl.X["bottle/cap"][j0].rotation, tl.X["bottle/cap"][j1].rotation
@@ -247,6 +389,27 @@ def test_cap_turns_with_the_hand_during_the_twist():
     assert np.linalg.norm(E1.translation - E0.translation) < 1e-6
     # the bottle body (held by the other arm) does not turn
     assert np.allclose(tl.X["bottle/body"][j0].homogeneous, tl.X["bottle/body"][j1].homogeneous)
+
+
+def test_the_twist_is_the_replays_own_and_stays():
+    """plan@2 bodies are at their solved poses; the replay turns the cap and keeps it
+    turned, and the wrist unwinds along the retreat."""
+    plan = sample_plan("vise")
+    caps = {tuple(b["X_W"]) for a in plan["actions"] for b in a["keyframe"]["bodies"]
+            if b["name"] == "bottle/cap"}
+    assert len(caps) == 1  # no turn baked into the plan
+    X_cap = pin.XYZQUATToSE3(np.array(caps.pop()))
+    tl, _ = _timeline(plan)
+    _, t1 = _step(tl, "k1: push_twist")
+    retreat = _step(tl, "final motion")
+    assert retreat[0] == pytest.approx(t1)
+    for j, t in enumerate(tl.t):
+        if t >= t1:
+            w = pin.log3(X_cap.rotation.T @ tl.X["bottle/cap"][j].rotation)
+            assert abs(w[2]) == pytest.approx(viz.TWIST_ANGLE, abs=1e-6)
+            assert np.allclose(tl.X["bottle/cap"][j].translation, X_cap.translation)
+    last = plan["motions"][-1]
+    assert np.allclose(tl.q["left"][_at(tl, retreat[1])], last["q"][-1])
 
 
 def test_arrows_scaled_and_coloured_by_the_limiting_margin():
@@ -269,11 +432,22 @@ def test_arrows_scaled_and_coloured_by_the_limiting_margin():
     assert t1 - t0 == pytest.approx(viz.FORCEFUL_PAUSE_S + viz.TWIST_S)
 
 
-def test_speed_scales_the_timeline():
-    plan = sample_plan("hold")
+@pytest.mark.parametrize("fmt", ["plan@2", "plan@1"])
+def test_speed_scales_the_timeline(fmt):
+    plan = _as(fmt, sample_plan("hold"))
     slow, _ = _timeline(plan, 1.0)
     fast, _ = _timeline(plan, 2.0)
     assert fast.duration == pytest.approx(slow.duration / 2.0)
+    assert np.allclose(np.asarray(fast.t) * 2.0, slow.t)
+
+
+def test_sample_plan2_html_animates_fingers_and_jaws():
+    text = viz.plan_html(sample_plan("vise"), loop=False)
+    cmds = [_decode(e) for e in _commands(text)["commands"]]
+    tracks = {a["path"]: a["clip"] for a in cmds[-1]["animations"]}
+    root = "/meshcat/lgp_force/"
+    assert root + "bodies/vise:jaw_a" in tracks and root + "bodies/vise:jaw_b" in tracks
+    assert root + "robots/left/panda_leftfinger_0" in tracks
 
 
 def test_colours():

@@ -7,32 +7,42 @@
   fingertips, palm and the pusher tool.
 
 ``without`` removes scene elements: ``second_arm`` (the right arm), ``mats``, ``vise``,
-``tool``.
+``tool``. ``distractors=N`` adds N 4 x 4 x 6 cm boxes at seeded random spots of the free
+table area (``domains.common.clutter``): 18 cm from the bottle's (and pusher's) start, off
+the mats, the vise and the tool rack, from their own random stream so the bottle's pose
+for a seed does not depend on N.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from dataclasses import replace
 from types import MappingProxyType
 
 import numpy as np
 
 from domains.bottle import scene as bscene
 from domains.bottle.actions import bottle_domain, bottle_symbolic_problem
+from domains.common.clutter import Disc, ProblemError, Rect, distractor_boxes
 from lgp_force.params import ParameterError
 from lgp_force.problem import DomainData, Problem
 
 SETTINGS = ("fixturing", "push-twist")
 REMOVABLE = ("second_arm", "mats", "vise", "tool")
+#: distractor boxes' random stream: default_rng([seed, CLUTTER_STREAM])
+CLUTTER_STREAM = 7
+#: least bottle body height: the side grasp's h range (0.06, height - 0.03) must be non-empty
+MIN_BODY_HEIGHT = 0.09
+_RACK_SIZE = (0.08, 0.08)  # the tool rack's footprint [m] (the rack itself is not modelled)
+_VISE_MARGIN = 0.03  # kept free around the vise jaws [m]
 
-
-class ProblemError(ValueError):
-    """Bad problem description (unknown setting, removable element...)."""
+__all__ = ["REMOVABLE", "SETTINGS", "ProblemError", "problem"]
 
 
 def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
-            overrides: Mapping[str, float | str] | None = None, seed: int = 0) -> Problem:
-    """Build a bottle problem.
+            overrides: Mapping[str, float | str] | None = None, seed: int = 0,
+            distractors: int = 0) -> Problem:
+    """Build a bottle problem (``distractors``: number of clutter boxes on the table).
 
     >>> from domains.bottle import problem
     >>> p = problem("fixturing", without=("second_arm",), seed=3)
@@ -46,6 +56,9 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         if w not in REMOVABLE:
             raise ProblemError(f"unknown element to remove {w!r}; choose from "
                                f"{', '.join(REMOVABLE)}")
+    for name, v in (("seed", seed), ("distractors", distractors)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+            raise ProblemError(f"{name}={v!r} must be a non-negative integer")
     overrides = dict(overrides or {})
     P0 = bscene.default_params()
     for key in overrides:
@@ -61,19 +74,17 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         pose["pose.bottle.x"] = cx + rng.uniform(-0.02, 0.02)
         pose["pose.bottle.y"] = cy + rng.uniform(-0.02, 0.02)
     params = P0.with_overrides({**pose, **overrides})
-    if params["task.push_min"] > params["task.push_max"]:
-        raise ParameterError(
-            f"task.push_min={params['task.push_min']} N exceeds task.push_max="
-            f"{params['task.push_max']} N")
-    if params["grip.min"] > params["grip.max"]:
-        raise ParameterError(f"grip.min={params['grip.min']} N exceeds grip.max="
-                             f"{params['grip.max']} N")
     robots = ("left",) if "second_arm" in without else ("left", "right")
     vise = "vise" not in without
+    _check_consistent(params, vise=vise)
     pusher = setting == "push-twist" and "tool" not in without
     bottle_on = "red_mat" if setting == "push-twist" else "table"
     scene = bscene.build_scene(params, robots=robots, mats=mats, vise=vise, pusher=pusher)
     scene = _rest_bottle(scene, bottle_on)
+    if distractors:
+        boxes = distractor_boxes(distractors, seed=[seed, CLUTTER_STREAM], table=scene.table,
+                                 keep_clear=_keep_clear(scene, params))
+        scene = replace(scene, static_parts=scene.static_parts + boxes)
     sym = bottle_symbolic_problem(
         arms=robots, surfaces=tuple(s.name for s in scene.surfaces),
         vises=("vise",) if vise else (), tools=("pusher",) if pusher else (),
@@ -90,10 +101,44 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
                    MappingProxyType(overrides), seed)
 
 
+def _check_consistent(params, *, vise: bool) -> None:
+    """Checks across parameters (each is in its own range); the message names both keys."""
+    for lo, hi in (("task.push_min", "task.push_max"), ("grip.min", "grip.max")):
+        if params[lo] > params[hi]:
+            raise ParameterError(f"{lo}={params[lo]} N exceeds {hi}={params[hi]} N")
+    if params["height.bottle_body"] < MIN_BODY_HEIGHT:
+        raise ParameterError(f"height.bottle_body={params['height.bottle_body']} m is below "
+                             f"{MIN_BODY_HEIGHT} m (the side grasp needs the room)")
+    if vise and "vise.open_width" in params and (
+            params["vise.open_width"] < 2 * params["radius.bottle_base"]):
+        raise ParameterError(
+            f"radius.bottle_base={params['radius.bottle_base']} m: the bottle's foot is wider "
+            f"than the open vise (vise.open_width={params['vise.open_width']} m)")
+
+
+def _keep_clear(scene, params):
+    """What distractors stay off: the start of every movable (the bottle, the pusher when
+    present; 18 cm), the mats, the vise (jaws + 3 cm) and the tool rack.
+
+    The mats', vise's and rack's footprints are kept free whether or not ``without``
+    removed them, so a seed's clutter does not change with ``without`` (fixturing).
+    """
+    jaws = (0.05 + 2 * _VISE_MARGIN, 2 * (_vise_half_gap(params) + 0.02) + 2 * _VISE_MARGIN)
+    return (*(Disc(tuple(m.X_W_init.translation[:2])) for m in scene.movables),
+            *(Rect(xy, bscene.MAT_SIZE) for xy in bscene.MATS.values()),
+            Rect(bscene.VISE_XY, jaws), Rect(bscene.PUSHER_XY, _RACK_SIZE))
+
+
+def _vise_half_gap(params) -> float:
+    """Half the jaws' widest gap: closed on the body, or open (when the scene has it)."""
+    half = params["radius.bottle_body"]
+    if "vise.open_width" in params:
+        half = max(half, params["vise.open_width"] / 2)
+    return half
+
+
 def _rest_bottle(scene, surface: str):
     """Put the bottle's base on ``surface``'s top face (mats are 5 mm thick)."""
-    from dataclasses import replace
-
     import pinocchio as pin
 
     top = scene.surface(surface).top_z
@@ -108,8 +153,6 @@ def _rest_bottle(scene, surface: str):
 
 
 def _only_contacts(sym, contacts):
-    from dataclasses import replace
-
     from domains.common.actions import ObjType
 
     objects = dict(sym.objects)

@@ -26,7 +26,8 @@ import numpy as np
 import pinocchio as pin
 
 from lgp_force.geometry import Shape
-from lgp_force.params import FRICTION_RANGE, Param, ParamTable, friction_param
+from lgp_force.params import FRICTION_RANGE, Param, ParameterError, ParamTable, friction_param
+from lgp_force.robot import MAX_OPENING_M, PALM_DEPTH
 from lgp_force.scene import Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
 from lgp_force.tasks import GraspKind, GraspSpec, GripperSpec, HandPatch, PushTwistTask, ToolSpec
 
@@ -42,7 +43,7 @@ def default_params() -> ParamTable:
         Param("radius.bottle_body", 0.035, "m", *POS, "body radius where a hand or vise grips"),
         Param("radius.cap", 0.02, "m", *POS, "cap radius"),
         Param("height.bottle_body", 0.17, "m", *POS, "height of the body (base to cap)"),
-        Param("height.cap", 0.025, "m", *POS, "cap height"),
+        Param("height.cap", 0.03, "m", *POS, "cap height"),
         Param("task.push_min", 10.0, "N", 0.0, 500.0, "push-twist: least downward push"),
         Param("task.push_max", 40.0, "N", 0.0, 500.0, "controller's commanded-force limit"),
         Param("task.twist", 0.25, "N m", 0.0, 50.0, "push-twist: torque about the cap axis"),
@@ -54,6 +55,8 @@ def default_params() -> ParamTable:
         Param("radius.pusher_tip", 0.02, "m", *POS, "pusher rubber tip radius"),
         Param("radius.pusher_rod", 0.012, "m", *POS, "pusher rod radius (grasped)"),
         Param("vise.force", 150.0, "N", 0.0, 5000.0, "vise jaw clamping force"),
+        Param("vise.open_width", 0.11, "m", 0.01, 0.3,
+              "open jaws' gap: the 0.08 m foot plus 1.5 cm clearance per side"),
         friction_param("bottle", "table", 0.15, "bottle base on the wooden table"),
         friction_param("bottle", "blue_mat", 0.5, "bottle base on the blue rubber mat"),
         friction_param("bottle", "red_mat", 0.9, "bottle base on the red rubber mat"),
@@ -85,9 +88,10 @@ TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
 MATS = {"blue_mat": (0.40, 0.25), "red_mat": (0.40, -0.22)}
 MAT_SIZE = (0.14, 0.14)
 MAT_THICKNESS = 0.005
-VISE_XY = (0.62, 0.24)
+VISE_XY = (0.62, 0.30)
 PUSHER_XY = (0.30, 0.0)
 PEDESTAL_SIZE = (0.24, 0.24, 0.70)
+PUSHER_ROD = 0.14  # [m] length of the pusher's rod above its 0.01 m tip
 
 
 def _tr(x, y, z, yaw=0.0) -> pin.SE3:
@@ -118,7 +122,7 @@ def bottle_object(P: ParamTable, X_W: pin.SE3, support: str) -> Movable:
 def pusher_object(P: ParamTable) -> Movable:
     """Pusher tool standing upright in its rack: rubber tip disc at the bottom, a rod."""
     rt, rr = P["radius.pusher_tip"], P["radius.pusher_rod"]
-    tip, rod = 0.01, 0.14
+    tip, rod = 0.01, PUSHER_ROD
     parts = (
         Part("pusher/tip", Shape("cylinder", (rt, tip)), _tr(0, 0, tip / 2), "rubber_tip"),
         Part("pusher/rod", Shape("cylinder", (rr, rod)), _tr(0, 0, tip + rod / 2), "pusher"),
@@ -139,21 +143,28 @@ def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...]
         rB = P["radius.bottle_body"]
         jaw = (0.05, 0.02, 0.06)  # jaw box [m]
         z_jaw = 0.015 + jaw[2] / 2
-        jaws = tuple(
-            Part(f"vise/jaw_{side}", Shape("box", jaw),
-                 _tr(VISE_XY[0], VISE_XY[1] + s * (rB + jaw[1] / 2), z_jaw), "vise_jaw")
-            for side, s in (("a", 1.0), ("b", -1.0))
-        )
+        def jaws(half_gap):
+            return tuple(
+                Part(f"vise/jaw_{side}", Shape("box", jaw),
+                     _tr(VISE_XY[0], VISE_XY[1] + s * (half_gap + jaw[1] / 2), z_jaw),
+                     "vise_jaw")
+                for side, s in (("a", 1.0), ("b", -1.0)))
+        half_open = P["vise.open_width"] / 2
+        if half_open < P["radius.bottle_base"]:
+            raise ParameterError(
+                f"vise.open_width={P['vise.open_width']} m is narrower than the bottle's "
+                f"foot ({2 * P['radius.bottle_base']} m)")
         # G_v: y = closing direction (world y), z = approach (world x) => x = -world z
         R = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
         X_WG = pin.SE3(R, np.array([*VISE_XY, z_jaw]))
         bed = SurfaceRegion("vise", "table", VISE_XY, (0.004, 0.004), 0.0, 0.001)
-        vises.append(Vise("vise", X_WG, P["vise.force"], "vise_jaw", jaws, bed))
+        vises.append(Vise("vise", X_WG, P["vise.force"], "vise_jaw", jaws(rB), jaws(half_open),
+                          bed))
     X_bottle = _tr(P["pose.bottle.x"], P["pose.bottle.y"], 0.0, P["pose.bottle.yaw"])
     movables = [bottle_object(P, X_bottle, "table")]
     if pusher:
         movables.append(pusher_object(P))
-    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0)) for r in robots)
+    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0), f"pedestal_{r}") for r in robots)
     # each arm stands on a steel pedestal whose top is level with the table top
     pedestals = tuple(
         Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
@@ -167,31 +178,51 @@ def gripper(P: ParamTable) -> GripperSpec:
 
 
 def hand_patches(P: ParamTable) -> dict[str, HandPatch]:
-    """Palm (hand face between the fingers) and the closed fingertips, in the TCP frame."""
+    """Palm (hand face between the open fingers) and the closed fingertips, in the TCP frame.
+
+    From ``panda_collision.urdf``: the hand's cylinder (radius 0.05) lies at z = 0.03 in
+    ``panda_hand``, so its face toward the fingers is at z = 0.08, i.e. 0.0234 m behind the
+    TCP (z = 0.1034): the palm patch. The finger cylinders end in spheres of radius 0.015
+    centred at the TCP's height, so closed fingers (opening 0) touch a face 0.015 m ahead of
+    the TCP: the fingertip patch. The palm pushes with the fingers fully open (0.08 m), so
+    the fingers straddle a cap of up to 0.08 m diameter.
+    """
     return {
-        "palm": HandPatch("palm", _tr(0, 0, -0.045), P["radius.palm"], "palm"),
-        "fingertips": HandPatch("fingertips", _tr(0, 0, 0.012), P["radius.fingertips"],
-                                "fingertip"),
+        "palm": HandPatch("palm", _tr(0, 0, -0.0234), P["radius.palm"], "palm", MAX_OPENING_M),
+        "fingertips": HandPatch("fingertips", _tr(0, 0, 0.015), P["radius.fingertips"],
+                                "fingertip", 0.0),
     }
 
 
 def push_twist_task(P: ParamTable) -> PushTwistTask:
-    cap_grasp = GraspSpec("bottle", "cap", GraspKind.TOP, (-0.004, 0.004), P["radius.cap"], "cap")
+    # TCP height h above the cap's centre: the pads (radius 0.008) stay on the cap (h <=
+    # height.cap / 2 - 0.008 = 0.007) and the closed fingertips (spheres of 0.015 at the
+    # TCP's height, right above the body's rim) stay 2 mm above the body (h >= 0.002)
+    cap_grasp = GraspSpec("bottle", "cap", GraspKind.TOP,
+                          (0.002, P["height.cap"] / 2 - P["radius.pad"]), P["radius.cap"], "cap",
+                          "bottle/cap")
     return PushTwistTask("bottle", "cap_top", P["task.push_min"], P["task.push_max"],
-                         P["task.twist"], P["radius.cap"], "cap", cap_grasp)
+                         P["task.twist"], P["radius.cap"], "cap", cap_grasp, "bottle/cap")
 
 
 def grasps(P: ParamTable) -> dict[str, GraspSpec]:
     """How each movable is grasped to carry or hold it."""
     hB = P["height.bottle_body"]
     return {
+        # the body (radius 0.035) is wider than the palm clearance (PALM_DEPTH = 0.0234):
+        # its axis lies 0.035 + 0.001 - 0.0234 = 0.0126 m beyond the TCP, the pads close on
+        # the chord there (opening 2 sqrt(0.035^2 - 0.0126^2) = 0.065 m)
         "bottle": GraspSpec("bottle", "body", GraspKind.SIDE, (0.06, hB - 0.03),
-                            P["radius.bottle_body"], "bottle"),
-        "pusher": GraspSpec("pusher", "rod", GraspKind.TOP, (0.09, 0.125),
-                            P["radius.pusher_rod"], "pusher"),
+                            P["radius.bottle_body"], "bottle", "bottle/body",
+                            max(0.0, P["radius.bottle_body"] + 0.001 - PALM_DEPTH)),
+        # TOP on the rod (0.14 m long above the tip): the palm (PALM_DEPTH behind the TCP)
+        # stays above the rod's end (h >= 0.14 - 0.0234 + 0.001 = 0.118), the pads on it
+        "pusher": GraspSpec("pusher", "rod", GraspKind.TOP,
+                            (PUSHER_ROD - PALM_DEPTH + 0.001, PUSHER_ROD - P["radius.pad"]),
+                            P["radius.pusher_rod"], "pusher", "pusher/rod"),
     }
 
 
 def tool(P: ParamTable) -> ToolSpec:
     return ToolSpec("pusher", grasps(P)["pusher"], pin.SE3(np.diag([1.0, -1.0, -1.0]),
-                    np.zeros(3)), P["radius.pusher_tip"], "rubber_tip")
+                    np.zeros(3)), P["radius.pusher_tip"], "rubber_tip", "pusher/tip")

@@ -1,0 +1,185 @@
+"""Which shapes must stay apart, and by how much: the collision rules of every NLP.
+
+One function, :func:`add_clearance`, adds to an ``NLPWorkspace`` the geometries and the
+distance pairs of ONE configuration of the scene (a keyframe, an approach/retreat pose, or a
+waypoint of a motion), so keyframe and motion NLPs apply the same rules
+(``docs/plan_format.md``):
+
+* every collision capsule of every link of every arm (link0 ... fingers; the fingers at the
+  configuration's gripper opening, see ``RobotModel.capsule_mount``) against every world
+  body (table, mats, vise jaws in their current state, pedestals, obstacles), every resting
+  or carried object, every other arm, and its own links (every pair ``panda.srdf`` leaves
+  enabled), with distance >= ``margin``;
+* exempt: an arm's link0/link1 against the pedestal it is bolted to; the hand's shapes
+  (``HAND_LINKS``, not link7) against an object the hand carries, and against the *part*
+  it grasps or presses (``exempt``: those touch by construction, their geometry is
+  imposed by equality constraints and verified by the plan checker); the hand's shapes
+  against the rest of a touched object (``touch``) keep distance >= ``touch_margin``
+  (touching allowed, no penetration);
+* a carried object (its pose depends on the decision variables) against world bodies,
+  other arms and other objects, >= ``margin``, except the support it rests on at that
+  instant (``resting``) and, for a tool, the part its tip presses (``exempt_parts``).
+
+Pairs of two shapes that cannot move in this NLP are not added (they cannot change).
+Units: metres.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.collision import CollisionObject, symbolic_pose_vector
+from lgp_force.robot import BASE_LINKS, HAND_LINKS, self_collision_link_pairs
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """One arm in one configuration: ``q`` (SX of decision variables, or numeric) and the
+    gripper opening [m]."""
+
+    q: object
+    opening: float
+    moving: bool
+
+
+@dataclass(frozen=True)
+class ClearanceRules:
+    """Contacts of one configuration (see the module docstring)."""
+
+    carried: Mapping[str, str] = field(default_factory=dict)  # object -> robot
+    touch: frozenset = frozenset()  # (robot, object): hand shapes >= touch_margin
+    exempt: frozenset = frozenset()  # (robot, part name): hand shapes vs that part skipped
+    resting: frozenset = frozenset()  # (object, world body name): touching its support
+    exempt_parts: frozenset = frozenset()  # frozenset({part_a, part_b}) object-object contact
+    touching_objects: frozenset = frozenset()  # frozenset({obj_a, obj_b}): >= touch_margin
+    closed_vises: frozenset = frozenset()
+
+
+def _is_symbolic(X) -> bool:
+    if isinstance(X, pin.SE3):
+        return False
+    return isinstance(X[0], ca.SX) and not (X[0].is_constant() and X[1].is_constant())
+
+
+def _numeric(X) -> pin.SE3:
+    if isinstance(X, pin.SE3):
+        return X
+    return pin.SE3(np.array(ca.DM(X[1])), np.array(ca.DM(X[0])).ravel())
+
+
+def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[str, ArmConfig],
+                  objects: Mapping[str, object], rules: ClearanceRules, margin: float,
+                  touch_margin: float = 0.0) -> None:
+    """Add the geometries and distance pairs of one scene configuration named ``tag``.
+
+    ``objects``: object -> pose (``pin.SE3``, or an SX ``(p, R)`` pair possibly depending on
+    the decision variables). Term names: ``k<k>/collision/<a>|<b>`` (``NLPWorkspace``).
+    """
+    scene = problem.scene
+    pedestal = {r.name: r.pedestal for r in scene.robots}
+    # -- world bodies (shared by every tag; jaws named by their state)
+    world = []
+    for part in scene.world_parts(rules.closed_vises):
+        closed = any(part in v.closed_parts for v in scene.vises)
+        gname = f"world/{part.name}" + ("@closed" if closed else "")
+        if gname not in ws.geometries:
+            ws.add_geometry(CollisionObject(gname, part.shape, None, part.X_OP), None)
+        world.append((gname, part.name))
+    # -- arms
+    caps: dict[str, list[tuple[str, str]]] = {}
+    for rname, cfg in arms.items():
+        rm = robots[rname]
+        if not cfg.moving:
+            data = rm.model.createData()
+            pin.framesForwardKinematics(rm.model, data, np.asarray(cfg.q, float))
+        fk: dict[str, object] = {}
+        names = []
+        for c in rm.capsules:
+            frame, X_FC = rm.capsule_mount(c, cfg.opening)
+            gname = f"{tag}/{c.name}"
+            if cfg.moving:
+                src = f"{tag}/{rname}/{frame}"
+                if src not in fk:
+                    fk[src] = symbolic_pose_vector(*kin[rname].fk(frame)(cfg.q))
+                ws.add_geometry(CollisionObject(gname, c.coal_geometry(), src, X_FC), fk[src])
+            else:
+                X = data.oMf[rm.frame_id(frame)] * X_FC
+                ws.add_geometry(CollisionObject(gname, c.coal_geometry(), None, X), None)
+            names.append((gname, c.frame))
+        caps[rname] = names
+    # -- objects
+    parts: dict[str, list[tuple[str, str]]] = {}
+    moving_obj: set[str] = set()
+    for oname, X in objects.items():
+        names = []
+        symbolic = _is_symbolic(X)
+        if symbolic:
+            moving_obj.add(oname)
+            src = f"{tag}/{oname}"
+            pose = symbolic_pose_vector(*X)
+        for part in scene.movable(oname).parts:
+            gname = f"{tag}/{part.name}"
+            if symbolic:
+                ws.add_geometry(CollisionObject(gname, part.shape, src, part.X_OP), pose)
+            else:
+                ws.add_geometry(CollisionObject(gname, part.shape, None,
+                                                _numeric(X) * part.X_OP), None)
+            names.append((gname, part.name))
+        parts[oname] = names
+
+    rnames = list(arms)
+    for i, ra in enumerate(rnames):
+        if not arms[ra].moving:
+            continue
+        rm = robots[ra]
+        for g, link in caps[ra]:
+            for w, wname in world:
+                if link in BASE_LINKS and wname == pedestal.get(ra):
+                    continue
+                ws.distance(g, w, margin, k)
+            for oname, plist in parts.items():
+                hand = link in HAND_LINKS
+                for p, pname in plist:
+                    if rules.carried.get(oname) == ra and hand:
+                        continue
+                    if (ra, oname) in rules.touch and hand:
+                        if (ra, pname) in rules.exempt:
+                            continue
+                        ws.distance(g, p, touch_margin, k)
+                        continue
+                    ws.distance(g, p, margin, k)
+        for a, b in self_collision_link_pairs(rm):
+            ws.distance(f"{tag}/{a.name}", f"{tag}/{b.name}", margin, k)
+        for rb in rnames:
+            if rb == ra or (arms[rb].moving and rnames.index(rb) < i):
+                continue
+            for ga, _ in caps[ra]:
+                for gb, _ in caps[rb]:
+                    ws.distance(ga, gb, margin, k)
+    for oname in moving_obj:
+        for p, pname in parts[oname]:
+            for w, wname in world:
+                if (oname, wname) in rules.resting:
+                    continue
+                ws.distance(p, w, margin, k)
+            for rb in rnames:
+                if arms[rb].moving and rules.carried.get(oname) == rb:
+                    continue  # its own carrier: the hand is exempt, the arm checked above
+                if arms[rb].moving:
+                    continue  # moving arms vs this object were added above
+                for gb, _ in caps[rb]:
+                    ws.distance(p, gb, margin, k)
+            for other, plist in parts.items():
+                if other == oname or (other in moving_obj and other < oname):
+                    continue
+                for q_, qname in plist:
+                    if frozenset((pname, qname)) in rules.exempt_parts:
+                        continue
+                    m = touch_margin if frozenset((oname, other)) in rules.touching_objects \
+                        else margin
+                    ws.distance(p, q_, m, k)

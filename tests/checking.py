@@ -1,0 +1,25 @@
+"""Test helpers: every plan a test produces goes through the independent checker."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.check import check_plan
+from lgp_force.robot import load_panda
+
+
+def assert_executable(plan) -> None:
+    """``lgp_force.check`` on the plan's JSON finds no violation (densely, every link)."""
+    d = plan.to_json() if hasattr(plan, "to_json") else plan
+    report = check_plan(d)
+    assert report.ok, "\n".join(report.violations[:20])
+
+
+def tcp(plan_json: dict, robot: str, q) -> pin.SE3:
+    """TCP pose of ``robot`` at ``q`` (Pinocchio FK of the Panda at the plan's base pose)."""
+    spec = next(r for r in plan_json["scene"]["robots"] if r["name"] == robot)
+    arm = load_panda(robot, pin.XYZQUATToSE3(np.array(spec["X_W_base"])))
+    data = arm.model.createData()
+    pin.framesForwardKinematics(arm.model, data, np.asarray(q, float))
+    return data.oMf[arm.frame_id(arm.ee_frame)]
