@@ -6,9 +6,13 @@ push-twist setting come from one enumeration per seed; the fixturing strategies 
 removing the shorter options (second arm, then mats) as the paper did.
 
     python benchmarks/bottle_strategies.py [--seeds 5] [--out benchmarks/out]
+                                           [--baseline REV]
 
 Writes ``bottle_strategies.md`` and ``bottle_strategies.json``; prints the table with
-the machine it ran on.
+the machine it ran on. ``--baseline REV`` first runs the same benchmark on commit REV
+(checked out in a temporary git worktree, run in a subprocess) and then on this tree, and
+prints both medians side by side with their ratio (same run: timings on this machine are
+only comparable within one run).
 """
 
 from __future__ import annotations
@@ -18,6 +22,9 @@ import json
 import os
 import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import casadi
@@ -46,6 +53,7 @@ def _row(rows, key, plan, seconds):
                               "nlp_share": [], "push_band": forceful.get("push_band")})
     r["times"].append(seconds)
     r["tried"].append(plan.timing["skeletons_tried"])
+    r.setdefault("motion_s", []).append(plan.timing.get("motion_s", 0.0))
     t = plan.timing
     r["nlp_share"].append((t["nlp_build_s"] + t["nlp_solve_s"]) / max(t["total_s"], 1e-9))
 
@@ -54,8 +62,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--out", default="benchmarks/out")
+    ap.add_argument("--baseline", metavar="REV", help="also run commit REV (git worktree)")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
+    base = _baseline(args.baseline, args.seeds) if args.baseline else None
     rows: dict = {}
     for seed in range(args.seeds):
         for setting, without in CASES:
@@ -96,12 +106,47 @@ def main():
     lines.append("")
     lines.append("push-twist rows: one enumeration per seed; its time is split evenly "
                  "over the strategies it found.")
+    lines.append("")
+    lines.append("| setting | without | contact | median [s] | of it motions [s] |"
+                 + (f" baseline {args.baseline} median [s] | ratio |" if base else ""))
+    lines.append("|---|---|---|---|---|" + ("---|---|" if base else ""))
+    for r in rows.values():
+        med = statistics.median(r["times"])
+        row = (f"| {r['setting']} | {r['without'] or '-'} | {r['contact']} | {med:.2f} | "
+               f"{statistics.median(r['motion_s']):.2f} |")
+        if base:
+            old = base.get((r["setting"], r["without"], r["contact"]))
+            row += (f" {old:.2f} | {med / old:.2f} |" if old else " - | - |")
+        lines.append(row)
     text = "\n".join(lines)
     print(text)
     with open(os.path.join(args.out, "bottle_strategies.md"), "w") as f:
         f.write(text + "\n")
     with open(os.path.join(args.out, "bottle_strategies.json"), "w") as f:
         json.dump({"machine": machine(), "rows": list(rows.values())}, f, indent=1)
+
+
+def _baseline(rev: str, seeds: int) -> dict:
+    """Medians of this benchmark at commit ``rev`` (worktree + subprocess)."""
+    top = subprocess.run(["git", "rev-parse", "--show-toplevel"], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        wt = os.path.join(tmp, "baseline")
+        subprocess.run(["git", "-C", top, "worktree", "add", "--detach", wt, rev], check=True,
+                       capture_output=True)
+        try:
+            out = os.path.join(tmp, "out")
+            env = dict(os.environ, PYTHONPATH=wt)
+            subprocess.run([sys.executable, os.path.join(wt, "benchmarks",
+                                                         "bottle_strategies.py"),
+                            "--seeds", str(seeds), "--out", out], cwd=wt, env=env, check=True)
+            with open(os.path.join(out, "bottle_strategies.json")) as f:
+                rows = json.load(f)["rows"]
+        finally:
+            subprocess.run(["git", "-C", top, "worktree", "remove", "--force", wt],
+                           capture_output=True)
+    return {(r["setting"], r["without"], r["contact"]): statistics.median(r["times"])
+            for r in rows}
 
 
 if __name__ == "__main__":

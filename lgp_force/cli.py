@@ -7,6 +7,7 @@
               [--distractors N] [--json PATH]
     lgp-force params bottle
     lgp-force replay PLAN.json [--html PATH] [--open]
+    lgp-force check PLAN.json [--step RAD] [--quiet]
 
 Exit codes: 0 solved, 1 no feasible plan (infeasible / timeout), 2 bad input (one line
 naming the offending value). Every input -- option ranges, output paths (their directory

@@ -218,23 +218,6 @@ class DistanceModel:
         """Length of the pose vector, ``12 * nsources``."""
         return POSE_SIZE * len(self.sources)
 
-    def pair_label(self, k: int) -> str:
-        """Readable name of distance k, ``"a|b"`` (for named NLP terms)."""
-        a, b = self.pairs[k]
-        return f"{a}|{b}"
-
-    def pair_index(self, name_a: str, name_b: str) -> int:
-        """Index of pair (a, b) (either order) in the output vector."""
-        for k, (a, b) in enumerate(self.pairs):
-            if (a, b) == (name_a, name_b) or (a, b) == (name_b, name_a):
-                return k
-        raise KeyError(f"no pair ({name_a!r}, {name_b!r})")
-
-    def source_slice(self, source: str) -> slice:
-        k = self.sources.index(source)
-        return slice(POSE_SIZE * k, POSE_SIZE * (k + 1))
-
-    # ----------------------------------------------------------- jacobian pattern
     def _ensure_jacobian_pattern(self) -> None:
         if self._jac_sparsity is None:
             self._build_jacobian_pattern()
@@ -590,14 +573,17 @@ class DecisionDistanceCallback(ca.Callback):
     construction ~3x slower (measured: 3.4 s of a 5.3 s plan spent in ``nlpsol``).
     """
 
-    def __init__(self, model: DistanceModel, pose_fn: ca.Function, nx: int):
+    def __init__(self, model: DistanceModel, pose_fn: ca.Function, nx: int,
+                 jac_pose_fn: ca.Function | None = None):
         ca.Callback.__init__(self)
         self.model = model
         self.ws = model.workspace()
         self.pose_fn = pose_fn
         self.nx = nx
-        xs = ca.SX.sym("x", nx)
-        self.jac_pose_fn = ca.Function("jac_poses", [xs], [ca.jacobian(pose_fn(xs), xs)])
+        if jac_pose_fn is None:  # d poses / dx; callers that recompile pass it in
+            xs = ca.SX.sym("x", nx)
+            jac_pose_fn = ca.Function("jac_poses", [xs], [ca.jacobian(pose_fn(xs), xs)])
+        self.jac_pose_fn = jac_pose_fn
         sp_pose = self.jac_pose_fn.sparsity_out(0)
         ones = ca.DM(model.jacobian_sparsity, 1.0) @ ca.DM(sp_pose, 1.0)
         self.jac_sparsity = ones.sparsity()

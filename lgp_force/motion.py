@@ -104,9 +104,11 @@ class MotionResult:
     build_s: float
     solve_s: float
     reason: str = ""
+    failing: frozenset = frozenset()  # indices of the motions with a violated term
 
 
 MOTION_OPTIONS = SolveOptions(max_iter=300)
+TIME_LIMIT_REASON = "time limit reached while building the motions"
 
 
 def segment_count(spec: MotionSpec, split: int = 0) -> int:
@@ -154,9 +156,12 @@ def _tcp(rm, q) -> pin.SE3:
 
 def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
                   split: dict[int, int] | None = None,
-                  options: SolveOptions = MOTION_OPTIONS) -> MotionResult:
+                  options: SolveOptions = MOTION_OPTIONS,
+                  deadline: float = np.inf) -> MotionResult:
     """Solve every motion of a plan in one NLP (see the module docstring). ``split``: motion
-    index -> how many times its segments were doubled by repair."""
+    index -> how many times its segments were doubled by repair. Building stops when
+    ``deadline`` (``time.perf_counter()`` seconds) passes; IPOPT gets ``options``'s
+    ``max_wall_time``."""
     t0 = time.perf_counter()
     if not specs:
         return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
@@ -164,6 +169,9 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     ws = NLPWorkspace()
     waypoints = []
     for m_i, spec in enumerate(specs):
+        if time.perf_counter() > deadline:
+            return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
+                                TIME_LIMIT_REASON)
         rm = robots[spec.robot]
         n = segment_count(spec, split.get(m_i, 0))
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
@@ -195,6 +203,9 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
                           objects=objects, rules=rules, margin=MOTION_MARGIN)
 
         for t, qv in enumerate(qs, start=1):
+            if time.perf_counter() > deadline:
+                return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
+                                    TIME_LIMIT_REASON)
             place(f"m{m_i}/t{t}", qv)
             if spec.line:
                 _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
@@ -208,16 +219,26 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
                     scale=MAX_STEP)
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
         waypoints.append(qs)
+    if time.perf_counter() > deadline:
+        return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
+                            TIME_LIMIT_REASON)
     screen = PairScreen(ws)
     all_pairs = list(ws.pairs)
     ws.pairs = screen.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
+    # the solver's construction cannot be interrupted: measured, it takes up to three times
+    # as long as building the terms did; do not begin one that would end past the deadline
+    if deadline - time.perf_counter() < 4.0 * (time.perf_counter() - t0):
+        return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
+                            TIME_LIMIT_REASON)
     nlp = compile_nlp(ws, options=options)
     t1 = time.perf_counter()
-    x, stats = nlp.solve(nlp.x0, np.zeros(0))
+    if t1 > deadline:
+        return MotionResult(False, [], np.inf, 0, t1 - t0, 0.0, TIME_LIMIT_REASON)
+    x, stats = nlp.solve(nlp.x0, np.zeros(0), deadline=deadline)
     iters = int(stats.get("iter_count", 0))
     for _ in range(2):
         bad = screen.violated(x)
-        if not bad:
+        if not bad or time.perf_counter() > deadline:
             break
         # pairs that were far at the warm start came close: add every pair near the solution
         active = {(a, b) for a, b, _, _ in ws.pairs}
@@ -226,7 +247,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
             break
         ws.pairs = ws.pairs + extra
         nlp = compile_nlp(ws, options=options)
-        x, stats = nlp.solve(x, np.zeros(0))
+        x, stats = nlp.solve(x, np.zeros(0), deadline=deadline)
         iters += int(stats.get("iter_count", 0))
     t2 = time.perf_counter()
     parts = nlp.split(x)
@@ -236,12 +257,14 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
     margins = nlp.term_margins(x, np.zeros(0))
     worst = min(((float(np.min(m)), t.name) for t, m in margins), default=(np.inf, ""))
+    failing = frozenset(t.keyframe for t, m in margins if float(np.min(m)) < -1e-5)
     bad = screen.violated(x)
+    failing = failing | frozenset(k for _, _, _, k in bad)
     ok = bool(np.all(np.isfinite(x))) and nlp.bound_violation(x) < 1e-6 and \
         worst[0] >= -1e-5 and not bad
-    d_all = screen.distances(x, np.inf) if all_pairs else np.array([np.inf])
+    d_all = screen.distances(x, ACTIVE_DISTANCE) if all_pairs else np.array([np.inf])
     reason = "" if ok else (f"worst motion term {worst[1]} ({worst[0]:+.3g})" if
                             worst[0] < -1e-5 else f"{len(bad)} collision pairs violated, "
                             f"e.g. {bad[0][0]}|{bad[0][1]}" if bad else stats["return_status"])
     return MotionResult(ok, paths, float(np.min(d_all - screen.margins)) if all_pairs
-                        else np.inf, iters, t1 - t0, t2 - t1, reason)
+                        else np.inf, iters, t1 - t0, t2 - t1, reason, failing)

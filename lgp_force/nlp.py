@@ -22,6 +22,10 @@ import numpy as np
 
 from lgp_force.collision import CollisionObject, DecisionDistanceCallback, DistanceModel
 
+#: a warm-started re-solve (e.g. a push band's end) converges in a few iterations or not at
+#: all near the previous solution: past this many it counts as not verified
+WARM_MAX_ITER = 40
+
 
 class TermKind(StrEnum):
     EQ = "eq"
@@ -43,6 +47,7 @@ class NLPWorkspace:
 
     x: list[ca.SX] = field(default_factory=list)
     x_names: list[str] = field(default_factory=list)
+    x_scale: list[np.ndarray] = field(default_factory=list)  # physical = scale * x
     lbx: list[np.ndarray] = field(default_factory=list)
     ubx: list[np.ndarray] = field(default_factory=list)
     x0: list[np.ndarray] = field(default_factory=list)
@@ -58,14 +63,18 @@ class NLPWorkspace:
     cache: dict = field(default_factory=dict, repr=False)  # derived SX (the Lagrangian Hessian)
 
     # ------------------------------------------------------------- variables
-    def var(self, name: str, n: int, lo, hi, x0) -> ca.SX:
+    def var(self, name: str, n: int, lo, hi, x0, *, scale: float = 1.0) -> ca.SX:
+        """A decision variable of physical value ``scale * v`` (returned as that SX
+        expression): IPOPT sees ``v`` of order one (forces in newtons would otherwise sit
+        next to angles in radians; measured: steps of 240 N threw the vise NLP off)."""
         v = ca.SX.sym(name, n)
         self.x.append(v)
         self.x_names.append(name)
-        self.lbx.append(np.broadcast_to(np.asarray(lo, float), (n,)).copy())
-        self.ubx.append(np.broadcast_to(np.asarray(hi, float), (n,)).copy())
-        self.x0.append(np.broadcast_to(np.asarray(x0, float), (n,)).copy())
-        return v
+        self.x_scale.append(np.full(n, float(scale)))
+        self.lbx.append(np.broadcast_to(np.asarray(lo, float) / scale, (n,)).copy())
+        self.ubx.append(np.broadcast_to(np.asarray(hi, float) / scale, (n,)).copy())
+        self.x0.append(np.broadcast_to(np.asarray(x0, float) / scale, (n,)).copy())
+        return v if scale == 1.0 else scale * v
 
     def param(self, name: str) -> ca.SX:
         if name in self.p_names:
@@ -103,6 +112,46 @@ class NLPWorkspace:
         self.pairs.append((a, b, margin, keyframe))
 
 
+class _Deadline(ca.Callback):
+    """IPOPT iteration callback that stops the solve (``User_Requested_Stop``) once
+    ``time.perf_counter()`` passes ``deadline`` (set before each solve): the planner's time
+    limit is honoured to one iteration, whatever the build took (casadi nlpsol option
+    ``iteration_callback``: a non-zero return stops the solver)."""
+
+    def __init__(self, nx: int, ng: int):
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.deadline = np.inf
+        self.construct("deadline", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        import time
+
+        return [1.0 if time.perf_counter() > self.deadline else 0.0]
+
+
 @dataclass(frozen=True)
 class SolveOptions:
     max_iter: int = 400
@@ -130,12 +179,16 @@ class CompiledNLP:
     n_smooth: int
     x_slices: dict[str, slice]
     pairs: list = field(default_factory=list)  # the distance pairs of this NLP (a, b, m, k)
+    x_scale: np.ndarray = field(default_factory=lambda: np.zeros(0))  # physical = scale * x
     problem: dict = field(default_factory=dict, repr=False)  # the nlpsol dict (MX)
     options: dict = field(default_factory=dict, repr=False)
     last: dict = field(default_factory=dict, repr=False)  # x, lam_x, lam_g of the last solve
     _warm: list = field(default_factory=list, repr=False)
 
-    def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None):
+    def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None,
+              deadline: float = np.inf):
+        """Solve from ``x0``; IPOPT stops at ``deadline`` (``time.perf_counter()`` s)."""
+        self.callbacks[-1].deadline = deadline
         sol = self.solver(x0=x0, p=p, lbx=self.lbx if lbx is None else lbx,
                           ubx=self.ubx if ubx is None else ubx, lbg=self.lbg, ubg=self.ubg)
         stats = self.solver.stats()
@@ -143,7 +196,8 @@ class CompiledNLP:
                      "lam_g": np.array(sol["lam_g"]).ravel()}
         return np.array(sol["x"]).ravel(), stats
 
-    def solve_warm(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None):
+    def solve_warm(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None,
+                   deadline: float = np.inf):
         """Re-solve near a previous solution with IPOPT's warm start (its multipliers, a
         small initial barrier); the warm solver is built once, on first use."""
         if not self._warm:
@@ -151,9 +205,10 @@ class CompiledNLP:
             opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
                          "ipopt.warm_start_bound_push": 1e-9,
                          "ipopt.warm_start_mult_bound_push": 1e-9,
-                         "ipopt.mu_strategy": "monotone"})
+                         "ipopt.mu_strategy": "monotone", "ipopt.max_iter": WARM_MAX_ITER})
             self._warm.append(ca.nlpsol("warm", "ipopt", self.problem, opts))
         solver = self._warm[0]
+        self.callbacks[-1].deadline = deadline
         sol = solver(x0=x0, p=p, lbx=self.lbx if lbx is None else lbx,
                      ubx=self.ubx if ubx is None else ubx, lbg=self.lbg, ubg=self.ubg,
                      lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
@@ -222,9 +277,14 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         sources = list(ws.source_exprs)
         dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
                                sources)
-        pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources])
-        pose_fn = ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"])
-        cb = DecisionDistanceCallback(dmodel, pose_fn, x_sx.numel())
+        key = ("poses", len(sources), x_sx.numel())
+        if ws.cache.get("poses_key") != key:  # the sources do not change between compiles
+            pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources])
+            pose_fn = ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"])
+            jac_fn = ca.Function("jac_poses", [x_sx], [ca.jacobian(pose_sx, x_sx)])
+            ws.cache.update(poses_key=key, poses=(pose_fn, jac_fn))
+        pose_fn, jac_fn = ws.cache["poses"]
+        cb = DecisionDistanceCallback(dmodel, pose_fn, x_sx.numel(), jac_fn)
         callbacks.append(cb)
         d_mx = cb(X)
         margins = np.array([m for _, _, m, _ in ws.pairs])
@@ -248,6 +308,9 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         "ipopt.mu_strategy": "adaptive",
         "ipopt.sb": "yes",
     }
+    stopper = _Deadline(x_sx.numel(), int(g_mx.numel()))
+    callbacks.append(stopper)  # the last callback (CompiledNLP.solve sets its deadline)
+    opts["iteration_callback"] = stopper
     solver = ca.nlpsol("keyframes", "ipopt", nlp, opts)
     slices, i = {}, 0
     for name, v in zip(ws.x_names, ws.x, strict=True):
@@ -259,6 +322,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
         distance_model=dmodel, callbacks=callbacks, n_smooth=int(g_sx.numel()),
         x_slices=slices, pairs=list(ws.pairs), problem=nlp, options=opts,
+        x_scale=np.concatenate(ws.x_scale) if ws.x_scale else np.zeros(0),
     )
 
 
@@ -303,7 +367,9 @@ class PairScreen:
         xs = ca.vertcat(*ws.x)
         self._pose = ca.Function("screen_poses", [xs], [ca.vertcat(*[ws.source_exprs[s]
                                                                      for s in self.sources])])
-        self._models: dict[tuple, DistanceModel] = {}
+        self._R_SG = np.array([g.X_SG.rotation for g in geoms]).reshape(-1, 3, 3)
+        self._cg = [g.coal_geometry() for g in geoms]
+        self._coal: dict[int, tuple] = {}
 
     def _centres(self, x):
         poses = np.array(self._pose(x)).ravel()
@@ -318,20 +384,38 @@ class PairScreen:
     def distances(self, x, cutoff: float) -> np.ndarray:
         """Distances of every candidate pair; pairs the bound clears get the bound (a lower
         bound >= cutoff) instead of their exact distance."""
+        c, R, lb = self._bounds(x)
+        d = lb.copy()
+        for i in np.flatnonzero(lb < cutoff):
+            d[i] = self._exact(int(i), c, R)
+        return d
+
+    def _bounds(self, x):
         c, poses = self._centres(x)
+        P = poses.reshape(-1, 12)
+        R = np.repeat(np.eye(3)[None], len(self._geoms), axis=0)
+        mv = self._src >= 0
+        R[~mv] = [g.X_SG.rotation for g, m in zip(self._geoms, mv, strict=True) if not m]
+        R_WS = P[self._src[mv], 3:].reshape(-1, 3, 3).transpose(0, 2, 1)
+        R[mv] = R_WS @ self._R_SG[mv]
         lb = np.linalg.norm(c[self._ga] - c[self._gb], axis=1) - self._rad[self._ga] - \
             self._rad[self._gb]
-        d = lb.copy()
-        idx = np.flatnonzero(lb < cutoff)
-        if idx.size:
-            key = tuple(idx)
-            model = self._models.get(key)
-            if model is None:
-                model = DistanceModel(self._geoms, [self.pairs[i][:2] for i in idx],
-                                      self.sources)
-                self._models = {key: model}
-            d[idx] = model.distances(poses)
-        return d
+        return c, R, lb
+
+    def _exact(self, i: int, c, R) -> float:
+        """Signed coal distance of candidate pair i (functor and request cached)."""
+        item = self._coal.get(i)
+        if item is None:
+            ga, gb = self._ga[i], self._gb[i]
+            req = coal.DistanceRequest()
+            req.enable_signed_distance = True
+            item = (coal.ComputeDistance(self._cg[ga], self._cg[gb]), req, coal.DistanceResult())
+            self._coal[i] = item
+        fn, req, res = item
+        ga, gb = self._ga[i], self._gb[i]
+        res.clear()
+        return float(fn(coal.Transform3s(R[ga], c[ga]), coal.Transform3s(R[gb], c[gb]), req,
+                        res))
 
     def near(self, x, cutoff: float) -> list:
         d = self.distances(x, cutoff)

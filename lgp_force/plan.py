@@ -98,7 +98,23 @@ class Plan:
                 if dist:
                     t = min(dist, key=lambda t: t["margin"])
                     lines.append(f"       clearance {_fmt(t['margin'] * 1000, 1)} mm beyond "
-                                 f"the 1 cm margin  {t['name'].split('/', 2)[-1]}")
+                                 f"the margin  {t['name'].split('/', 2)[-1]}")
+        motions = self.data.get("motions") or []
+        if motions:
+            phases: dict[str, int] = {}
+            for m in motions:
+                phases[m.get("phase", "?")] = phases.get(m.get("phase", "?"), 0) + 1
+            lines.append(
+                f"motions: {len(motions)} ({', '.join(f'{n} {p}' for p, n in phases.items())}),"
+                f" {sum(len(m['q']) for m in motions)} waypoints, execution "
+                f"{self.data.get('execution_time_s', 0.0):.1f} s")
+        chk = self.data.get("check")
+        if chk:
+            mc = chk.get("motion_clearance")
+            lines.append(f"independent check: {'passed' if chk['ok'] else 'FAILED'} "
+                         f"({chk['samples']} motion samples"
+                         + (f"; closest {mc['distance_m'] * 1000:.1f} mm: {mc['pair']}"
+                            if mc else "") + ")")
         if self.tried:
             lines.append(f"skeletons tried: {len(self.tried)}")
             for t in self.tried:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -25,7 +25,13 @@ import pinocchio as pin
 
 from lgp_force.ik import best_ik
 from lgp_force.kinematics import SymbolicKinematics
-from lgp_force.motion import MotionSpec, Payload, solve_motions
+from lgp_force.motion import (
+    MOTION_OPTIONS,
+    TIME_LIMIT_REASON,
+    MotionSpec,
+    Payload,
+    solve_motions,
+)
 from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
 from lgp_force.relaxation import check_action, mu_values
@@ -87,8 +93,11 @@ class KeyframeSolution:
     nlps: int
 
 
-#: keyframe pairs farther apart than this at the seed start outside the NLP [m]
+#: keyframe pairs farther apart than this at the start stay out of the NLP [m]: generous
+#: from IK seeds (phase 1: the solution may move far; measured on the vise skeleton, 0.1 m
+#: solved 3 of 12 restarts, 0.3 m 8 of 12), tight from phase 1's solution (phase 2)
 KF_ACTIVE_DISTANCE = 0.30
+KF_ACTIVE_DISTANCE_WARM = 0.10
 
 
 class _Compiled:
@@ -123,20 +132,20 @@ def _x_slices(ws: NLPWorkspace) -> dict[str, slice]:
     return slices
 
 
-def _solve_phase(comp: _Compiled, x0, p, deadline):
+def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE):
     """One broad-phase solve: the pairs near ``x0``; when the solution brings another pair
     below its margin, the pairs near the solution join and it is solved again from there
     (at most twice). Returns (x, stats, nlp, ok, reason, margins, n_active, n_solves)."""
-    active = frozenset(comp.near(x0, KF_ACTIVE_DISTANCE))
+    active = frozenset(comp.near(x0, active_distance))
     x, stats, n = x0, {}, 0
     for _ in range(3):
         nlp = comp.get(active, min(max(0.05, deadline - time.perf_counter()), 60.0))
-        x, stats = nlp.solve(x, p)
+        x, stats = nlp.solve(x, p, deadline=deadline)
         n += 1
         bad = set(_violated(comp, x))
-        if not bad or bad <= active:
+        if not bad or bad <= active or time.perf_counter() > deadline:
             break
-        active = active | frozenset(comp.near(x, KF_ACTIVE_DISTANCE)) | frozenset(bad)
+        active = active | frozenset(comp.near(x, active_distance)) | frozenset(bad)
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
     bad = _violated(comp, x)
@@ -236,8 +245,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
                 comp2 = _Compiled(ws2)
                 p2 = mu_values(ctx.problem, ws2)
             x0 = _seed_approach(ctx, ws1, x, ws2, records2)
-            x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(comp2, x0, p2,
-                                                                         deadline)
+            x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(
+                comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
             phase = 2
             nlps += n
         t2 = time.perf_counter()
@@ -268,7 +277,8 @@ def _holds(nlp, x, p) -> bool:
     return min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0) >= -FEAS_TOL
 
 
-def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict) -> dict[int, list | None]:
+def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
+               deadline: float = np.inf) -> dict[int, list | None]:
     """Feasible push band of each forceful keyframe, verified with the full keyframe NLP.
 
     The statics band (relaxation, kinematics dropped) is an outer bound of the true band;
@@ -294,15 +304,15 @@ def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict) -> dict[int, l
         ok_all = True
         for F in ends:
             lbx, ubx = kf.nlp.lbx.copy(), kf.nlp.ubx.copy()
-            lbx[sl] = ubx[sl] = F
+            lbx[sl] = ubx[sl] = F / kf.nlp.x_scale[sl]
             x0 = kf.x.copy()
-            x0[sl] = F
+            x0[sl] = F / kf.nlp.x_scale[sl]
             for name, gsl in kf.nlp.x_slices.items():  # a firmer grip never hurts a grasp
                 if name.startswith("grip_"):
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue
-            x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx)
+            x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx, deadline=deadline)
             ok_all &= _holds(kf.nlp, x, kf.p) and bool(
                 np.all(x >= lbx - 1e-6) and np.all(x <= ubx + 1e-6))
         out[k] = ends if ok_all else None
@@ -588,11 +598,23 @@ def motions_json(ctx, specs, paths) -> list[dict]:
     return out
 
 
+def _check_json(report) -> dict:
+    """What ``lgp_force.check`` said of the plan when it was solved (``solve`` reports a
+    plan as solved only if it passes)."""
+    def clear(c):
+        return None if c is None else {"distance_m": c.distance, "pair": c.pair,
+                                       "where": c.where}
+    return {"ok": report.ok, "samples": report.n_samples, "seconds": report.seconds,
+            "keyframe_clearance": clear(report.keyframe_clearance),
+            "motion_clearance": clear(report.motion_clearance)}
+
+
+TIME_LIMIT = "time limit reached while planning motions"
 #: repair rounds of the dense motion check (each splits the failing motions' segments)
 REPAIR_ROUNDS = 2
 
 
-def _motions_checked(ctx, skel, kf, specs, values, band, timing):
+def _motions_checked(ctx, skel, kf, specs, values, band, timing, deadline=np.inf):
     """Solve the motions, check the whole plan densely with the independent checker
     (``lgp_force.check``), and split the segments of every motion it finds in collision;
     at most ``REPAIR_ROUNDS`` times. Returns (result, motions JSON, report) or
@@ -600,17 +622,33 @@ def _motions_checked(ctx, skel, kf, specs, values, band, timing):
     from lgp_force.check import check_plan
 
     split: dict[int, int] = {}
+    last = 0.0  # duration of the previous round: a round that cannot finish is not begun
     for _attempt in range(REPAIR_ROUNDS + 1):
-        mres = solve_motions(ctx.problem, ctx.robots, ctx.kin, specs, split=split)
+        t_round = time.perf_counter()
+        left = deadline - t_round
+        if left <= 0 or left < last:
+            return None, None, TIME_LIMIT
+        mres = solve_motions(ctx.problem, ctx.robots, ctx.kin, specs, split=split,
+                             options=replace(MOTION_OPTIONS, max_wall_time=min(60.0, left)),
+                             deadline=deadline)
         timing["nlp_build_s"] += mres.build_s
         timing["nlp_solve_s"] += mres.solve_s
+        timing["motion_s"] = timing.get("motion_s", 0.0) + mres.build_s + mres.solve_s
         timing["nlps_solved"] += 1
         _say(ctx, f"    motions: {'ok' if mres.ok else 'FAILED'} ({mres.iterations} it, "
                   f"{sum(len(p) for p in mres.paths)} waypoints, min clearance "
                   f"{mres.min_distance * 1000:.1f} mm beyond margin)"
                   + ("" if mres.ok else f"; {mres.reason}"))
+        if mres.reason == TIME_LIMIT_REASON:
+            return None, None, TIME_LIMIT
         if not mres.ok:
-            return None, None, f"keyframes feasible but no collision-free motion: {mres.reason}"
+            if not mres.failing or _attempt == REPAIR_ROUNDS:
+                return None, None, ("keyframes feasible but no collision-free motion: "
+                                    f"{mres.reason}")
+            for i in mres.failing:  # more (shorter) segments for the motions that failed
+                split[i] = split.get(i, 0) + 1
+            last = time.perf_counter() - t_round
+            continue
         motions = motions_json(ctx, specs, mres.paths)
         t0 = time.perf_counter()
         data = extract_plan_data(ctx, skel, kf, motions, band, {}, values)
@@ -625,6 +663,7 @@ def _motions_checked(ctx, skel, kf, specs, values, band, timing):
             break
         for i in bad:
             split[i] = split.get(i, 0) + 1
+        last = time.perf_counter() - t_round
     return None, None, "plan fails the independent check: " + "; ".join(report.violations[:3])
 
 
@@ -696,6 +735,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         timing["nlp_build_s"] += kf.build_s
         timing["nlp_solve_s"] += kf.solve_s
         timing["nlps_solved"] += kf.nlps
+        deadline = t_start + time_limit_s
+        if not kf.ok and time.perf_counter() >= deadline:
+            status = Status.TIMEOUT
+            break
         if not kf.ok:
             tree.label_infeasible(tuple(skel))
             tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
@@ -705,7 +748,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         if motions:
             specs = motion_specs(ctx, skel, kf, values)
             mres, motions_json, report = _motions_checked(ctx, skel, kf, specs, values, band,
-                                                          timing)
+                                                          timing, deadline)
+            if mres is None and (time.perf_counter() >= deadline or report == TIME_LIMIT):
+                status = Status.TIMEOUT
+                break
             if mres is None:
                 tried.append(Tried(strat, Status.INFEASIBLE, report))
                 tree.label_infeasible(tuple(skel))
@@ -713,10 +759,14 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         tried.append(Tried(strat, Status.SOLVED, ""))
         t0 = time.perf_counter()
         statics = {i: band.get(_forceful(a)) for i, a in enumerate(skel) if _forceful(a)}
-        full_band = push_bands(ctx, kf, statics)
+        # the bands are verified only while time is left (else reported as not verified)
+        full_band = push_bands(ctx, kf, statics, deadline=deadline) \
+            if time.perf_counter() < deadline else {}
         timing["nlp_solve_s"] += time.perf_counter() - t0
         timing["nlps_solved"] += 2 * len(full_band)
         data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
+        if motions:
+            data["check"] = _check_json(report)
         found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
         if not collect or len(found) >= limit:
             break
@@ -726,8 +776,6 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
 
 
 def _finish(plan: Plan, tried, timing) -> Plan:
-    from dataclasses import replace
-
     return replace(plan, tried=tuple(tried), timing=dict(timing))
 
 

@@ -45,11 +45,6 @@ class SurfaceRegion:
         shape = Shape("box", (*self.size_xy, self.thickness))
         return Part(self.name, shape, X, self.material)
 
-    def contains_xy(self, xy, margin: float = 0.0) -> bool:
-        return all(
-            abs(xy[i] - self.center_xy[i]) <= self.size_xy[i] / 2 - margin for i in range(2)
-        )
-
 
 @dataclass(frozen=True)
 class Movable:

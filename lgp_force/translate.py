@@ -639,7 +639,8 @@ class KeyframeTranslator:
         gr = P.data.gripper
         spec = P.data.grasps[oname]
         N = grip if grip is not None else ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min,
-                                                 gr.grip_max, 0.6 * gr.grip_max)
+                                                 gr.grip_max, 0.6 * gr.grip_max,
+                                                 scale=gr.grip_max)
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
@@ -671,7 +672,7 @@ class KeyframeTranslator:
         X_WFtop = compose(X_WO, const(obj.frame(task.frame)))
         # patch frame on the cap top: z into the cap; its yaw follows the hand (below)
         F = ws.var(f"push_k{k}", 1, task.push_min, task.push_max,
-                   0.5 * (task.push_min + task.push_max))
+                   0.5 * (task.push_min + task.push_max), scale=max(task.push_max, 1.0))
         ws.add_cost(f"{name}/push_mid", (F - 0.5 * (task.push_min + task.push_max)) / 40.0, 0.01)
         X_WT = self.tcp(robot, q_cur[robot])
         frames: dict[str, Pose] = {"O": X_WO, "T": X_WT}
@@ -684,7 +685,7 @@ class KeyframeTranslator:
             h = ws.var(f"h_cap_k{k}", 1, *task.grasp.h_range, np.mean(task.grasp.h_range))
             self.grasp_geometry(ws, k, name, task.grasp, X_WO, X_WT, h)
             grip["exert"] = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                   0.6 * gr.grip_max)
+                                   0.6 * gr.grip_max, scale=gr.grip_max)
             frames["C"] = (X_WFtop[0], X_WT[1])
             rec.seeds[robot] = [self.seed_tcp(task.grasp, X_num_O, robot, rng)]
             rec.geometry.append(_grasp_geometry(robot, oname, task.grasp))
@@ -724,7 +725,7 @@ class KeyframeTranslator:
             ws.ineq(f"{name}/tool_normal_sign", -ca.dot(zH, zF) - 0.9, k)
             frames.update(Tip=X_WTip, Otool=X_WOt, C=(X_WFtop[0], X_WTip[1]))
             grip["exert"] = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                   0.6 * gr.grip_max)
+                                   0.6 * gr.grip_max, scale=gr.grip_max)
             X_Ot_target = pin.SE3(np.eye(3), X_num_top.translation) * pin.SE3(
                 pin.rpy.rpyToMatrix(0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
             rec.seeds[robot] = [X_Ot_target * num_X_TO[tool.name].inverse()]
@@ -744,13 +745,17 @@ class KeyframeTranslator:
         if kind == "second_arm":
             frames["T2"] = self.tcp(fixture, q_cur[fixture])
             grip["fixture"] = ws.var(f"grip_{fixture}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                     0.6 * gr.grip_max)
+                                     0.6 * gr.grip_max, scale=gr.grip_max)
         elif kind == "vise":
             frames["G"] = const(P.scene.vise(fixture).X_WG)
         for gname, gv in grip.items():
             ws.add_cost(f"{name}/grip_{gname}", (gv - gr.grip_max) / gr.grip_max, 0.01)
         if kind != "surface":
-            N_surface = ws.var(f"normal_{oname}_k{k}", 1, 0.0, 1e3, task.push_max)
+            # the support pushes back at most the push plus the object's weight (more
+            # would have to be pulled down again by the fixture)
+            n_max = task.push_max + obj.mass * float(np.linalg.norm(GRAVITY_W))
+            N_surface = ws.var(f"normal_{oname}_k{k}", 1, 0.0, n_max, 0.5 * n_max,
+                               scale=n_max)
             ws.add_cost(f"{name}/normal_reg", N_surface / 100.0, 1e-4)
         tau = ca.DM(task.twist)
         out = push_twist_chain(ws, P, k, name, contact=contact, fixture=fixture, frames=frames,

@@ -13,30 +13,6 @@ from lgp_force.plan import Status
 from tests.checking import assert_executable, tcp
 
 
-@pytest.fixture(scope="module")
-def two_arm_plan():
-    return lgp_force.solve(bottle.problem("fixturing", seed=0), seed=0)
-
-
-@pytest.fixture(scope="module")
-def one_arm_plan():
-    return lgp_force.solve(bottle.problem("fixturing", without=("second_arm",), seed=1), seed=1)
-
-
-@pytest.fixture(scope="module")
-def vise_plan():
-    return lgp_force.solve(bottle.problem("fixturing", without=("second_arm", "mats"), seed=2),
-                           seed=2)
-
-
-@pytest.fixture(scope="module")
-def push_twist_plans():
-    # one arm, as the paper's strategy table (with two arms every strategy also appears
-    # with a holding second arm, which multiplies the enumeration)
-    return lgp_force.enumerate_strategies(
-        bottle.problem("push-twist", without=("second_arm",), seed=0), max_depth=2)
-
-
 def _forceful(plan):
     return [a for a in plan.to_json()["actions"] if a["contact"]][-1]
 

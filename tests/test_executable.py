@@ -1,0 +1,162 @@
+"""Plans a Panda can execute: approach/retreat lines, an opening vise, gripper openings,
+timed motions, the independent checker and its command, time limits, clutter."""
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import domains.bottle as bottle
+import lgp_force
+from lgp_force.check import check_plan
+from lgp_force.plan import Status
+from lgp_force.robot import PANDA_ACCEL_LIMITS
+from tests.checking import assert_executable, tcp
+
+
+def _phases(d, robot):
+    return [(m["after_action"], m["phase"]) for m in d["motions"] if m["robot"] == robot]
+
+
+def _tcp_path(d, m):
+    return np.array([tcp(d, m["robot"], q).translation for q in m["q"]])
+
+
+def test_every_contact_is_made_and_broken_along_a_straight_line(vise_plan, two_arm_plan):
+    """pick: approach (z_T) then lift (z_W); place: lower (z_W) then retreat (z_T); a push
+    with a grasp on the cap: approach and retreat. Each line >= 5 cm, straight within 5 mm
+    at its waypoints, orientation held within 2 degrees (the checker samples densely)."""
+    d = vise_plan.to_json()
+    assert _phases(d, "left") == [
+        (-1, "transit"), (-1, "approach"),            # to the bottle, onto its body
+        (0, "retreat"), (0, "transfer"), (0, "approach"),  # lift, carry, lower into the vise
+        (1, "retreat"),                               # let go, back off (jaws still open)
+        (2, "transit"), (2, "approach"),              # to the cap (vise closed)
+        (3, "retreat")]                               # after the twist
+    for m in d["motions"]:
+        if m["phase"] not in ("approach", "retreat"):
+            continue
+        P = _tcp_path(d, m)
+        seg = P[-1] - P[0]
+        L = np.linalg.norm(seg)
+        assert 0.05 - 1e-4 <= L <= 0.12 + 1e-4
+        u = seg / L
+        off = (P - P[0]) - np.outer((P - P[0]) @ u, u)
+        assert np.max(np.linalg.norm(off, axis=1)) < 5e-3
+        R0 = tcp(d, m["robot"], m["q"][0]).rotation
+        for q in m["q"]:
+            dR = R0.T @ tcp(d, m["robot"], q).rotation
+            assert np.degrees(np.linalg.norm(pin.log3(dR))) < 2.0
+    two = two_arm_plan.to_json()
+    assert ("left" in {m["robot"] for m in two["motions"]} and
+            _phases(two, "right")[-1][1] == "retreat")
+    assert_executable(vise_plan)
+
+
+def test_vise_jaws_open_until_close_vise(vise_plan):
+    """Before close_vise the jaws stand vise.open_width apart (the bottle's foot passes
+    between them), after it they touch the body (2 * radius.bottle_body)."""
+    P = bottle.problem("fixturing", without=("second_arm", "mats")).scene.params
+    d = vise_plan.to_json()
+
+    def gap(bodies):
+        jaws = {b["name"]: b for b in bodies if b["name"].startswith("vise/jaw_")}
+        ya, yb = (jaws[n]["X_W"][1] for n in ("vise/jaw_a", "vise/jaw_b"))
+        return abs(ya - yb) - jaws["vise/jaw_a"]["dims"][1]
+
+    names = [a["name"] for a in d["actions"]]
+    i_close = names.index("close_vise")
+    assert gap(d["initial"]["bodies"]) == pytest.approx(P["vise.open_width"])
+    for i, a in enumerate(d["actions"]):
+        want = 2 * P["radius.bottle_body"] if i >= i_close else P["vise.open_width"]
+        assert gap(a["keyframe"]["bodies"]) == pytest.approx(want)
+
+
+def test_gripper_closes_on_the_part_it_grasps(two_arm_plan, push_twist_plans):
+    """Opening at a grasp = the chord of the part at the pads (the cap: its diameter; the
+    body, whose axis lies GraspSpec.depth beyond the TCP: 2 sqrt(R^2 - depth^2)); fingers
+    fully open for the palm, closed (0) for the fingertips; 0.08 m while approaching."""
+    p = bottle.problem("fixturing")
+    cap, body = p.data.task.grasp, p.data.grasps["bottle"]
+    d = two_arm_plan.to_json()
+    push = [a for a in d["actions"] if a["contact"] == "grasp"][-1]
+    hold = d["actions"][0]
+    assert push["keyframe"]["gripper_opening"][push["robot"]] == pytest.approx(
+        2 * cap.round_radius)
+    assert hold["keyframe"]["gripper_opening"][hold["robot"]] == pytest.approx(
+        2 * np.sqrt(body.round_radius ** 2 - body.depth ** 2))
+    assert all(m["gripper_opening"] == pytest.approx(0.08) for m in d["motions"]
+               if m["phase"] == "approach")
+    by = {}
+    for plan in push_twist_plans:
+        a = [a for a in plan.to_json()["actions"] if a["contact"]][-1]
+        by[a["contact"]] = a["keyframe"]["gripper_opening"][a["robot"]]
+    assert by["palm"] == pytest.approx(0.08) and by["fingertips"] == pytest.approx(0.0)
+
+
+def test_motions_are_timed_within_the_joint_limits(two_arm_plan):
+    """Each segment rest-to-rest: |dq|/dt <= v_max (URDF), and dt at least the trapezoid's
+    minimum time with the datasheet accelerations (recomputed here)."""
+    d = two_arm_plan.to_json()
+    v = np.array([2.175] * 4 + [2.61] * 3)
+    a = np.array(PANDA_ACCEL_LIMITS)
+    total = 0.0
+    for m in d["motions"]:
+        q, t = np.array(m["q"]), np.array(m["t"])
+        assert t[0] == 0.0 and np.all(np.diff(t) > 0) and m["duration_s"] == t[-1]
+        for dq, dt in zip(np.abs(np.diff(q, axis=0)), np.diff(t), strict=True):
+            assert np.all(dq / dt <= v + 1e-9)
+            t_min = np.where(dq <= v * v / a, 2 * np.sqrt(dq / a), dq / v + v / a).max()
+            assert dt >= t_min - 1e-9
+        total += t[-1]
+    assert d["execution_time_s"] == pytest.approx(total) and total > 1.0
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_path):
+    good = tmp_path / "plan.json"
+    two_arm_plan.dump(str(good))
+    r = _cli("check", str(good))
+    assert r.returncode == 0, r.stdout + r.stderr
+    d = json.loads(good.read_text())
+    # a waypoint of the first transit moved into the table: shoulder forward, elbow bent
+    # (Pinocchio FK: the TCP 3.6 cm below the table top at x = 0.44 m)
+    m = next(m for m in d["motions"] if m["phase"] == "transit" and len(m["q"]) > 2)
+    m["q"][1] = [0.0, 1.0, 0.0, -1.6, 0.0, 1.571, 0.785]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(d))
+    r = _cli("check", str(bad))
+    assert r.returncode == 1
+    assert "table" in r.stdout and "collision" in r.stdout
+    r = _cli("check", str(tmp_path / "missing.json"))
+    assert r.returncode == 2
+
+
+@pytest.mark.parametrize("limit", [1.0, 2.0])
+def test_time_limit_is_honoured_within_ten_percent(limit):
+    """Every solve stops at the deadline (an IPOPT iteration callback) and no solver is
+    built that would end past it: the vise problem needs about 3 s here; with a shorter
+    limit the planner returns TIMEOUT (never a false INFEASIBLE) within 10 % of it."""
+    problem = bottle.problem("fixturing", without=("second_arm", "mats"), seed=2)
+    t0 = time.perf_counter()
+    plan = lgp_force.solve(problem, seed=2, time_limit_s=limit)
+    elapsed = time.perf_counter() - t0
+    assert plan.status is Status.TIMEOUT and elapsed <= 1.1 * limit, elapsed
+
+
+def test_clutter_keeps_the_strategy(two_arm_plan):
+    """16 boxes on the table away from the bottle: same strategy, plan still checks."""
+    plan = lgp_force.solve(bottle.problem("fixturing", seed=0, distractors=16), seed=0)
+    assert plan.solved and plan.strategy == two_arm_plan.strategy
+    d = plan.to_json()
+    assert sum(b["name"].startswith("box_") for b in d["initial"]["bodies"]) == 16
+    report = check_plan(d)
+    assert report.ok, report.violations[:5]
