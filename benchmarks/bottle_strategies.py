@@ -44,7 +44,7 @@ def machine() -> str:
             f"Python {platform.python_version()}, casadi {casadi.__version__}")
 
 
-def _row(rows, key, plan, seconds):
+def _row(rows, key, plan, seconds, share=1):
     forceful = [a for a in plan.to_json()["actions"] if a["contact"]][-1]
     r = rows.setdefault(key, {"setting": key[0], "without": ",".join(key[1]),
                               "strategy": " ; ".join(s.split("(")[0] for s in plan.strategy),
@@ -53,7 +53,7 @@ def _row(rows, key, plan, seconds):
                               "nlp_share": [], "push_band": forceful.get("push_band")})
     r["times"].append(seconds)
     r["tried"].append(plan.timing["skeletons_tried"])
-    r.setdefault("motion_s", []).append(plan.timing.get("motion_s", 0.0))
+    r.setdefault("motion_s", []).append(plan.timing.get("motion_s", 0.0) / share)
     t = plan.timing
     r["nlp_share"].append((t["nlp_build_s"] + t["nlp_solve_s"]) / max(t["total_s"], 1e-9))
 
@@ -84,7 +84,8 @@ def main():
         dt = time.perf_counter() - t
         for p in plans:
             c = [a for a in p.to_json()["actions"] if a["contact"]][-1]["contact"]
-            _row(rows, ("push-twist", ("second_arm",), c), p, dt / max(len(plans), 1))
+            _row(rows, ("push-twist", ("second_arm",), c), p, dt / max(len(plans), 1),
+                 share=max(len(plans), 1))
         print(f"seed {seed} push-twist enumeration: {len(plans)} strategies {dt:.2f} s",
               flush=True)
 
