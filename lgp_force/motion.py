@@ -16,9 +16,9 @@ torques at every waypoint. Steps: each segment moves every joint by at most ``MA
 
 Continuity between waypoints (why this is enough): the plan is executed as straight
 joint-space segments; the NLP keeps ``MOTION_MARGIN`` at the waypoints and at each
-segment's midpoint, so the shapes are checked every half step (<= 0.05 rad). The
+segment's midpoint, so the shapes are checked every half step (<= 0.1 rad). The
 planner then runs the independent checker (``lgp_force.check``) densely along every
-segment (<= 0.02 rad) and, where a sample is in collision, splits that segment and solves
+segment (<= 0.02 rad) and, where a sample is in collision, halves that motion's segments and solves
 again (``solve_motions(..., split=...)``): a dense check with repair. Cost: the sum of
 squared joint steps (smoothness, path length). All motions of a plan are ONE NLP with ONE
 batched distance Callback; pairs farther than ``ACTIVE_DISTANCE`` at the warm start join

@@ -91,6 +91,7 @@ class KeyframeSolution:
     build_s: float
     solve_s: float
     nlps: int
+    compile_s: float = 0.0  # longest solver construction seen (estimates the motion NLP's)
 
 
 #: keyframe pairs farther apart than this at the start stay out of the NLP [m]: generous
@@ -101,23 +102,29 @@ KF_ACTIVE_DISTANCE_WARM = 0.10
 
 
 class _Compiled:
-    """Keyframe NLPs of one skeleton, one per active pair set, rebuilt when the remaining
-    time budget is shorter than the one a solver was built with (IPOPT's max_wall_time)."""
+    """Keyframe NLPs of one skeleton, one per active pair set (built once, reused by every
+    restart). Deadlines are enforced per solve by the IPOPT iteration callback; a solver
+    whose construction would end past the deadline (``compile_s`` estimates it) is not
+    built."""
 
-    def __init__(self, ws: NLPWorkspace):
+    def __init__(self, ws: NLPWorkspace, compile_s: float = 0.0):
         self.ws = ws
         self.screen = PairScreen(ws)
         self.all_pairs = list(ws.pairs)
+        self.compile_s = compile_s  # longest construction seen (or an estimate) [s]
         self._cache: dict = {}
 
-    def get(self, active: frozenset, wall: float):
-        hit = self._cache.get(active)
-        if hit is not None and hit[1] <= wall + 1e-9:
-            return hit[0]
+    def get(self, active: frozenset, deadline: float):
+        if active in self._cache:
+            return self._cache[active]
+        t0 = time.perf_counter()
+        if deadline - t0 < self.compile_s:
+            return None
         self.ws.pairs = [self.all_pairs[i] for i in sorted(active)]
-        nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100, max_wall_time=wall))
+        nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100))
         self.ws.pairs = self.all_pairs
-        self._cache[active] = (nlp, wall)
+        self.compile_s = max(self.compile_s, time.perf_counter() - t0)
+        self._cache[active] = nlp
         return nlp
 
     def near(self, x, cutoff) -> set[int]:
@@ -138,14 +145,21 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
     (at most twice). Returns (x, stats, nlp, ok, reason, margins, n_active, n_solves)."""
     active = frozenset(comp.near(x0, active_distance))
     x, stats, n = x0, {}, 0
+    nlp = None
     for _ in range(3):
-        nlp = comp.get(active, min(max(0.05, deadline - time.perf_counter()), 60.0))
+        built = comp.get(active, deadline)
+        if built is None:  # no time left to build the solver
+            break
+        nlp = built
         x, stats = nlp.solve(x, p, deadline=deadline)
         n += 1
         bad = set(_violated(comp, x))
         if not bad or bad <= active or time.perf_counter() > deadline:
             break
         active = active | frozenset(comp.near(x, active_distance)) | frozenset(bad)
+    if nlp is None:
+        return x, {"return_status": "time limit", "iter_count": 0}, None, False, \
+            "time limit reached", [], len(active), n
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
     bad = _violated(comp, x)
@@ -242,7 +256,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
             if comp2 is None:
                 ws2 = NLPWorkspace()
                 records2 = translator.build(skeleton, ws2, np.random.default_rng([seed, 0]))
-                comp2 = _Compiled(ws2)
+                # the full NLP is about three times phase 1's size to build
+                comp2 = _Compiled(ws2, compile_s=3.0 * comp1.compile_s)
                 p2 = mu_values(ctx.problem, ws2)
             x0 = _seed_approach(ctx, ws1, x, ws2, records2)
             x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(
@@ -254,7 +269,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
         solve_s += t2 - t1
         last = KeyframeSolution(ok, x, p2 if phase == 2 else p1, nlp,
                                 records2 if phase == 2 else records_r, margins, reason,
-                                build_s, solve_s, nlps)
+                                build_s, solve_s, nlps,
+                                (comp2 if phase == 2 else comp1).compile_s)
         n_all = len((comp2 if phase == 2 else comp1).all_pairs)
         _say(ctx, f"    restart {r} (phase {phase}): {stats['return_status']} in "
                   f"{stats['iter_count']} it, {n_act}/{n_all} pairs, {t2 - t0:.2f} s"
@@ -745,6 +761,9 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             continue
         values = record_values(kf)
         motions_json = []
+        if motions and deadline - time.perf_counter() < kf.compile_s:
+            status = Status.TIMEOUT  # the motion NLP (larger) could not even be built
+            break
         if motions:
             specs = motion_specs(ctx, skel, kf, values)
             mres, motions_json, report = _motions_checked(ctx, skel, kf, specs, values, band,

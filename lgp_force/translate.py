@@ -9,17 +9,23 @@ acts, else the previous one: idle arms do not move).
 Modes -> terms (names ``k<i>/<action>/<term>``):
 
 * GRASP / HOLD: grasp geometry of the object's ``GraspSpec`` (TOP: TCP on the axis at
-  height h, approach along -z_F; SIDE: TCP on the axis, fingers across it, x_T parallel to
-  z_F); joint torques with the payload's weight while carrying.
+  height h, approach along -z_F; SIDE: the axis ``depth`` beyond the TCP, fingers across
+  it, x_T parallel to z_F); the fingers closed on the part (``GraspSpec.width``); joint
+  torques and the payload's grasp limit surface while carrying.
 * PLACE_ON / PLACE_IN_VISE: the carried object upright, its base on the region's top face,
   inside the region (or at the vise centre).
+* CLOSE_VISE / OPEN_VISE: the jaws' state (open jaws stand ``vise.open_width`` apart).
 * EXERT_WRENCH / TOOL_WRENCH: contact geometry (grasp of the cap / patch frame on the cap
   top / tool tip on the cap top), the push force ``F`` in ``[push_min, push_max]``, and both
   forceful chains of DESIGN section 3 via ``push_twist_chain`` -- the same function the
   statics relaxation (``relaxation.py``) evaluates on nominal frames.
-* every keyframe: coal distances >= 1 cm between arms, arms and scene parts, and between
-  the links of one arm (self-collision: every link pair the Panda SRDF does not disable),
-  except the declared contacts (a hand and the object it grasps/touches/carries).
+* approach / retreat (``build(..., approach=True)``): for every contact made or broken, a
+  configuration with the TCP ``s in [STANDOFF, STANDOFF_MAX]`` back along the contact's
+  approach axis and the keyframe's orientation (``aux_pose``), clear of everything; a
+  retreat pose is the arm's configuration for the following keyframes.
+* every keyframe and approach / retreat pose: the clearance rules of ``clearance.py``
+  (every link of every arm, margin ``COLLISION_MARGIN``), also at the contact pose with the
+  approach's gripper opening.
 
 Friction coefficients are NLP *parameters* ``mu_<a>_<b>`` (robust variants replace them by
 decision variables).
@@ -54,7 +60,6 @@ DOWN = np.array([0.0, 0.0, -1.0])
 @dataclass
 class ObjState:
     pose: Pose
-    support: str | None  # surface or vise it rests on
     carried_by: str | None = None
     X_TO: Pose | None = None
     held_by: str | None = None
@@ -137,7 +142,6 @@ class ActionRecord:
     contacts: list[tuple[str, str]] = field(default_factory=list)
     seeds: dict[str, list[pin.SE3]] = field(default_factory=dict)  # IK targets per robot
     q: dict[str, ca.SX] = field(default_factory=dict)  # every robot's q at this keyframe
-    q_before: dict[str, ca.SX] = field(default_factory=dict)  # ... at the previous one
     poses: dict[str, Pose] = field(default_factory=dict)  # every object's pose at it
     carried: dict[str, str] = field(default_factory=dict)  # object -> robot after it
     opening: dict[str, float] = field(default_factory=dict)  # gripper opening [m]
@@ -404,7 +408,7 @@ class KeyframeTranslator:
         data = P.data
         q_cur: dict[str, ca.SX] = {r: ca.SX(ca.DM(self.robots[r].q_home)) for r in self.robots}
         opening = {r: MAX_OPENING_M for r in self.robots}
-        objects = {m.name: ObjState(const(m.X_W_init), m.support,
+        objects = {m.name: ObjState(const(m.X_W_init),
                                     rests_on=frozenset({m.support, scene.table.name}))
                    for m in scene.movables}
         closed: set[str] = set()
@@ -434,7 +438,6 @@ class KeyframeTranslator:
                             rm.q_home)
                 ws.add_cost(f"{name}/{other}_idle_displacement", qv - q_cur[other], 0.05)
                 q_cur[other] = qv
-            rec.q_before = q_before
             kf = _KeyframeContacts(open_grasps=not approach)
             # without approach poses (phase 1), a hand that let go stays where it let go
             # until it moves again: it still touches what it released
@@ -514,8 +517,8 @@ class KeyframeTranslator:
         op[robot] = spec.opening
 
         def states(q_arm):
-            objs = {o: ObjState(st.pose, st.support, st.carried_by, st.X_TO, st.held_by,
-                                st.rests_on) for o, st in objects.items()}
+            objs = {o: ObjState(st.pose, st.carried_by, st.X_TO, st.held_by, st.rests_on)
+                    for o, st in objects.items()}
             if spec.carried is not None and q_arm is not None:
                 st = objs[spec.carried]
                 st.X_TO = spec.X_TO if spec.X_TO is not None else st.X_TO
@@ -608,7 +611,6 @@ class KeyframeTranslator:
             ws.add_cost(f"{name}/centre_{surf.name}",
                         (X_WO[0][0:2] - ca.DM(surf.center_xy)) / 0.05, 0.01)
             target = pin.SE3(num_pose[oname].rotation, np.array([*surf.center_xy, surf.top_z]))
-            st.support = surf.name
             support_bodies = {surf.name, scene.table.name}
         else:
             vise = scene.vise(mode.arg("vise"))
@@ -616,7 +618,6 @@ class KeyframeTranslator:
                                                         vise.bed.top_z]), k)
             target = pin.SE3(num_pose[oname].rotation,
                              np.array([*vise.bed.center_xy, vise.bed.top_z]))
-            st.support = vise.name
             support_bodies = {scene.table.name}
         rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
         num_pose[oname] = target
