@@ -6,9 +6,11 @@ kinematics, torque limits and collisions dropped, and the twist torque ``tau`` m
 variable to *maximise*. For the round parts of this domain (push along and twist about the
 part's axis) the chain terms do not depend on the free grasp angles, so the nominal frames
 lose nothing; dropping constraints only enlarges the feasible set. Every term is a
-second-order cone in (F, N, tau) (limit surfaces multiplied out), so IPOPT's optimum is
-global: ``tau_max < required`` proves every skeleton containing this action infeasible
-(sound pruning, DESIGN section 4), and the binding term gives the readable reason.
+second-order cone in (F, N, tau) (limit surfaces multiplied out), solved by Clarabel with a
+certified optimum (``conic.py``): ``tau_max < required`` proves every skeleton containing
+this action infeasible (sound pruning, DESIGN section 4), and the binding term gives the
+readable reason. (IPOPT's ``Infeasible_Problem_Detected`` is a local statement, not a
+proof; it is no longer used here.)
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from lgp_force.conic import ConicStatus, solve_socp
 from lgp_force.frames import const
-from lgp_force.nlp import NLPWorkspace, SolveOptions, compile_nlp
+from lgp_force.nlp import NLPWorkspace
 from lgp_force.params import mu_param_name
 from lgp_force.translate import fixture_kind, push_twist_chain
 
@@ -79,8 +82,27 @@ def nominal_frames(problem, contact: str, fixture: str) -> dict:
     return frames
 
 
+def _margins(ws: NLPWorkspace, x, p) -> list[tuple[str, float]]:
+    """Normalised margin of every term at ``x`` (as ``CompiledNLP.term_margins``)."""
+    X, P = ca.vertcat(*ws.x), ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+    g, sc = (np.array(v).ravel() for v in ca.Function(
+        "m", [X, P], [ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)])(x, p))
+    out, i = [], 0
+    for t in ws.terms:
+        out.append((t.name, float(np.min(g[i:i + t.size] / (np.abs(sc[i:i + t.size]) +
+                                                             1e-12)))))
+        i += t.size
+    return out
+
+
 def check_action(problem, contact: str, fixture: str) -> RelaxationResult:
-    """Solve max tau s.t. the chains hold; then the push band at the required twist."""
+    """Solve max tau s.t. the chains hold; then the push band at the required twist.
+
+    Each is a second-order-cone program solved by Clarabel (``conic.solve_socp``): an
+    optimum is certified, and an infeasible band end comes with a certificate. Only a
+    certified optimum below the required twist prunes (``feasible=False``); anything the
+    solver cannot certify counts as feasible.
+    """
     task = problem.data.task
     gr = problem.data.gripper
     results = {}
@@ -90,11 +112,10 @@ def check_action(problem, contact: str, fixture: str) -> RelaxationResult:
                                                                    task.push_max))
         if mode == "max_tau":
             tau = ws.var("tau", 1, 0.0, 100.0, task.twist)
-            ws.add_cost("max_tau", tau - 100.0, 1.0)  # min (tau - 100)^2 <=> max tau
+            objective = -tau
         else:
             tau = ca.DM(task.twist)
-            ws.add_cost(mode, F - (task.push_min if mode == "min_push" else task.push_max),
-                        1.0)
+            objective = F if mode == "min_push" else -F
         grip = {
             "exert": ws.var("grip_exert", 1, gr.grip_min, gr.grip_max, gr.grip_max),
             "fixture": ws.var("grip_fixture", 1, gr.grip_min, gr.grip_max, gr.grip_max),
@@ -105,30 +126,33 @@ def check_action(problem, contact: str, fixture: str) -> RelaxationResult:
         frames = nominal_frames(problem, contact, fixture)
         push_twist_chain(ws, problem, 0, "relax", contact=contact, fixture=fixture,
                          frames=frames, F=F, tau=tau, grip=grip, N_surface=N_s)
-        nlp = compile_nlp(ws, options=SolveOptions(max_iter=200, tol=1e-9))
         p = mu_values(problem, ws)
-        x, stats = nlp.solve(nlp.x0, p)
-        ok = stats["return_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        margins = nlp.term_margins(x, p)
-        viol = min((float(np.min(m)) for _, m in margins), default=0.0)
-        results[mode] = (ok and viol > -1e-6, x, nlp, margins, stats["return_status"])
-    ok, x, nlp, margins, status = results["max_tau"]
-    # a convex problem: its optimum, or IPOPT's infeasibility certificate, is a proof
-    proven = ok or status == "Infeasible_Problem_Detected"
-    parts = nlp.split(x)
-    tau_max = float(parts["tau"][0]) if ok else 0.0
-    F_at = float(parts["push"][0])
-    binding = min(margins, key=lambda tm: float(np.min(tm[1])))[0].name if margins else ""
-    # only a proof prunes: an unconverged maximisation counts as feasible
-    feasible = (not proven) or (ok and tau_max >= task.twist * (1 + 1e-6))
+        X = ca.vertcat(*ws.x)
+        P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        terms = [(t.name, ca.substitute(g, P, ca.DM(p)))
+                 for t, g in zip(ws.terms, ws.g, strict=True)]
+        res = solve_socp(ca.substitute(objective, P, ca.DM(p)), X, np.concatenate(ws.lbx),
+                         np.concatenate(ws.ubx), np.concatenate(ws.x0), terms)
+        names = dict(zip(ws.x_names, np.split(res.x, np.cumsum([v.numel() for v in ws.x])[:-1]),
+                         strict=True)) if res.x.size else {}
+        results[mode] = (res, names, _margins(ws, res.x, p) if res.x.size else [])
+    res, parts, margins = results["max_tau"]
+    proven = res.status is ConicStatus.OPTIMAL
+    tau_max = float(parts["tau"][0]) if proven else 0.0
+    F_at = float(parts["push"][0]) if proven else float("nan")
+    binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
+    # only a certified optimum prunes: anything else counts as feasible
+    feasible = (not proven) or tau_max >= task.twist * (1 + 1e-6)
     band = None
-    if ok and feasible and results["min_push"][0] and results["max_push"][0]:
-        lo = float(results["min_push"][2].split(results["min_push"][1])["push"][0])
-        hi = float(results["max_push"][2].split(results["max_push"][1])["push"][0])
-        band = (lo, hi)
+    lo_r, hi_r = results["min_push"][0], results["max_push"][0]
+    if proven and feasible and lo_r.status is ConicStatus.OPTIMAL and \
+            hi_r.status is ConicStatus.OPTIMAL:
+        band = (float(results["min_push"][1]["push"][0]),
+                float(results["max_push"][1]["push"][0]))
     what = binding.split("/", 1)[-1].replace("_", " ")
     reason = (f"{what} resists at most {tau_max:.3f} N m at the largest feasible push of "
-              f"{F_at:.1f} N; {task.twist:.3f} N m is required")
+              f"{F_at:.1f} N; {task.twist:.3f} N m is required (certified by a conic "
+              f"solver)")
     return RelaxationResult(feasible, tau_max, F_at, task.twist, binding, band,
                             "" if feasible else reason)
 

@@ -1,0 +1,148 @@
+"""Small second-order-cone programs from named workspace terms, solved by Clarabel.
+
+The statics relaxation (``relaxation.py``) writes its terms with the same functions as the
+keyframe NLP: every limit surface multiplied out, ``g(x) = t(x)^2 - ||u(x)||^2 >= 0`` with
+``t`` and ``u`` affine (a grasp ellipsoid: ``t = 2 mu N``), or affine (``g = a^T x + a0 >=
+0``). Such a term is recognised from its exact quadratic expansion ``g = x^T Q x / 2 + q^T x
++ q0`` (checked at random points): with ``Q = V diag(lambda) V^T``, one positive eigenvalue
+gives ``t``, the negative ones give ``u`` (a constant ``t`` when none is positive, e.g. a
+vise's fixed jaw force), and ``t >= 0`` is the branch that holds at the start point (the
+physical one: ``N >= 0``). Any other shape raises ``NotConicError``.
+
+Clarabel (an interior-point solver for conic programs) returns either a certified optimum
+or a certificate of primal infeasibility; unlike IPOPT's ``Infeasible_Problem_Detected``
+(a local statement) the latter proves that no point satisfies the constraints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import casadi as ca
+import numpy as np
+
+
+class NotConicError(ValueError):
+    """A term is not affine or a Lorentz-cone quadratic (the message names it)."""
+
+
+class ConicStatus(StrEnum):
+    OPTIMAL = "optimal"  # certified optimum (primal-dual gap within tolerance)
+    INFEASIBLE = "infeasible"  # certificate of primal infeasibility: a proof
+    UNKNOWN = "unknown"  # neither: proves nothing
+
+
+@dataclass(frozen=True)
+class ConicResult:
+    status: ConicStatus
+    x: np.ndarray
+    objective: float
+    solver_status: str
+
+
+def _quadratic(expr: ca.SX, x: ca.SX, x0: np.ndarray, name: str):
+    """(Q, q, q0) with expr(x) = x^T Q x / 2 + q^T x + q0 exactly (else NotConicError)."""
+    f = ca.Function("g", [x], [expr])
+    H = ca.Function("H", [x], [ca.hessian(expr, x)[0]])
+    G = ca.Function("G", [x], [ca.gradient(expr, x)])
+    n = x.numel()
+    zero = np.zeros(n)
+    Q = np.array(H(zero))
+    q = np.array(G(zero)).ravel()
+    q0 = float(f(zero))
+    rng = np.random.default_rng(0)
+    for z in (x0, x0 + rng.normal(size=n), 3.0 * rng.normal(size=n)):
+        exact = float(f(z))
+        model = 0.5 * z @ Q @ z + q @ z + q0
+        if abs(exact - model) > 1e-7 * max(1.0, abs(exact)):
+            raise NotConicError(f"term {name} is not quadratic in the variables")
+    return Q, q, q0
+
+
+def _cone_rows(Q, q, q0, x0, name):
+    """Rows (A, b) with s = b - A x in the cone: [] for affine ('lin'), else SOC [t; u]."""
+    if np.allclose(Q, 0.0, atol=1e-12):
+        return "lin", -q[None, :], np.array([q0])
+    lam, V = np.linalg.eigh(Q)
+    scale = max(1.0, float(np.max(np.abs(lam))))
+    pos = lam > 1e-10 * scale
+    neg = lam < -1e-10 * scale
+    c = V.T @ q
+    flat = ~(pos | neg)
+    if np.any(np.abs(c[flat]) > 1e-9 * max(1.0, float(np.max(np.abs(c))))):
+        raise NotConicError(f"term {name} has a linear part outside its quadratic form")
+    if pos.sum() > 1:
+        raise NotConicError(f"term {name} is not a Lorentz cone (several positive directions)")
+    shift = np.where(pos | neg, c / np.where(pos | neg, lam, 1.0), 0.0)  # y + c / lambda
+    K = q0 - float(np.sum(np.where(pos | neg, c * c / (2 * np.where(pos | neg, lam, 1.0)),
+                                   0.0)))
+    rows_u = [np.sqrt(-lam[i] / 2.0) * V[:, i] for i in np.flatnonzero(neg)]
+    off_u = [np.sqrt(-lam[i] / 2.0) * shift[i] for i in np.flatnonzero(neg)]
+    if pos.any():
+        i = int(np.flatnonzero(pos)[0])
+        if K > 1e-7 * max(1.0, abs(q0)):
+            raise NotConicError(f"term {name}: t^2 - |u|^2 + {K:.3g} is not a cone")
+        if K < 0:  # a part of u that no variable moves (e.g. a weight): a constant row
+            rows_u.append(np.zeros_like(q))
+            off_u.append(np.sqrt(-K))
+        a = np.sqrt(lam[i] / 2.0) * V[:, i]
+        a0 = np.sqrt(lam[i] / 2.0) * shift[i]
+        if a @ x0 + a0 < 0:  # the physical branch holds at the start point
+            a, a0 = -a, -a0
+    else:
+        if K < 0:
+            raise NotConicError(f"term {name} can never hold (constant {K:.3g} < 0)")
+        a, a0 = np.zeros_like(q), np.sqrt(K)
+    A = -np.vstack([a, *rows_u])  # s = b - A x = [t; u]
+    b = np.array([a0, *off_u])
+    return "soc", A, b
+
+
+def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, ca.SX]]
+               ) -> ConicResult:
+    """minimise the linear ``objective`` over ``x`` within bounds s.t. every term >= 0.
+
+    ``terms``: (name, SX vector of rows), each row affine or a Lorentz-cone quadratic in
+    ``x`` (parameters already substituted).
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    n = x.numel()
+    x0 = np.asarray(x0, float)
+    cvec = np.array(ca.Function("c", [x], [ca.gradient(objective, x)])(x0)).ravel()
+    lin_A, lin_b, socs = [], [], []
+    for name, expr in terms:
+        expr = ca.vec(expr)
+        for r in range(expr.numel()):
+            Q, q, q0 = _quadratic(expr[r], x, x0, f"{name}[{r}]")
+            kind, A, b = _cone_rows(Q, q, q0, x0, f"{name}[{r}]")
+            (lin_A.append(A) or lin_b.append(b)) if kind == "lin" else socs.append((A, b))
+    eye = np.eye(n)
+    for i in range(n):  # bounds as non-negative rows: x - lb >= 0, ub - x >= 0
+        if np.isfinite(lbx[i]):
+            lin_A.append(-eye[i:i + 1])
+            lin_b.append(np.array([-lbx[i]]))
+        if np.isfinite(ubx[i]):
+            lin_A.append(eye[i:i + 1])
+            lin_b.append(np.array([ubx[i]]))
+    blocks_A = [np.vstack(lin_A)] + [A for A, _ in socs]
+    blocks_b = [np.concatenate(lin_b)] + [b for _, b in socs]
+    cones = [clarabel.NonnegativeConeT(int(blocks_A[0].shape[0]))] + [
+        clarabel.SecondOrderConeT(int(A.shape[0])) for A, _ in socs]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), cvec,
+                                    sp.csc_matrix(np.vstack(blocks_A)),
+                                    np.concatenate(blocks_b), cones, settings)
+    sol = solver.solve()
+    st = str(sol.status)
+    if sol.status == clarabel.SolverStatus.Solved:
+        status = ConicStatus.OPTIMAL
+    elif sol.status == clarabel.SolverStatus.PrimalInfeasible:
+        status = ConicStatus.INFEASIBLE
+    else:
+        status = ConicStatus.UNKNOWN
+    xs = np.array(sol.x, float)
+    return ConicResult(status, xs, float(cvec @ xs) if xs.size else np.nan, st)

@@ -1,0 +1,45 @@
+"""Second-order cones recognised from multiplied-out terms, and Clarabel's certificates."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from lgp_force.conic import ConicStatus, NotConicError, solve_socp
+
+
+def test_recognised_cone_matches_the_term_it_came_from():
+    """A term (2 mu N)^2 - |A x + b|^2 (N a variable, as a grasp ellipsoid) is rebuilt as
+    ||u|| <= t: minimising -x0 subject to it lands on the cone's boundary, which the
+    original expression confirms (margin 0 there, negative just beyond)."""
+    rng = np.random.default_rng(3)
+    x = ca.SX.sym("x", 4)  # x[3] plays the grip force N
+    A = rng.normal(size=(3, 3))
+    b = rng.normal(size=3)
+    u = ca.mtimes(ca.DM(A), x[0:3]) + ca.DM(b)
+    g = (2 * 0.6 * x[3]) ** 2 - ca.sumsqr(u)
+    lb, ub = np.array([-5, -5, -5, 2.0]), np.array([5, 5, 5, 70.0])
+    res = solve_socp(-x[0], x, lb, ub, np.array([0, 0, 0, 35.0]), [("ellipsoid", g)])
+    assert res.status is ConicStatus.OPTIMAL
+    gf = ca.Function("g", [x], [g])
+    assert abs(float(gf(res.x))) < 1e-5 * 70 ** 2 or res.x[0] == pytest.approx(5.0, abs=1e-6)
+    # the optimum is a maximiser: a slightly larger x0 leaves the cone (or the box)
+    z = res.x.copy()
+    z[0] += 1e-3
+    assert float(gf(z)) < 0 or z[0] > 5.0
+
+
+def test_infeasible_program_comes_with_a_certificate():
+    x = ca.SX.sym("x", 2)
+    terms = [("disc", 1.0 - ca.sumsqr(x)), ("far", x[0] - 2.0)]
+    res = solve_socp(x[1], x, np.array([-10, -10.0]), np.array([10, 10.0]), np.zeros(2),
+                     terms)
+    assert res.status is ConicStatus.INFEASIBLE
+
+
+def test_non_conic_term_is_refused():
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(NotConicError, match="bilinear"):
+        solve_socp(x[0], x, -np.ones(2), np.ones(2), np.zeros(2),
+                   [("bilinear", x[0] * x[1] + x[0] ** 2 + x[1] ** 2)])
+    with pytest.raises(NotConicError, match="cubic"):
+        solve_socp(x[0], x, -np.ones(2), np.ones(2), np.zeros(2), [("cubic", x[0] ** 3)])
