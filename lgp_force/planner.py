@@ -139,10 +139,25 @@ def _x_slices(ws: NLPWorkspace) -> dict[str, slice]:
     return slices
 
 
-def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE):
+@dataclass(frozen=True)
+class PhaseResult:
+    """One broad-phase keyframe solve (``_solve_phase``)."""
+
+    x: np.ndarray
+    stats: dict
+    nlp: object  # the CompiledNLP of the last solve (None: no time to build one)
+    ok: bool
+    reason: str
+    margins: list
+    n_active: int
+    n_solves: int
+
+
+def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE
+                 ) -> PhaseResult:
     """One broad-phase solve: the pairs near ``x0``; when the solution brings another pair
     below its margin, the pairs near the solution join and it is solved again from there
-    (at most twice). Returns (x, stats, nlp, ok, reason, margins, n_active, n_solves)."""
+    (at most twice)."""
     active = frozenset(comp.near(x0, active_distance))
     x, stats, n = x0, {}, 0
     nlp = None
@@ -158,8 +173,8 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
             break
         active = active | frozenset(comp.near(x, active_distance)) | frozenset(bad)
     if nlp is None:
-        return x, {"return_status": "time limit", "iter_count": 0}, None, False, \
-            "time limit reached", [], len(active), n
+        return PhaseResult(x, {"return_status": "time limit", "iter_count": 0}, None, False,
+                           "time limit reached", [], len(active), n)
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
     bad = _violated(comp, x)
@@ -173,7 +188,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
         viol = [f"k{k_}/collision/{a_}|{b_}"]
     reason = "" if ok else ("keyframe NLP failed after restarts; worst terms: " +
                             (", ".join(viol) if viol else stats["return_status"]))
-    return x, stats, nlp, ok, reason, margins, len(active), n
+    return PhaseResult(x, stats, nlp, ok, reason, margins, len(active), n)
 
 
 def _seed_x0(ctx, ws, records, rng, slices):
@@ -249,32 +264,29 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
             p1 = mu_values(ctx.problem, ws1)
         x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
         t1 = time.perf_counter()
-        x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(comp1, x0, p1, deadline)
-        phase = 1
-        nlps += n
-        if ok:
+        res = _solve_phase(comp1, x0, p1, deadline)
+        phase, comp, p, records = 1, comp1, p1, records_r
+        nlps += res.n_solves
+        if res.ok:
             if comp2 is None:
                 ws2 = NLPWorkspace()
                 records2 = translator.build(skeleton, ws2, np.random.default_rng([seed, 0]))
                 # the full NLP is about three times phase 1's size to build
                 comp2 = _Compiled(ws2, compile_s=3.0 * comp1.compile_s)
                 p2 = mu_values(ctx.problem, ws2)
-            x0 = _seed_approach(ctx, ws1, x, ws2, records2)
-            x, stats, nlp, ok, reason, margins, n_act, n = _solve_phase(
-                comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
-            phase = 2
-            nlps += n
+            x0 = _seed_approach(ctx, ws1, res.x, ws2, records2)
+            res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
+            phase, comp, p, records = 2, comp2, p2, records2
+            nlps += res.n_solves
         t2 = time.perf_counter()
         build_s += t1 - t0
         solve_s += t2 - t1
-        last = KeyframeSolution(ok, x, p2 if phase == 2 else p1, nlp,
-                                records2 if phase == 2 else records_r, margins, reason,
-                                build_s, solve_s, nlps,
-                                (comp2 if phase == 2 else comp1).compile_s)
-        n_all = len((comp2 if phase == 2 else comp1).all_pairs)
-        _say(ctx, f"    restart {r} (phase {phase}): {stats['return_status']} in "
-                  f"{stats['iter_count']} it, {n_act}/{n_all} pairs, {t2 - t0:.2f} s"
-                  + ("" if ok else f"; {reason}"))
+        ok = res.ok
+        last = KeyframeSolution(ok, res.x, p, res.nlp, records, res.margins, res.reason,
+                                build_s, solve_s, nlps, comp.compile_s)
+        _say(ctx, f"    restart {r} (phase {phase}): {res.stats['return_status']} in "
+                  f"{res.stats['iter_count']} it, {res.n_active}/{len(comp.all_pairs)} pairs, "
+                  f"{t2 - t0:.2f} s" + ("" if ok else f"; {res.reason}"))
         if ok:
             return last
     return last
