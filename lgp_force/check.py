@@ -460,6 +460,19 @@ def grasp_utilisation(w_T: np.ndarray, *, grip_N: float, mu: float, pad_radius: 
     return float(u)
 
 
+def patch_utilisation(w_C: np.ndarray, *, mu: float, r: float, c: float
+                      ) -> tuple[float, float, float]:
+    """Patch contact (DESIGN 3(b)) in its frame C (z = normal into the touched body):
+    ``(N, friction, cop)`` with ``N = f_z`` (>= 0 holds), ``friction = (f_x^2 + f_y^2)/(mu
+    N)^2 + tau_z^2/(mu N c r)^2`` and ``cop = (tau_x^2 + tau_y^2)/(r N)^2`` (<= 1 hold)."""
+    N = float(w_C[2])
+    if N <= 0.0:
+        return N, math.inf, math.inf
+    fric = (w_C[0] ** 2 + w_C[1] ** 2) / (mu * N) ** 2 + w_C[5] ** 2 / (mu * N * c * r) ** 2
+    cop = (w_C[3] ** 2 + w_C[4] ** 2) / (r * N) ** 2
+    return N, float(fric), float(cop)
+
+
 # --------------------------------------------------------------------- collision sets
 
 
@@ -699,6 +712,7 @@ class _Run:
         if f > 0:
             self.check_torques(f)
             self.check_contact_geometry(f, tcp, shapes)
+            self.check_chains(f, tcp)
             for t in fr.get("terms") or []:
                 if not float(t["margin"]) >= -MARGIN_TOL:  # NaN fails too
                     self.fail(f"{label}: term {t['name']} ({t.get('kind')}) margin "
@@ -760,6 +774,64 @@ class _Run:
         for j in np.nonzero(np.abs(tau) > eff + LIMIT_TOL)[0]:
             self.fail(f"{where}: {name} {ARM_JOINTS[j]} torque {tau[j]:.3f} N m exceeds "
                       f"+-{eff[j]:g} N m")
+
+    def check_chains(self, f: int, tcp: dict) -> None:
+        """Every joint of the keyframe's forceful chains from its numbers alone: grasp limit
+        surfaces, patch contacts (unilateral, friction, centre of pressure), unilateral
+        supports; a hand's grasp frame is its TCP (1 mm, 1 degree); and every listed body
+        is in equilibrium: the wrenches on it (``a`` exerts ``w`` on ``b``; reactions on
+        ``a``) plus its weight sum to zero (1e-6 N, N m)."""
+        fr, label = self.frames[f], self.frame_label(f)
+        chains = fr.get("chains") or []
+        bodies = {b["name"]: b for ch in chains for b in ch.get("bodies", [])}
+        total = {n: np.zeros(6) for n in bodies}
+        for ch in chains:
+            for i, ln in enumerate(ch.get("links", [])):
+                where = f"{label}: chain {ch.get('name')} link {i} ({ln.get('model')} " \
+                        f"{'->'.join(ln.get('between', []))})"
+                X = _pose(ln["X_W"])
+                R, p = X[:3, :3], X[:3, 3]
+                w = np.asarray(ln["w"], float)
+                prm, model = ln.get("params", {}), ln.get("model")
+                a, b = ln["between"]
+                if model == "grasp":
+                    u = grasp_utilisation(w, grip_N=prm["N"], mu=prm["mu"],
+                                          pad_radius=prm["r"], c=prm["c"],
+                                          round_axis=prm.get("round_axis"),
+                                          round_radius=prm.get("R"))
+                    if u > 1.0 + SURFACE_TOL:
+                        self.fail(f"{where}: grasp limit surface at {u:.4f} > 1")
+                    if a in tcp:
+                        T = tcp[a]
+                        dp = float(np.linalg.norm(T[:3, 3] - p))
+                        ang = _rot_angle(T[:3, :3], R)
+                        if dp > RIDE_POS_TOL or ang > RIDE_ROT_TOL:
+                            self.fail(f"{where}: grasp frame is {dp * 1e3:.2f} mm / "
+                                      f"{math.degrees(ang):.2f} deg off {a}'s TCP")
+                elif model == "patch":
+                    N, fric, cop = patch_utilisation(w, mu=prm["mu"], r=prm["r"], c=prm["c"])
+                    if N < -SURFACE_TOL or fric > 1.0 + SURFACE_TOL or \
+                            cop > 1.0 + SURFACE_TOL:
+                        self.fail(f"{where}: patch N {N:.4g} N, friction {fric:.4f}, "
+                                  f"centre of pressure {cop:.4f} (limits 0, 1, 1)")
+                elif model == "support":
+                    if w[2] < -SURFACE_TOL:
+                        self.fail(f"{where}: a support pulls ({w[2]:.4g} N)")
+                else:
+                    self.fail(f"{where}: unknown model {model!r}")
+                f_W = R @ w[:3]
+                w_O = np.concatenate([f_W, R @ w[3:] + np.cross(p, f_W)])  # about W's origin
+                if b in total:
+                    total[b] += w_O
+                if a in total:
+                    total[a] -= w_O
+        for name, body in bodies.items():
+            f_g = np.array([0.0, 0.0, -float(body["mass"]) * GRAVITY])
+            total[name] += np.concatenate([f_g, np.cross(np.asarray(body["com_W"]), f_g)])
+            err = float(np.max(np.abs(total[name])))
+            if err > 1e-6:
+                self.fail(f"{label}: {name} is not in equilibrium: the chains' wrenches and "
+                          f"its weight leave {np.round(total[name], 6).tolist()}")
 
     def check_contact_geometry(self, f: int, tcp: dict, shapes: dict) -> None:
         fr, label = self.frames[f], self.frame_label(f)

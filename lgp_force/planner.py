@@ -374,6 +374,15 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
             if g.X_W is not None:
                 reg((i, "geom_p", j), g.X_W[0])
                 reg((i, "geom_R", j), g.X_W[1])
+        for j, link in enumerate(rec.chains):
+            reg((i, "link_p", j), link.X_W[0])
+            reg((i, "link_R", j), link.X_W[1])
+            reg((i, "link_w", j), link.w)
+            for pname, v in link.params.items():
+                if isinstance(v, ca.SX):
+                    reg((i, "link_param", (j, pname)), v)
+        for j, (_, _, com) in enumerate(rec.chain_bodies):
+            reg((i, "body_com", j), com)
         if rec.task_wrench_W is not None:
             reg((i, "task_w", None), rec.task_wrench_W)
             reg((i, "task_p", None), rec.task_point_W[0])
@@ -383,7 +392,7 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
     fn = ca.Function("plan_values", [X, P], [ca.vertcat(*exprs)])
     flat = np.array(fn(kf.x, kf.p)).ravel()
     out = [dict(q={}, poses={}, ee={}, tau={}, forces={}, task_w=None, task_X=None, aux={},
-                geom={}) for _ in kf.records]
+                geom={}, link={}, link_param={}, body_com={}) for _ in kf.records]
     i0 = 0
     raw: dict = {}
     for key, e in zip(names, exprs, strict=True):
@@ -405,6 +414,13 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
             o["aux"][name] = v
         elif kind == "geom_p":
             o["geom"][name] = pin.SE3(raw[(i, "geom_R", name)].reshape(3, 3, order="F"), v)
+        elif kind == "link_p":
+            o["link"][name] = (pin.SE3(raw[(i, "link_R", name)].reshape(3, 3, order="F"), v),
+                               raw[(i, "link_w", name)])
+        elif kind == "link_param":
+            o["link_param"][name] = float(v[0])
+        elif kind == "body_com":
+            o["body_com"][name] = v
         elif kind == "task_w":
             o["task_w"] = v
             o["task_X"] = pin.SE3(raw[(i, "task_R", None)].reshape(3, 3, order="F"),
@@ -440,6 +456,26 @@ def _geometry_json(rec, v) -> list[dict]:
     return out
 
 
+def _chains_json(rec, v) -> list[dict]:
+    """``keyframe.chains``: every joint of the forceful chains with its frame, the wrench
+    a exerts on b (in that frame's axes, about its origin) and the model's numbers, and the
+    bodies (mass, centre of mass) whose balance the chains close (docs/plan_format.md)."""
+    chains: dict[str, dict] = {}
+    for j, link in enumerate(rec.chains):
+        X, w = v["link"][j]
+        params = {n: (v["link_param"][(j, n)] if isinstance(p, ca.SX) else p)
+                  for n, p in link.params.items()}
+        chains.setdefault(link.chain, {"name": link.chain, "links": []})["links"].append({
+            "model": link.model, "between": list(link.between), "X_W": pose7(X),
+            "w": [float(c) for c in w], "params": params})
+    bodies = [{"name": n, "mass": m, "com_W": v["body_com"][j].tolist()}
+              for j, (n, m, _) in enumerate(rec.chain_bodies)]
+    out = list(chains.values())
+    for c in out:
+        c["bodies"] = bodies
+    return out
+
+
 def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, band: dict,
                       full_band: dict, values):
     problem = ctx.problem
@@ -456,6 +492,7 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
             "bodies": _bodies_json(problem, v["poses"], rec.closed_vises),
             "contacts": [list(c) for c in rec.contacts],
             "contact_geometry": _geometry_json(rec, v),
+            "chains": _chains_json(rec, v),
             "carried": {r: o for o, r in rec.carried.items()},
             "task_wrench_W": None if v["task_w"] is None else v["task_w"].tolist(),
             "task_frame_W": None if v["task_X"] is None else pose7(v["task_X"]),

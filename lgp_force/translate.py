@@ -81,6 +81,21 @@ class ContactGeometry:
 
 
 @dataclass(frozen=True)
+class ChainLink:
+    """One joint of a forceful chain for the plan JSON (``keyframe.chains``): ``a`` exerts
+    the wrench ``w`` on ``b``, in the axes of frame ``X_W`` and about its origin; ``model``
+    says which limit holds it (grasp limit surface, patch contact, unilateral support) and
+    ``params`` its numbers (SX or float), so the checker can recompute the margin."""
+
+    chain: str  # "exertion" | "fixturing"
+    model: str  # "grasp" | "patch" | "support"
+    between: tuple[str, str]
+    X_W: Pose
+    w: ca.SX
+    params: dict
+
+
+@dataclass(frozen=True)
 class AuxPose:
     """An approach (``role`` "pre") or retreat ("post") configuration of one arm at one
     keyframe: the motion between it and the keyframe is a straight TCP line."""
@@ -147,6 +162,8 @@ class ActionRecord:
     opening: dict[str, float] = field(default_factory=dict)  # gripper opening [m]
     aux: list[AuxPose] = field(default_factory=list)  # approach / retreat poses
     geometry: list[ContactGeometry] = field(default_factory=list)
+    chains: list[ChainLink] = field(default_factory=list)  # the forceful chains' joints
+    chain_bodies: list = field(default_factory=list)  # (body, mass, com_W SX) they balance
     closed_vises: frozenset = frozenset()
 
 
@@ -188,7 +205,8 @@ def patch_terms(ws: NLPWorkspace, k: int, label: str, w_C, *, mu, r, c, push_sca
 # ----------------------------------------------------------------------------- the chains
 def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: str,
                      fixture: str, frames: dict[str, Pose], F, tau, grip: dict[str, ca.SX],
-                     N_surface) -> dict[str, ca.SX]:
+                     N_surface, links: list | None = None, exerter: str = "hand"
+                     ) -> dict[str, ca.SX]:
     """Both forceful chains of one push-twist (DESIGN section 3, paper sections 4-5).
 
     frames: ``C`` cap-top patch frame (z into the cap), ``O`` object frame (base centre),
@@ -196,8 +214,13 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
     ``Otool`` tool frame (tool contact), ``T2`` fixture arm's TCP, ``G`` the vise's grasp
     frame. Task wrench applied TO the cap, in C axes: ``(0, 0, F, 0, 0, -tau)``.
     Returns world-axes wrenches the hands exert at their TCPs (``ee_<robot-role>``) and the
-    task wrench in world axes at the cap-top point.
+    task wrench in world axes at the cap-top point. ``links``: when given, every joint of
+    both chains is appended as a ``ChainLink`` (``exerter`` names the pushing arm).
     """
+    def record(chain, model, between, X, w, **params):
+        if links is not None:
+            links.append(ChainLink(chain, model, between, X, w, params))
+
     data = problem.data
     task = data.task
     gr = data.gripper
@@ -212,10 +235,13 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
     if contact == "grasp":
         X_WT = frames["T"]
         w_T = in_frame(move_wrench(w_task_W, pC, X_WT[0]), X_WT)
-        grasp_term(ws, k, f"{name}/grasp_ellipsoid", w_T, grip["exert"],
-                   mu=mu_param(ws, problem, gr.pad_material, task.grasp.material),
+        mu = mu_param(ws, problem, gr.pad_material, task.grasp.material)
+        grasp_term(ws, k, f"{name}/grasp_ellipsoid", w_T, grip["exert"], mu=mu,
                    r=gr.pad_radius, c=gr.c_disc, round_axis="z",
                    part_radius=task.grasp.round_radius)
+        record("exertion", "grasp", (exerter, obj.name), X_WT, w_T, mu=mu, N=grip["exert"],
+               r=gr.pad_radius, c=gr.c_disc, round_axis="z", R=task.grasp.round_radius,
+               pair=[gr.pad_material, task.grasp.material])
         out["ee_exert"] = move_wrench(w_task_W, pC, X_WT[0])
     elif contact in ("palm", "fingertips"):
         patch = data.patches[contact]
@@ -225,6 +251,8 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         r = min(patch.radius, task.face_radius)
         patch_terms(ws, k, f"{name}/{contact}", w_H, mu=mu, r=r, c=gr.c_disc,
                     push_scale=task.push_max)
+        record("exertion", "patch", (exerter, obj.name), X_WH, w_H, mu=mu, r=r, c=gr.c_disc,
+               pair=[patch.material, task.face_material])
         out["ee_exert"] = move_wrench(w_task_W, pC, frames["T"][0])
     elif contact == "tool":
         tool = data.tool
@@ -235,16 +263,21 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         r = min(tool.tip_radius, task.face_radius)
         patch_terms(ws, k, f"{name}/tool_tip", w_tip, mu=mu, r=r, c=gr.c_disc,
                     push_scale=task.push_max)
+        record("exertion", "patch", (tool.name, obj.name), X_WTip, w_tip, mu=mu, r=r,
+               c=gr.c_disc, pair=[tool.tip_material, task.face_material])
         # the hand exerts on the tool: the task wrench plus support of the tool's weight
         X_WO_t = frames["Otool"]
         p_com_t = X_WO_t[0] + X_WO_t[1] @ ca.DM(tool_obj.com_O)
         X_WT = frames["T"]
         w_support = ca.vertcat(ca.DM(tool_obj.mass * g_up), ca.DM.zeros(3))
         w_hand_W = move_wrench(w_task_W, pC, X_WT[0]) + move_wrench(w_support, p_com_t, X_WT[0])
+        mu_g = mu_param(ws, problem, gr.pad_material, tool.grasp.material)
         grasp_term(ws, k, f"{name}/tool_grasp_ellipsoid", in_frame(w_hand_W, X_WT),
-                   grip["exert"], mu=mu_param(ws, problem, gr.pad_material, tool.grasp.material),
-                   r=gr.pad_radius, c=gr.c_disc, round_axis="z",
+                   grip["exert"], mu=mu_g, r=gr.pad_radius, c=gr.c_disc, round_axis="z",
                    part_radius=tool.grasp.round_radius)
+        record("exertion", "grasp", (exerter, tool.name), X_WT, in_frame(w_hand_W, X_WT),
+               mu=mu_g, N=grip["exert"], r=gr.pad_radius, c=gr.c_disc, round_axis="z",
+               R=tool.grasp.round_radius, pair=[gr.pad_material, tool.grasp.material])
         out["ee_exert"] = w_hand_W
     else:
         raise ValueError(f"unknown contact {contact!r}")
@@ -262,18 +295,25 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         w_Cs = in_frame(w_fix_O, frames["O"])  # base patch frame = O (z up, into the object)
         patch_terms(ws, k, f"{name}/{fixture}", w_Cs, mu=mu, r=obj.base_radius, c=gr.c_disc,
                     push_scale=task.push_max)
+        record("fixturing", "patch", (fixture, obj.name), frames["O"], w_Cs, mu=mu,
+               r=obj.base_radius, c=gr.c_disc, pair=[obj.base_material, surf.material])
         return out
     # the supporting surface carries the compressive normal load, the fixture the rest
     w_surf = ca.vertcat(RO @ ca.vertcat(0, 0, N_surface), ca.DM.zeros(3))
     w_rest_O = w_fix_O - w_surf
+    record("fixturing", "support", (problem.scene.table.name, obj.name), frames["O"],
+           in_frame(w_surf, frames["O"]))
     grasp = data.grasps[obj.name]
     if kind == "second_arm":
         X_WT2 = frames["T2"]
         w_T2_W = move_wrench(w_rest_O, pO, X_WT2[0])
+        mu = mu_param(ws, problem, gr.pad_material, grasp.material)
         grasp_term(ws, k, f"{name}/{fixture}_hold_ellipsoid", in_frame(w_T2_W, X_WT2),
-                   grip["fixture"], mu=mu_param(ws, problem, gr.pad_material, grasp.material),
-                   r=gr.pad_radius, c=gr.c_disc, round_axis="x",
+                   grip["fixture"], mu=mu, r=gr.pad_radius, c=gr.c_disc, round_axis="x",
                    part_radius=grasp.round_radius)
+        record("fixturing", "grasp", (fixture, obj.name), X_WT2, in_frame(w_T2_W, X_WT2),
+               mu=mu, N=grip["fixture"], r=gr.pad_radius, c=gr.c_disc, round_axis="x",
+               R=grasp.round_radius, pair=[gr.pad_material, grasp.material])
         out["ee_fixture"] = w_T2_W
     else:
         vise = problem.scene.vise(fixture)
@@ -283,6 +323,9 @@ def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: s
         grasp_term(ws, k, f"{name}/vise_ellipsoid", w_G, vise.jaw_force, mu=mu,
                    r=gr.pad_radius, c=gr.c_disc, round_axis="x",
                    part_radius=grasp.round_radius)
+        record("fixturing", "grasp", (vise.name, obj.name), X_WG, w_G, mu=mu,
+               N=vise.jaw_force, r=gr.pad_radius, c=gr.c_disc, round_axis="x",
+               R=grasp.round_radius, pair=[vise.jaw_material, obj.base_material])
     return out
 
 
@@ -760,7 +803,14 @@ class KeyframeTranslator:
             ws.add_cost(f"{name}/normal_reg", N_surface / 100.0, 1e-4)
         tau = ca.DM(task.twist)
         out = push_twist_chain(ws, P, k, name, contact=contact, fixture=fixture, frames=frames,
-                               F=F, tau=tau, grip=grip, N_surface=N_surface)
+                               F=F, tau=tau, grip=grip, N_surface=N_surface, links=rec.chains,
+                               exerter=robot)
+        # the bodies whose balance the chains close, with their weight at the centre of mass
+        rec.chain_bodies.append((oname, obj.mass, X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)))
+        if contact == "tool":
+            t_obj = P.scene.movable(data.tool.name)
+            X_t = frames["Otool"]
+            rec.chain_bodies.append((t_obj.name, t_obj.mass, X_t[0] + X_t[1] @ ca.DM(t_obj.com_O)))
         rec.forces["push"] = F
         for kk, v in grip.items():
             rec.forces[f"grip_{kk}"] = v

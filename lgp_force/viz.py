@@ -141,7 +141,6 @@ ARM_COLOR = 0xE6E6E6
 HAND_COLOR = 0xB3B3B3
 #: Commands larger than this [bytes] are gzip-compressed in the HTML file.
 _COMPRESS_ABOVE = 32 * 1024
-_FORCEFUL_CONTACTS = {"grasp", "fingertips", "palm", "tool"}
 #: The full URDF's finger joints (each at ``gripper_opening / 2``).
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 _TWISTABLE = re.compile(r"(^|[/:_.\-])(cap|nut|lid)($|[/:_.\-])", re.IGNORECASE)

@@ -160,3 +160,36 @@ def test_clutter_keeps_the_strategy(two_arm_plan):
     assert sum(b["name"].startswith("box_") for b in d["initial"]["bodies"]) == 16
     report = check_plan(d)
     assert report.ok, report.violations[:5]
+
+
+def test_plans_carry_their_chains_and_the_checker_recomputes_them(two_arm_plan,
+                                                                   push_twist_plans):
+    """keyframe.chains: every joint of both forceful chains with its frame, wrench and
+    numbers; the checker recomputes each limit and each body's equilibrium from them."""
+    d = two_arm_plan.to_json()
+    kf = [a for a in d["actions"] if a["contact"]][-1]["keyframe"]
+    models = {(c["name"], ln["model"]) for c in kf["chains"] for ln in c["links"]}
+    assert {("exertion", "grasp"), ("fixturing", "grasp"), ("fixturing", "support")} <= models
+    # the hand on the cap transmits the task: the 0.25 N m twist about the cap axis
+    ex = next(c for c in kf["chains"] if c["name"] == "exertion")["links"][0]
+    assert abs(ex["w"][5]) == pytest.approx(0.25, abs=1e-6)
+    assert check_plan(d).ok
+    # a heavier bottle than the chains carried: not in equilibrium
+    heavy = json.loads(json.dumps(d))
+    kfh = [a for a in heavy["actions"] if a["contact"]][-1]["keyframe"]
+    for c in kfh["chains"]:
+        for b in c["bodies"]:
+            b["mass"] *= 2.0
+    assert any("not in equilibrium" in v for v in check_plan(heavy).violations)
+    # a grip four times weaker than claimed: the cap grasp slips
+    weak = json.loads(json.dumps(d))
+    kfw = [a for a in weak["actions"] if a["contact"]][-1]["keyframe"]
+    link = next(c for c in kfw["chains"] if c["name"] == "exertion")["links"][0]
+    link["params"]["N"] = 2.0
+    assert any("grasp limit surface" in v for v in check_plan(weak).violations)
+    # patch contacts carry their chains too (fingertips: friction with N = the push)
+    for plan in push_twist_plans:
+        a = [a for a in plan.to_json()["actions"] if a["contact"]][-1]
+        if a["contact"] == "fingertips":
+            ln = next(c for c in a["keyframe"]["chains"] if c["name"] == "exertion")["links"][0]
+            assert ln["model"] == "patch" and ln["w"][2] == pytest.approx(a["forces"]["push"])
