@@ -48,6 +48,7 @@ class NLPWorkspace:
     x: list[ca.SX] = field(default_factory=list)
     x_names: list[str] = field(default_factory=list)
     x_scale: list[np.ndarray] = field(default_factory=list)  # physical = scale * x
+    x_roles: dict[str, str] = field(default_factory=dict)  # variable name -> role
     lbx: list[np.ndarray] = field(default_factory=list)
     ubx: list[np.ndarray] = field(default_factory=list)
     x0: list[np.ndarray] = field(default_factory=list)
@@ -63,13 +64,17 @@ class NLPWorkspace:
     cache: dict = field(default_factory=dict, repr=False)  # derived SX (the Lagrangian Hessian)
 
     # ------------------------------------------------------------- variables
-    def var(self, name: str, n: int, lo, hi, x0, *, scale: float = 1.0) -> ca.SX:
+    def var(self, name: str, n: int, lo, hi, x0, *, scale: float = 1.0, role: str = ""
+            ) -> ca.SX:
         """A decision variable of physical value ``scale * v`` (returned as that SX
         expression): IPOPT sees ``v`` of order one (forces in newtons would otherwise sit
-        next to angles in radians; measured: steps of 240 N threw the vise NLP off)."""
+        next to angles in radians; measured: steps of 240 N threw the vise NLP off).
+        ``role`` tags what the variable is (e.g. "grip", "push") for code that acts on
+        variables of a kind without parsing their names."""
         v = ca.SX.sym(name, n)
         self.x.append(v)
         self.x_names.append(name)
+        self.x_roles[name] = role
         self.x_scale.append(np.full(n, float(scale)))
         self.lbx.append(np.broadcast_to(np.asarray(lo, float) / scale, (n,)).copy())
         self.ubx.append(np.broadcast_to(np.asarray(hi, float) / scale, (n,)).copy())

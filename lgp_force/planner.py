@@ -317,10 +317,11 @@ def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
     feasible -> the band holds for the full model; otherwise ``None`` (not verified).
     """
     out = {}
-    for key, sl in kf.nlp.x_slices.items():
-        if not key.startswith("push_k"):
+    roles = kf.nlp.ws.x_roles
+    for rec in kf.records:
+        if rec.band_var is None:
             continue
-        k = int(key[len("push_k"):])
+        k, sl = rec.index, kf.nlp.x_slices[rec.band_var]
         band = statics.get(k)
         if band is None:
             out[k] = None
@@ -336,7 +337,7 @@ def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
             x0 = kf.x.copy()
             x0[sl] = F / kf.nlp.x_scale[sl]
             for name, gsl in kf.nlp.x_slices.items():  # a firmer grip never hurts a grasp
-                if name.startswith("grip_"):
+                if roles.get(name) == "grip":
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue

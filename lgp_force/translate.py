@@ -162,6 +162,7 @@ class ActionRecord:
     opening: dict[str, float] = field(default_factory=dict)  # gripper opening [m]
     aux: list[AuxPose] = field(default_factory=list)  # approach / retreat poses
     geometry: list[ContactGeometry] = field(default_factory=list)
+    band_var: str | None = None  # the variable whose feasible band the plan reports
     chains: list[ChainLink] = field(default_factory=list)  # the forceful chains' joints
     chain_bodies: list = field(default_factory=list)  # (body, mass, com_W SX) they balance
     closed_vises: frozenset = frozenset()
@@ -684,7 +685,7 @@ class KeyframeTranslator:
         spec = P.data.grasps[oname]
         N = grip if grip is not None else ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min,
                                                  gr.grip_max, 0.6 * gr.grip_max,
-                                                 scale=gr.grip_max)
+                                                 scale=gr.grip_max, role="grip")
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
@@ -716,7 +717,9 @@ class KeyframeTranslator:
         X_WFtop = compose(X_WO, const(obj.frame(task.frame)))
         # patch frame on the cap top: z into the cap; its yaw follows the hand (below)
         F = ws.var(f"push_k{k}", 1, task.push_min, task.push_max,
-                   0.5 * (task.push_min + task.push_max), scale=max(task.push_max, 1.0))
+                   0.5 * (task.push_min + task.push_max), scale=max(task.push_max, 1.0),
+                   role="push")
+        rec.band_var = f"push_k{k}"
         ws.add_cost(f"{name}/push_mid", (F - 0.5 * (task.push_min + task.push_max)) / 40.0, 0.01)
         X_WT = self.tcp(robot, q_cur[robot])
         frames: dict[str, Pose] = {"O": X_WO, "T": X_WT}
@@ -729,7 +732,7 @@ class KeyframeTranslator:
             h = ws.var(f"h_cap_k{k}", 1, *task.grasp.h_range, np.mean(task.grasp.h_range))
             self.grasp_geometry(ws, k, name, task.grasp, X_WO, X_WT, h)
             grip["exert"] = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                   0.6 * gr.grip_max, scale=gr.grip_max)
+                                   0.6 * gr.grip_max, scale=gr.grip_max, role="grip")
             frames["C"] = (X_WFtop[0], X_WT[1])
             rec.seeds[robot] = [self.seed_tcp(task.grasp, X_num_O, robot, rng)]
             rec.geometry.append(_grasp_geometry(robot, oname, task.grasp))
@@ -769,7 +772,7 @@ class KeyframeTranslator:
             ws.ineq(f"{name}/tool_normal_sign", -ca.dot(zH, zF) - 0.9, k)
             frames.update(Tip=X_WTip, Otool=X_WOt, C=(X_WFtop[0], X_WTip[1]))
             grip["exert"] = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                   0.6 * gr.grip_max, scale=gr.grip_max)
+                                   0.6 * gr.grip_max, scale=gr.grip_max, role="grip")
             X_Ot_target = pin.SE3(np.eye(3), X_num_top.translation) * pin.SE3(
                 pin.rpy.rpyToMatrix(0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
             rec.seeds[robot] = [X_Ot_target * num_X_TO[tool.name].inverse()]
@@ -789,7 +792,7 @@ class KeyframeTranslator:
         if kind == "second_arm":
             frames["T2"] = self.tcp(fixture, q_cur[fixture])
             grip["fixture"] = ws.var(f"grip_{fixture}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                     0.6 * gr.grip_max, scale=gr.grip_max)
+                                     0.6 * gr.grip_max, scale=gr.grip_max, role="grip")
         elif kind == "vise":
             frames["G"] = const(P.scene.vise(fixture).X_WG)
         for gname, gv in grip.items():
