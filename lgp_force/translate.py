@@ -683,9 +683,7 @@ class KeyframeTranslator:
         obj = P.scene.movable(oname)
         gr = P.data.gripper
         spec = P.data.grasps[oname]
-        N = grip if grip is not None else ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min,
-                                                 gr.grip_max, 0.6 * gr.grip_max,
-                                                 scale=gr.grip_max, role="grip")
+        N = grip if grip is not None else grip_var(ws, gr, robot, k)
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
@@ -731,8 +729,7 @@ class KeyframeTranslator:
         if contact == "grasp":
             h = ws.var(f"h_cap_k{k}", 1, *task.grasp.h_range, np.mean(task.grasp.h_range))
             self.grasp_geometry(ws, k, name, task.grasp, X_WO, X_WT, h)
-            grip["exert"] = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                   0.6 * gr.grip_max, scale=gr.grip_max, role="grip")
+            grip["exert"] = grip_var(ws, gr, robot, k)
             frames["C"] = (X_WFtop[0], X_WT[1])
             rec.seeds[robot] = [self.seed_tcp(task.grasp, X_num_O, robot, rng)]
             rec.geometry.append(_grasp_geometry(robot, oname, task.grasp))
@@ -744,11 +741,7 @@ class KeyframeTranslator:
         elif contact in ("palm", "fingertips"):
             patch = data.patches[contact]
             X_WH = compose(X_WT, const(patch.X_TH))
-            ws.eq(f"{name}/{contact}_on_cap", X_WH[0] - X_WFtop[0], k)
-            zH, zF = X_WH[1][:, 2], X_WFtop[1][:, 2]
-            ws.eq(f"{name}/{contact}_normal", ca.vertcat(ca.dot(zH, X_WFtop[1][:, 0]),
-                                                         ca.dot(zH, X_WFtop[1][:, 1])), k)
-            ws.ineq(f"{name}/{contact}_normal_sign", -ca.dot(zH, zF) - 0.9, k)
+            patch_on_face(ws, k, f"{name}/{contact}", X_WH, X_WFtop)
             frames["H"] = X_WH
             frames["C"] = (X_WFtop[0], X_WH[1])
             yaw = rng.uniform(-np.pi, np.pi)
@@ -765,14 +758,9 @@ class KeyframeTranslator:
             tst = objects[tool.name]
             X_WOt = compose(X_WT, tst.X_TO)
             X_WTip = compose(X_WOt, const(tool.X_OTip))
-            ws.eq(f"{name}/tool_on_cap", X_WTip[0] - X_WFtop[0], k)
-            zH, zF = X_WTip[1][:, 2], X_WFtop[1][:, 2]
-            ws.eq(f"{name}/tool_normal", ca.vertcat(ca.dot(zH, X_WFtop[1][:, 0]),
-                                                    ca.dot(zH, X_WFtop[1][:, 1])), k)
-            ws.ineq(f"{name}/tool_normal_sign", -ca.dot(zH, zF) - 0.9, k)
+            patch_on_face(ws, k, f"{name}/tool", X_WTip, X_WFtop)
             frames.update(Tip=X_WTip, Otool=X_WOt, C=(X_WFtop[0], X_WTip[1]))
-            grip["exert"] = ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                   0.6 * gr.grip_max, scale=gr.grip_max, role="grip")
+            grip["exert"] = grip_var(ws, gr, robot, k)
             X_Ot_target = pin.SE3(np.eye(3), X_num_top.translation) * pin.SE3(
                 pin.rpy.rpyToMatrix(0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
             rec.seeds[robot] = [X_Ot_target * num_X_TO[tool.name].inverse()]
@@ -791,8 +779,7 @@ class KeyframeTranslator:
         N_surface = 0.0
         if kind == "second_arm":
             frames["T2"] = self.tcp(fixture, q_cur[fixture])
-            grip["fixture"] = ws.var(f"grip_{fixture}_k{k}", 1, gr.grip_min, gr.grip_max,
-                                     0.6 * gr.grip_max, scale=gr.grip_max, role="grip")
+            grip["fixture"] = grip_var(ws, gr, fixture, k)
         elif kind == "vise":
             frames["G"] = const(P.scene.vise(fixture).X_WG)
         for gname, gv in grip.items():
@@ -827,6 +814,22 @@ class KeyframeTranslator:
             rec.torques[fixture] = self.torque_terms(ws, k, name, fixture, q_cur[fixture],
                                                      out["ee_fixture"])
             kf.contacts.add((fixture, oname))
+
+
+def grip_var(ws: NLPWorkspace, gr, robot: str, k: int) -> ca.SX:
+    """The grip force per pad [N] of ``robot``'s hand at keyframe k (scaled, role grip)."""
+    return ws.var(f"grip_{robot}_k{k}", 1, gr.grip_min, gr.grip_max, 0.6 * gr.grip_max,
+                  scale=gr.grip_max, role="grip")
+
+
+def patch_on_face(ws: NLPWorkspace, k: int, label: str, X_WP: Pose, X_WF: Pose) -> None:
+    """A patch frame P pressed on face F (z_F out of the face): centres coincide, z_P =
+    -z_F (the patch normal points into the face; 0.9 keeps the branch)."""
+    ws.eq(f"{label}_on_face", X_WP[0] - X_WF[0], k)
+    zP, zF = X_WP[1][:, 2], X_WF[1][:, 2]
+    ws.eq(f"{label}_normal", ca.vertcat(ca.dot(zP, X_WF[1][:, 0]), ca.dot(zP, X_WF[1][:, 1])),
+          k)
+    ws.ineq(f"{label}_normal_sign", -ca.dot(zP, zF) - 0.9, k)
 
 
 def _h_seed(spec: GraspSpec) -> float:
