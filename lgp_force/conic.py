@@ -41,23 +41,24 @@ class ConicResult:
     solver_status: str
 
 
-def _quadratic(expr: ca.SX, x: ca.SX, x0: np.ndarray, name: str):
-    """(Q, q, q0) with expr(x) = x^T Q x / 2 + q^T x + q0 exactly (else NotConicError)."""
-    f = ca.Function("g", [x], [expr])
-    H = ca.Function("H", [x], [ca.hessian(expr, x)[0]])
-    G = ca.Function("G", [x], [ca.gradient(expr, x)])
-    n = x.numel()
-    zero = np.zeros(n)
-    Q = np.array(H(zero))
-    q = np.array(G(zero)).ravel()
-    q0 = float(f(zero))
+def _quadratics(G: ca.SX, x: ca.SX, x0: np.ndarray, names: list[str]):
+    """Per row i of ``G``: (Q_i, q_i, q0_i) with G_i(x) = x^T Q_i x / 2 + q_i^T x + q0_i
+    exactly (checked at three points; else NotConicError naming the row). One Function for
+    all rows: values, Jacobian and the stacked row Hessians."""
+    m, n = G.numel(), x.numel()
+    J = ca.jacobian(G, x)
+    fn = ca.Function("quadratic", [x], [G, J, ca.jacobian(ca.vec(J), x)])
+    g0, J0, H0 = (np.array(v) for v in fn(np.zeros(n)))
+    g0 = g0.ravel()
+    Hs = [H0[i::m][:n] for i in range(m)]  # rows i + m j of d vec(J) / dx: Hessian of G_i
     rng = np.random.default_rng(0)
     for z in (x0, x0 + rng.normal(size=n), 3.0 * rng.normal(size=n)):
-        exact = float(f(z))
-        model = 0.5 * z @ Q @ z + q @ z + q0
-        if abs(exact - model) > 1e-7 * max(1.0, abs(exact)):
-            raise NotConicError(f"term {name} is not quadratic in the variables")
-    return Q, q, q0
+        exact = np.array(fn(z)[0]).ravel()
+        for i in range(m):
+            model = 0.5 * z @ Hs[i] @ z + J0[i] @ z + g0[i]
+            if abs(exact[i] - model) > 1e-7 * max(1.0, abs(exact[i])):
+                raise NotConicError(f"term {names[i]} is not quadratic in the variables")
+    return [(Hs[i], J0[i], float(g0[i])) for i in range(m)]
 
 
 def _cone_rows(Q, q, q0, x0, name):
@@ -113,12 +114,17 @@ def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, 
     x0 = np.asarray(x0, float)
     cvec = np.array(ca.Function("c", [x], [ca.gradient(objective, x)])(x0)).ravel()
     lin_A, lin_b, socs = [], [], []
-    for name, expr in terms:
-        expr = ca.vec(expr)
-        for r in range(expr.numel()):
-            Q, q, q0 = _quadratic(expr[r], x, x0, f"{name}[{r}]")
-            kind, A, b = _cone_rows(Q, q, q0, x0, f"{name}[{r}]")
-            (lin_A.append(A) or lin_b.append(b)) if kind == "lin" else socs.append((A, b))
+    rows = [ca.vec(expr) for _, expr in terms]
+    names = [f"{name}[{r}]" for (name, expr), v in zip(terms, rows, strict=True)
+             for r in range(v.numel())]
+    for (Q, q, q0), row in zip(_quadratics(ca.vertcat(*rows), x, x0, names), names,
+                               strict=True):
+        kind, A, b = _cone_rows(Q, q, q0, x0, row)
+        if kind == "lin":
+            lin_A.append(A)
+            lin_b.append(b)
+        else:
+            socs.append((A, b))
     eye = np.eye(n)
     for i in range(n):  # bounds as non-negative rows: x - lb >= 0, ub - x >= 0
         if np.isfinite(lbx[i]):
