@@ -122,7 +122,7 @@ def segment_count(spec: MotionSpec, split: int = 0) -> int:
     return n * 2 ** split
 
 
-def _payload_terms(ws, m_i, t, robot, rm, kin, qv, X_WO, pl: Payload):
+def _payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
     """Grasp limit surface and joint torques of the carried payload at one waypoint."""
     X_WT = kin.fk(rm.ee_frame)(qv)
     p_com = X_WT[0] + X_WT[1] @ ca.DM(pl.com_T)
@@ -210,8 +210,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
             if spec.line:
                 _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
             if spec.payload is not None:
-                _payload_terms(ws, m_i, t, spec.robot, rm, kin[spec.robot], qv, None,
-                               spec.payload)
+                _payload_terms(ws, m_i, t, rm, kin[spec.robot], qv, spec.payload)
         for t in range(n):
             place(f"m{m_i}/t{t}h", 0.5 * (path[t] + path[t + 1]))
             step = path[t + 1] - path[t]

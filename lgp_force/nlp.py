@@ -422,11 +422,17 @@ class PairScreen:
         return float(fn(coal.Transform3s(R[ga], c[ga]), coal.Transform3s(R[gb], c[gb]), req,
                         res))
 
+    def near_indices(self, x, cutoff: float) -> np.ndarray:
+        """Indices of the candidate pairs closer than ``cutoff`` at ``x``."""
+        return np.flatnonzero(self.distances(x, cutoff) < cutoff)
+
     def near(self, x, cutoff: float) -> list:
-        d = self.distances(x, cutoff)
-        return [p for p, di in zip(self.pairs, d, strict=True) if di < cutoff]
+        return [self.pairs[i] for i in self.near_indices(x, cutoff)]
+
+    def violated_indices(self, x, tol: float = 1e-5) -> np.ndarray:
+        """Indices of every candidate pair (active in an NLP or not) below its margin."""
+        d = self.distances(x, float(np.max(self.margins, initial=0.0)) + 1e-3)
+        return np.flatnonzero(d < self.margins - tol)
 
     def violated(self, x, tol: float = 1e-5) -> list:
-        d = self.distances(x, float(np.max(self.margins, initial=0.0)) + 1e-3)
-        return [p for p, di, m in zip(self.pairs, d, self.margins, strict=True)
-                if di < m - tol]
+        return [self.pairs[i] for i in self.violated_indices(x, tol)]

@@ -128,7 +128,7 @@ class _Compiled:
         return nlp
 
     def near(self, x, cutoff) -> set[int]:
-        return set(np.flatnonzero(self.screen.distances(x, cutoff) < cutoff).tolist())
+        return set(self.screen.near_indices(x, cutoff).tolist())
 
 
 def _x_slices(ws: NLPWorkspace) -> dict[str, slice]:
@@ -168,7 +168,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
         nlp = built
         x, stats = nlp.solve(x, p, deadline=deadline)
         n += 1
-        bad = set(_violated(comp, x))
+        bad = set(comp.screen.violated_indices(x).tolist())
         if not bad or bad <= active or time.perf_counter() > deadline:
             break
         active = active | frozenset(comp.near(x, active_distance)) | frozenset(bad)
@@ -177,7 +177,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
                            "time limit reached", [], len(active), n)
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
-    bad = _violated(comp, x)
+    bad = comp.screen.violated_indices(x).tolist()
     # accepted when every term holds at the returned point, whatever IPOPT's status
     # (a feasible iterate at the iteration limit is a valid plan, only not cost-optimal)
     ok = bool(np.all(np.isfinite(x))) and (not worst or worst[0][0] >= -FEAS_TOL) and \
@@ -290,12 +290,6 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
         if ok:
             return last
     return last
-
-
-def _violated(comp: _Compiled, x) -> list[int]:
-    """Indices of every candidate pair (active or not) below its margin at ``x``."""
-    d = comp.screen.distances(x, float(np.max(comp.screen.margins, initial=0.0)) + 1e-3)
-    return np.flatnonzero(d < comp.screen.margins - 1e-5).tolist()
 
 
 def _holds(nlp, x, p) -> bool:
