@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pinocchio as pin
 
@@ -23,3 +26,9 @@ def tcp(plan_json: dict, robot: str, q) -> pin.SE3:
     data = arm.model.createData()
     pin.framesForwardKinematics(arm.model, data, np.asarray(q, float))
     return data.oMf[arm.frame_id(arm.ee_frame)]
+
+
+def run_cli(*args, timeout: float = 300):
+    """``python -m lgp_force.cli ARGS`` in a subprocess (exit code, stdout, stderr)."""
+    return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)

@@ -2,8 +2,6 @@
 timed motions, the independent checker and its command, time limits, clutter."""
 
 import json
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -15,7 +13,7 @@ import lgp_force
 from lgp_force.check import check_plan
 from lgp_force.plan import Status
 from lgp_force.robot import PANDA_ACCEL_LIMITS
-from tests.checking import assert_executable, tcp
+from tests.checking import assert_executable, run_cli, tcp
 
 
 def _phases(d, robot):
@@ -116,15 +114,10 @@ def test_motions_are_timed_within_the_joint_limits(two_arm_plan):
     assert d["execution_time_s"] == pytest.approx(total) and total > 1.0
 
 
-def _cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)
-
-
 def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_path):
     good = tmp_path / "plan.json"
     two_arm_plan.dump(str(good))
-    r = _cli("check", str(good))
+    r = run_cli("check", str(good))
     assert r.returncode == 0, r.stdout + r.stderr
     d = json.loads(good.read_text())
     # a waypoint of the first transit moved into the table: shoulder forward, elbow bent
@@ -133,10 +126,10 @@ def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_pat
     m["q"][1] = [0.0, 1.0, 0.0, -1.6, 0.0, 1.571, 0.785]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(d))
-    r = _cli("check", str(bad))
+    r = run_cli("check", str(bad))
     assert r.returncode == 1
     assert "table" in r.stdout and "collision" in r.stdout
-    r = _cli("check", str(tmp_path / "missing.json"))
+    r = run_cli("check", str(tmp_path / "missing.json"))
     assert r.returncode == 2
 
 

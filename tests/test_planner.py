@@ -1,8 +1,6 @@
 """End-to-end outcomes of the bottle domain (DESIGN section 8), re-checked independently."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -10,7 +8,7 @@ import pytest
 import domains.bottle as bottle
 import lgp_force
 from lgp_force.plan import Status
-from tests.checking import assert_executable, tcp
+from tests.checking import assert_executable, run_cli, tcp
 
 
 def _forceful(plan):
@@ -114,11 +112,6 @@ def test_nothing_but_table_friction_is_infeasible_with_reason():
     assert "table friction resists at most" in plan.reason
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
-                          text=True, timeout=300)
-
-
 @pytest.mark.parametrize("args,needle", [
     (["solve", "kettle"], "kettle"),
     (["solve", "bottle", "--setting", "upside-down"], "upside-down"),
@@ -128,16 +121,16 @@ def _cli(*args):
     (["solve", "bottle", "--set", "mass.unicorn=1"], "mass.unicorn"),
 ])
 def test_cli_bad_input_exit_2_one_line(args, needle):
-    r = _cli(*args)
+    r = run_cli(*args)
     assert r.returncode == 2, r.stderr
     lines = [x for x in r.stderr.splitlines() if x.strip()]
     assert len(lines) == 1 and needle in lines[0]
 
 
 def test_cli_infeasible_exit_1_and_params():
-    r = _cli("solve", "bottle", "--without", "second_arm,mats,vise", "--quiet")
+    r = run_cli("solve", "bottle", "--without", "second_arm,mats,vise", "--quiet")
     assert r.returncode == 1 and "table friction resists at most" in r.stdout
-    r = _cli("params", "bottle")
+    r = run_cli("params", "bottle")
     assert r.returncode == 0
     rows = dict(line.split(" ", 1) for line in r.stdout.splitlines())
     assert rows["friction.bottle.table"] == "0.15 -" and rows["mass.bottle"] == "0.3 kg"
