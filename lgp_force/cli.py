@@ -7,7 +7,7 @@
               [--distractors N] [--json PATH]
     lgp-force params bottle
     lgp-force replay PLAN.json [--html PATH] [--open]
-    lgp-force check PLAN.json [--step RAD] [--quiet]
+    lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]
 
 Exit codes: 0 solved, 1 no feasible plan (infeasible / timeout), 2 bad input (one line
 naming the offending value). Every input -- option ranges, output paths (their directory
@@ -177,8 +177,11 @@ def cmd_strategies(args) -> int:
     print(f"{len(plans)} feasible strategies (up to {args.max_depth} actions), ranked:")
     for i, p in enumerate(plans):
         forceful = [a for a in p.data["actions"] if a.get("contact")]
-        band = forceful[-1].get("push_band") if forceful else None
-        extra = f"  push band {band[0]:.1f}-{band[1]:.1f} N" if band else ""
+        band = forceful[-1].get("band") if forceful else None
+        extra = ""
+        if band and band.get("verified"):
+            lo, hi = band["verified"]
+            extra = f"  {band['param']} band {lo:.1f}-{hi:.1f} {band['unit']}"
         c = forceful[-1]["contact"] if forceful else "-"
         print(f"  {i + 1}. [{c}, {len(p.strategy)} actions] {' ; '.join(p.strategy)}{extra}")
     if args.json:
@@ -193,9 +196,11 @@ def cmd_strategies(args) -> int:
 
 
 def cmd_params(args) -> int:
+    """``KEY VALUE UNIT``, and a friction pair's distribution as a fourth column."""
     mod = _domain_module(args.domain)
     for p in mod.scene.default_params():
-        print(f"{p.key} {p.value:g} {p.unit}")
+        dist = "" if p.dist is None else f" {p.dist}"
+        print(f"{p.key} {p.value:g} {p.unit}{dist}")
     return 0
 
 
@@ -243,7 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--max-depth", type=int, default=2)
     e.add_argument("--limit", type=int, default=20)
     e.set_defaults(fn=cmd_strategies)
-    p = sub.add_parser("params", help="list overridable parameters: KEY VALUE UNIT")
+    p = sub.add_parser("params", help="list overridable parameters: KEY VALUE UNIT "
+                                      "[friction distribution]")
     p.add_argument("domain")
     p.set_defaults(fn=cmd_params)
     r = sub.add_parser("replay", help="replay a saved plan JSON")

@@ -102,10 +102,12 @@ def _cone_rows(Q, q, q0, x0, name):
 
 def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, ca.SX]]
                ) -> ConicResult:
-    """minimise the linear ``objective`` over ``x`` within bounds s.t. every term >= 0.
+    """minimise the linear ``objective`` over ``x`` within bounds s.t. every term >= 0
+    (or = 0 for a term given as ``(name, rows, True)``).
 
-    ``terms``: (name, SX vector of rows), each row affine or a Lorentz-cone quadratic in
-    ``x`` (parameters already substituted).
+    ``terms``: (name, SX vector of rows[, is_equality]), each inequality row affine or a
+    Lorentz-cone quadratic in ``x``, each equality row affine (parameters already
+    substituted).
     """
     import clarabel
     import scipy.sparse as sp
@@ -113,12 +115,20 @@ def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, 
     n = x.numel()
     x0 = np.asarray(x0, float)
     cvec = np.array(ca.Function("c", [x], [ca.gradient(objective, x)])(x0)).ravel()
-    lin_A, lin_b, socs = [], [], []
-    rows = [ca.vec(expr) for _, expr in terms]
-    names = [f"{name}[{r}]" for (name, expr), v in zip(terms, rows, strict=True)
+    lin_A, lin_b, socs, eq_A, eq_b = [], [], [], [], []
+    terms = [(t[0], t[1], len(t) > 2 and bool(t[2])) for t in terms]
+    rows = [ca.vec(expr) for _, expr, _ in terms]
+    names = [f"{name}[{r}]" for (name, _, _), v in zip(terms, rows, strict=True)
              for r in range(v.numel())]
-    for (Q, q, q0), row in zip(_quadratics(ca.vertcat(*rows), x, x0, names), names,
-                               strict=True):
+    is_eq = [e for (_, _, e), v in zip(terms, rows, strict=True) for _ in range(v.numel())]
+    for (Q, q, q0), row, eq in zip(_quadratics(ca.vertcat(*rows), x, x0, names), names,
+                                   is_eq, strict=True):
+        if eq:
+            if not np.allclose(Q, 0.0, atol=1e-12):
+                raise NotConicError(f"equality {row} is not affine")
+            eq_A.append(-q[None, :])
+            eq_b.append(np.array([q0]))
+            continue
         kind, A, b = _cone_rows(Q, q, q0, x0, row)
         if kind == "lin":
             lin_A.append(A)
@@ -137,6 +147,10 @@ def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, 
     blocks_b = [np.concatenate(lin_b)] + [b for _, b in socs]
     cones = [clarabel.NonnegativeConeT(int(blocks_A[0].shape[0]))] + [
         clarabel.SecondOrderConeT(int(A.shape[0])) for A, _ in socs]
+    if eq_A:  # q^T x + q0 = 0  <=>  s = b - A x = 0 with A = -q, b = q0
+        blocks_A.insert(0, np.vstack(eq_A))
+        blocks_b.insert(0, np.concatenate(eq_b))
+        cones.insert(0, clarabel.ZeroConeT(len(eq_A)))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), cvec,

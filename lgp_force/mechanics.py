@@ -625,6 +625,30 @@ def beam_corner_normal_forces(
     return _vcat(0.5 * R_0, 0.5 * R_0, 0.5 * R_L, 0.5 * R_L)
 
 
+def beam_corner_forces_from_wrench(L: Expr, f_z: Expr, tau_y: Expr) -> Expr:
+    """Corner normal forces ``N_i`` [N] of a simply supported beam from the wrench its
+    support must supply (paper section 5.2; the same statics as
+    :func:`beam_corner_normal_forces`, written from the resultant).
+
+    Frame P at the footprint's centre (z up into the beam, x along it), supports at x =
+    -L/2 (end 0) and x = +L/2 (end L). ``f_z`` [N] and ``tau_y`` [N m] are the normal
+    force and the moment about P's y axis that the two end reactions must supply (a
+    normal force N at (x, y) gives the torque (y N, -x N, 0))::
+
+        R_0 + R_L = f_z,      (L/2) (R_0 - R_L) = tau_y
+        R_0 = f_z/2 + tau_y/L,      R_L = f_z/2 - tau_y/L
+
+    Each end's reaction is split equally over its two corners (order of
+    :meth:`lgp_force.scene.Footprint.corners` with the end at -L/2 first):
+    ``(R_0/2, R_0/2, R_L/2, R_L/2)``. Loads that the beam carries (its own weight, a
+    weight resting on it at x_c, a vertical task force) enter through the resultant, so
+    for them this equals :func:`beam_corner_normal_forces`. Affine in (f_z, tau_y).
+    """
+    R_0 = 0.5 * f_z + tau_y / L
+    R_L = 0.5 * f_z - tau_y / L
+    return _vcat(0.5 * R_0, 0.5 * R_0, 0.5 * R_L, 0.5 * R_L, casadi_mode=_any_ca(f_z, tau_y))
+
+
 # -------------------------------------------------------------- (d) joint torque limits
 def joint_torques(g: Expr, J: Expr, w: Expr) -> Expr:
     """Motor torques holding the arm still while it exerts a wrench (DESIGN section 3(d)).

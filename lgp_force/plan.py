@@ -11,7 +11,7 @@ import pinocchio as pin
 
 PLAN_FORMAT = "lgp-force/plan@2"
 #: substrings of the wrench-stability terms the summary lists (tightest first)
-PHYSICAL_TERMS = ("ellipsoid", "friction", "cop", "torque", "unilateral")
+PHYSICAL_TERMS = ("ellipsoid", "friction", "cop", "torque", "unilateral", "corner", "tipping")
 
 
 class Status(StrEnum):
@@ -78,14 +78,16 @@ class Plan:
                 if a.get("fixture"):
                     extra.append(f"fixture={a['fixture']}")
                 f = a.get("forces", {})
-                if "push" in f:
-                    extra.append(f"push={f['push']:.1f} N")
-                if a.get("push_band"):
-                    lo, hi = a["push_band"]
-                    extra.append(f"feasible push {lo:.1f}-{hi:.1f} N")
-                elif a.get("statics_band"):
-                    lo, hi = a["statics_band"]
-                    extra.append(f"statics band {lo:.1f}-{hi:.1f} N (ends not verified)")
+                band = a.get("band")
+                if band and band["param"] in f:
+                    extra.append(f"{band['param']}={f[band['param']]:.1f} {band['unit']}")
+                if band and band.get("verified"):
+                    lo, hi = band["verified"]
+                    extra.append(f"feasible {band['param']} {lo:.1f}-{hi:.1f} {band['unit']}")
+                elif band and band.get("statics"):
+                    lo, hi = band["statics"]
+                    extra.append(f"statics band {lo:.1f}-{hi:.1f} {band['unit']} "
+                                 "(ends not verified)")
                 lines.append(f"  {i + 1}. {a['name']}({', '.join(a['args'])})"
                              + (f"  [{'; '.join(extra)}]" if extra else ""))
                 terms = a["keyframe"]["terms"]

@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from lgp_force.chain import FixtureState
 from lgp_force.ik import best_ik
 from lgp_force.kinematics import SymbolicKinematics
 from lgp_force.motion import (
@@ -36,7 +37,6 @@ from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
 from lgp_force.relaxation import check_action, mu_values
 from lgp_force.robot import MAX_OPENING_M, load_panda
-from lgp_force.tasks import GraspKind
 from lgp_force.timing import polyline_times
 from lgp_force.translate import STANDOFF, KeyframeTranslator
 from skeletons import ModeKind, SkeletonTree, simulate
@@ -77,6 +77,33 @@ def _forceful(a):
         if m.kind is ModeKind.TOOL_WRENCH:
             return "tool", m.arg("fixture")
     return None
+
+
+def fixture_of(problem, skeleton, i: int) -> FixtureState:
+    """The fixture of action ``i``'s object from the skeleton alone (symbolic): the
+    fixture argument names an arm (a hold), a vise, a body resting on the object, or the
+    surface it stands on; the bodies put down on it earlier (and not picked up again)
+    press on it whatever the fixture (``chain.FixtureState``)."""
+    scene = problem.scene
+    obj = problem.data.task.obj
+    fixture = _forceful(skeleton[i])[1]
+    loads: list[str] = []
+    for a in skeleton[:i]:
+        for m in a.modes:
+            region = scene.region(m.arg("surface")) if m.kind is ModeKind.PLACE_ON else None
+            if region is not None and region.obj == obj:
+                loads.append(m.arg("obj"))
+            elif m.kind is ModeKind.GRASP and m.arg("obj") in loads:
+                loads.remove(m.arg("obj"))
+    table = scene.table.name
+    loads_t = tuple(sorted(loads))
+    if fixture in [r.name for r in scene.robots]:
+        return FixtureState(table, held_by=fixture, loads=loads_t)
+    if fixture in [v.name for v in scene.vises]:
+        return FixtureState(table, vise=fixture, loads=loads_t)
+    if fixture in loads_t:
+        return FixtureState(scene.movable(obj).support, loads=loads_t)
+    return FixtureState(fixture, loads=loads_t)
 
 
 @dataclass
@@ -301,7 +328,8 @@ def _holds(nlp, x, p) -> bool:
 
 def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
                deadline: float = np.inf) -> dict[int, list | None]:
-    """Feasible push band of each forceful keyframe, verified with the full keyframe NLP.
+    """Feasible band of each forceful keyframe's band parameter (the bottle's push),
+    verified with the full keyframe NLP.
 
     The statics band (relaxation, kinematics dropped) is an outer bound of the true band;
     each of its ends (0.1 % inside) is checked with the whole keyframe NLP (kinematics,
@@ -369,15 +397,15 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
             if g.X_W is not None:
                 reg((i, "geom_p", j), g.X_W[0])
                 reg((i, "geom_R", j), g.X_W[1])
-        for j, link in enumerate(rec.chains):
+        for j, link in enumerate(rec.chain.links):
             reg((i, "link_p", j), link.X_W[0])
             reg((i, "link_R", j), link.X_W[1])
             reg((i, "link_w", j), link.w)
             for pname, v in link.params.items():
                 if isinstance(v, ca.SX):
                     reg((i, "link_param", (j, pname)), v)
-        for j, (_, _, com) in enumerate(rec.chain_bodies):
-            reg((i, "body_com", j), com)
+        for j, body in enumerate(rec.chain.bodies):
+            reg((i, "body_com", j), body.com_W)
         if rec.task_wrench_W is not None:
             reg((i, "task_w", None), rec.task_wrench_W)
             reg((i, "task_p", None), rec.task_point_W[0])
@@ -413,7 +441,7 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
             o["link"][name] = (pin.SE3(raw[(i, "link_R", name)].reshape(3, 3, order="F"), v),
                                raw[(i, "link_w", name)])
         elif kind == "link_param":
-            o["link_param"][name] = float(v[0])
+            o["link_param"][name] = float(v[0]) if v.size == 1 else v.tolist()
         elif kind == "body_com":
             o["body_com"][name] = v
         elif kind == "task_w":
@@ -456,15 +484,15 @@ def _chains_json(rec, v) -> list[dict]:
     a exerts on b (in that frame's axes, about its origin) and the model's numbers, and the
     bodies (mass, centre of mass) whose balance the chains close (docs/plan_format.md)."""
     chains: dict[str, dict] = {}
-    for j, link in enumerate(rec.chains):
+    for j, link in enumerate(rec.chain.links):
         X, w = v["link"][j]
         params = {n: (v["link_param"][(j, n)] if isinstance(p, ca.SX) else p)
                   for n, p in link.params.items()}
         chains.setdefault(link.chain, {"name": link.chain, "links": []})["links"].append({
             "model": link.model, "between": list(link.between), "X_W": pose7(X),
             "w": [float(c) for c in w], "params": params})
-    bodies = [{"name": n, "mass": m, "com_W": v["body_com"][j].tolist()}
-              for j, (n, m, _) in enumerate(rec.chain_bodies)]
+    bodies = [{"name": b.name, "mass": b.mass, "com_W": v["body_com"][j].tolist()}
+              for j, b in enumerate(rec.chain.bodies)]
     out = list(chains.values())
     for c in out:
         c["bodies"] = bodies
@@ -498,9 +526,10 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
         entry = {"name": a.schema_name, "args": list(a.args), "robot": a.robot,
                  "contact": rec.contact, "fixture": rec.fixture, "forces": v["forces"],
                  "keyframe": kfj}
-        if _forceful(a):
-            entry["push_band"] = full_band.get(rec.index)
-            entry["statics_band"] = band.get(_forceful(a))
+        if rec.band is not None:
+            entry["band"] = {"param": rec.band[0], "unit": rec.band[1],
+                             "verified": full_band.get(rec.index),
+                             "statics": band.get(rec.index)}
         actions.append(entry)
     scene = problem.scene
     initial = {
@@ -527,7 +556,7 @@ def _payload(ctx, robot: str, obj: str, X_TO: pin.SE3, grip: float) -> Payload:
     params = P.scene.params
     return Payload(obj, m.mass, tuple(X_TO.act(np.array(m.com_O)).tolist()), grip,
                    params[params.friction_key(gr.pad_material, spec.material)],
-                   gr.pad_radius, gr.c_disc, "z" if spec.kind is GraspKind.TOP else "x",
+                   gr.pad_radius, gr.c_disc, spec.round_axis,
                    spec.round_radius)
 
 
@@ -643,7 +672,8 @@ def _tool_parts(problem, aux) -> frozenset:
     tool = problem.data.tool
     if tool is None or aux.carried != tool.name:
         return frozenset()
-    return frozenset({frozenset((tool.tip_part, problem.data.task.face_part))})
+    return frozenset({frozenset((part, problem.data.task.face_part))
+                      for part in tool.contact_parts})
 
 
 def motions_json(ctx, specs, paths) -> list[dict]:
@@ -743,10 +773,10 @@ def is_minimal(problem, skeleton) -> bool:
     return True
 
 
-def _relax(ctx, contact, fixture):
-    key = (contact, fixture)
+def _relax(ctx, contact: str, state: FixtureState):
+    key = (contact, state)
     if key not in ctx.relax:
-        ctx.relax[key] = check_action(ctx.problem, contact, fixture)
+        ctx.relax[key] = check_action(ctx.problem, contact, state)
     return ctx.relax[key]
 
 
@@ -777,7 +807,7 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             if f is None:
                 continue
             t0 = time.perf_counter()
-            rel = _relax(ctx, *f)
+            rel = _relax(ctx, f[0], fixture_of(problem, skel, i))
             timing["nlp_solve_s"] += time.perf_counter() - t0
             if not rel.feasible:
                 tree.label_infeasible(tuple(skel[: i + 1]))
@@ -785,7 +815,7 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                 _say(ctx, f"    pruned: {rel.reason}")
                 pruned = True
                 break
-            band[f] = list(rel.push_band) if rel.push_band else None
+            band[i] = list(rel.band) if rel.band else None
         if pruned:
             continue
         kf = solve_keyframes(ctx, skel, seed=seed, deadline=t_start + time_limit_s)
@@ -821,7 +851,7 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                 continue
         tried.append(Tried(strat, Status.SOLVED, ""))
         t0 = time.perf_counter()
-        statics = {i: band.get(_forceful(a)) for i, a in enumerate(skel) if _forceful(a)}
+        statics = {i: band.get(i) for i, a in enumerate(skel) if _forceful(a)}
         # the bands are verified only while time is left (else reported as not verified)
         full_band = push_bands(ctx, kf, statics, deadline=deadline) \
             if time.perf_counter() < deadline else {}

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 from lgp_force.scene import Scene
-from lgp_force.tasks import GraspSpec, GripperSpec, HandPatch, PushTwistTask, ToolSpec
+from lgp_force.tasks import ForcefulTask, GraspSpec, GripperSpec, HandPatch, ToolSpec
 
 
 @dataclass(frozen=True)
@@ -16,7 +16,7 @@ class DomainData:
 
     gripper: GripperSpec
     patches: Mapping[str, HandPatch]
-    task: PushTwistTask
+    task: ForcefulTask
     grasps: Mapping[str, GraspSpec]
     tool: ToolSpec | None
 

@@ -47,15 +47,47 @@ class SurfaceRegion:
 
 
 @dataclass(frozen=True)
+class Footprint:
+    """An object's base on its support, centred at O in O's x-y plane (z up, into the
+    object). ``"disc"``: ``dims = (radius,)`` -- a round base, a patch contact (DESIGN
+    3(b)); ``"rect"``: ``dims = (length along x_O, width along y_O)`` -- a polygonal base
+    whose corners carry point contacts, the friction-cone hull with the simply supported
+    beam load model (DESIGN 3(c), paper section 5.2). Metres."""
+
+    kind: str
+    dims: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        n = {"disc": 1, "rect": 2}.get(self.kind)
+        if n is None or len(self.dims) != n or min(self.dims) <= 0:
+            raise ValueError(f"footprint {self.kind!r} with dims {self.dims!r}: expected "
+                             "('disc', (radius,)) or ('rect', (length, width)), positive")
+
+    @property
+    def radius(self) -> float:
+        """Radius of the smallest disc about O that holds the footprint [m]."""
+        if self.kind == "disc":
+            return float(self.dims[0])
+        return 0.5 * float(np.hypot(*self.dims))
+
+    def corners(self) -> np.ndarray:
+        """A rect's corners (4 x 2, in O): the two at x = -L/2 first (beam end 0), then
+        the two at x = +L/2 (end L), each end -y before +y."""
+        L, W = self.dims
+        return np.array([[-L / 2, -W / 2], [-L / 2, W / 2], [L / 2, -W / 2], [L / 2, W / 2]])
+
+
+@dataclass(frozen=True)
 class Movable:
-    """A movable rigid object: parts, mass [kg], centre of mass ``com_O`` [m], frames."""
+    """A movable rigid object: parts, mass [kg], centre of mass ``com_O`` [m], frames,
+    its base (``footprint``, of ``base_material``) on the support it starts on."""
 
     name: str
     parts: tuple[Part, ...]
     mass: float
     com_O: tuple[float, float, float]
     base_material: str
-    base_radius: float
+    footprint: Footprint
     frames: Mapping[str, pin.SE3]
     X_W_init: pin.SE3
     support: str  # surface (or vise) the object initially rests on
@@ -64,6 +96,22 @@ class Movable:
         if name not in self.frames:
             raise KeyError(f"object {self.name!r} has no frame {name!r}")
         return self.frames[name]
+
+
+@dataclass(frozen=True)
+class ObjectRegion:
+    """A place ON a movable where other objects may be put down (weights on a beam).
+
+    ``frame``: a named frame of ``obj`` with z out of its top face; a placed object's base
+    centre lies on that face (frame z = 0) with its frame x-y coordinates in ``[lo, hi]``
+    (already inset for what is placed there) [m]."""
+
+    name: str
+    obj: str
+    frame: str
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    material: str
 
 
 @dataclass(frozen=True)
@@ -107,6 +155,14 @@ class Scene:
     movables: tuple[Movable, ...]
     params: ParamTable
     static_parts: tuple[Part, ...] = field(default=())  # extra world-fixed obstacles
+    regions: tuple[ObjectRegion, ...] = field(default=())  # places on movables
+
+    def region(self, name: str) -> ObjectRegion | None:
+        """The place on a movable called ``name`` (None if ``name`` is not one)."""
+        for r in self.regions:
+            if r.name == name:
+                return r
+        return None
 
     def robot(self, name: str) -> RobotSpec:
         for r in self.robots:

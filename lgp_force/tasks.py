@@ -21,6 +21,7 @@ import pinocchio as pin
 class GraspKind(StrEnum):
     TOP = "top"  # approach along -z of the object frame, TCP on the object axis
     SIDE = "side"  # approach horizontal toward the object axis, fingers across it
+    BAR = "bar"  # approach along -z_F onto a flat bar lying along x_F, pads on its sides
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,9 @@ class GraspSpec:
     ``x_T = +-z_F``; the angle about z_F is free. ``h`` in ``h_range`` [m]. The part is
     round about the grasp's a axis (TOP: a = z, SIDE: a = x) with radius ``round_radius``
     [m] (DESIGN 3(a)).
+    BAR: ``p_T = X_OF * (h, 0, 0)`` (``h``: the offset along the bar), ``z_T = -z_F``,
+    ``x_T = +-x_F``: the pads close across the bar (``round_radius`` = its half width); a
+    bar is not round, so no twist term (``round_axis`` None).
     """
 
     obj: str
@@ -50,6 +54,22 @@ class GraspSpec:
         circle at the TCP, ``2 sqrt(R^2 - depth^2)`` (its diameter when depth = 0)."""
         return 2.0 * float(np.sqrt(self.round_radius ** 2 - self.depth ** 2))
 
+    @property
+    def round_axis(self) -> str | None:
+        """Axis of the grasp frame about which the part is round (DESIGN 3(a))."""
+        return {GraspKind.TOP: "z", GraspKind.SIDE: "x"}.get(self.kind)
+
+    def nominal_X_FT(self) -> pin.SE3:
+        """The TCP in the grasp frame F at the middle of ``h_range`` (one member of the
+        family: the statics relaxation's nominal grasp; the free angle at zero)."""
+        h = 0.5 * (self.h_range[0] + self.h_range[1])
+        if self.kind is GraspKind.SIDE:  # x_T = -z_F, z_T horizontal (= x_F)
+            R = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+            return pin.SE3(R, np.array([-self.depth, 0.0, h]))
+        down = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
+        p = np.array([h, 0.0, 0.0]) if self.kind is GraspKind.BAR else np.array([0.0, 0.0, h])
+        return pin.SE3(down, p)
+
 
 @dataclass(frozen=True)
 class HandPatch:
@@ -66,37 +86,88 @@ class HandPatch:
     opening: float
 
 
+class ContactModel(StrEnum):
+    """How a tool's contact with the task part holds (``docs/chain.md``)."""
+
+    PATCH = "patch"  # a pressed patch (DESIGN 3(b)): unilateral, friction, centre of pressure
+    RIGID = "rigid"  # a kinematic pair (a spanner's jaw on a hex): transmits any wrench
+
+
 @dataclass(frozen=True)
 class ToolSpec:
-    """A hand-held pusher: grasped with ``grasp``; its tip patch at ``X_OTip`` (z into target)."""
+    """A hand-held tool: grasped with ``grasp``; its contact frame J at ``X_OJ`` in the
+    tool's frame (z_J into the target, like a patch frame), of kind ``contact``.
+
+    ``approach_J``: the unit direction (in J) along which the tool moves to make the
+    contact -- (0, 0, 1) for a pusher pressed along its axis, (-1, 0, 0) for a spanner slid
+    onto a nut along its handle. ``contact_parts``: the tool's bodies that touch the
+    target; ``radius`` / ``material``: the patch's (PATCH) or the jaw's (RIGID).
+    """
 
     name: str
     grasp: GraspSpec
-    X_OTip: pin.SE3
-    tip_radius: float
-    tip_material: str
-    tip_part: str = ""  # the tool's body that touches the target
+    X_OJ: pin.SE3
+    contact: ContactModel
+    radius: float
+    material: str
+    contact_parts: tuple[str, ...] = ()
+    approach_J: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
-class PushTwistTask:
-    """Push along -z of a round face frame F and twist about +z_F (the task wrench).
+class WrenchStage:
+    """The wrench a forceful action applies TO the object, in the axes of the task frame
+    F and about its origin (force first, N and N m):
 
-    Applied to the object at F (cap top): ``w_F = (0, 0, -F_push, 0, 0, tau_twist)`` in the
-    axes of the face's patch frame C (z_C = -z_F into the object), i.e. ``f_C = (0, 0, F)``,
-    ``tau_C = (0, 0, -tau)``. ``F_push`` in ``[push_min, push_max]`` is a decision variable;
-    push_max is the controller's commanded-force limit.
+        w_F = w0 + sum_i F_i b_i,     F_i in bounds[i]
+
+    ``params`` names the F_i (decision variables; e.g. the bottle's push); ``band``: the
+    parameter whose feasible range a plan reports (None: no band). ``units`` per F_i.
     """
 
+    name: str
+    w0: tuple[float, ...]
+    basis: tuple[tuple[float, ...], ...] = ()
+    params: tuple[str, ...] = ()
+    bounds: tuple[tuple[float, float], ...] = ()
+    units: tuple[str, ...] = ()
+    band: str | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.basis)
+        if len(self.w0) != 6 or any(len(b) != 6 for b in self.basis) or \
+                len(self.params) != n or len(self.bounds) != n or len(self.units) != n:
+            raise ValueError(f"stage {self.name!r}: w0 and each basis wrench have 6 entries, "
+                             "one name, bound and unit per basis wrench")
+        for p, (lo, hi) in zip(self.params, self.bounds, strict=True):
+            if not lo <= hi:
+                raise ValueError(f"stage {self.name!r}: {p} bounds ({lo}, {hi}) are empty")
+        if self.band is not None and self.band not in self.params:
+            raise ValueError(f"stage {self.name!r}: band {self.band!r} is not a parameter")
+
+    @property
+    def required(self) -> float:
+        """Size of the fixed part (|w0|): what the relaxation's scale multiplies."""
+        return float(np.linalg.norm(self.w0))
+
+
+@dataclass(frozen=True)
+class ForcefulTask:
+    """A forceful action's task: ``stage`` applied to ``obj`` at its frame ``frame`` (z out
+    of the worked face), reached by the ``grasp`` contact (a grasp on the worked part),
+    hand patches or a tool on the face (``face_radius`` [m], ``face_material``,
+    ``face_part``: the body touched). ``what`` describes the fixed part of the stage for
+    messages (e.g. "twist"), with its size ``required`` in ``required_unit``."""
+
     obj: str
-    frame: str  # face frame on the object, z out of the face (cap top)
-    push_min: float
-    push_max: float
-    twist: float
+    frame: str
+    stage: WrenchStage
     face_radius: float
     face_material: str
-    grasp: GraspSpec  # the grasp used by the 'grasp' contact
-    face_part: str = ""  # the body whose face is pushed (e.g. "bottle/cap")
+    grasp: GraspSpec | None
+    face_part: str
+    what: str
+    required_unit: str = "N m"
 
 
 @dataclass(frozen=True)

@@ -13,12 +13,14 @@ Modes -> terms (names ``k<i>/<action>/<term>``):
   it, x_T parallel to z_F); the fingers closed on the part (``GraspSpec.width``); joint
   torques and the payload's grasp limit surface while carrying.
 * PLACE_ON / PLACE_IN_VISE: the carried object upright, its base on the region's top face,
-  inside the region (or at the vise centre).
+  inside the region (a surface of the table, or a place on a movable such as the top of
+  a beam: ``scene.ObjectRegion``), or at the vise centre.
 * CLOSE_VISE / OPEN_VISE: the jaws' state (open jaws stand ``vise.open_width`` apart).
-* EXERT_WRENCH / TOOL_WRENCH: contact geometry (grasp of the cap / patch frame on the cap
-  top / tool tip on the cap top), the push force ``F`` in ``[push_min, push_max]``, and both
-  forceful chains of DESIGN section 3 via ``push_twist_chain`` -- the same function the
-  statics relaxation (``relaxation.py``) evaluates on nominal frames.
+* EXERT_WRENCH / TOOL_WRENCH: contact geometry (a grasp on the task's part / a hand patch
+  on the task face / the tool's contact frame on it), the stage's parameters within their
+  bounds, and both forceful chains of DESIGN section 3 through ``chain.py`` -- the same
+  walker the statics relaxation (``relaxation.py``) runs on nominal frames. The fixture is
+  resolved from the object's state (``chain.FixtureState``).
 * approach / retreat (``build(..., approach=True)``): for every contact made or broken, a
   configuration with the TCP ``s in [STANDOFF, STANDOFF_MAX]`` back along the contact's
   approach axis and the keyframe's orientation (``aux_pose``), clear of everything; a
@@ -27,8 +29,8 @@ Modes -> terms (names ``k<i>/<action>/<term>``):
   (every link of every arm, margin ``COLLISION_MARGIN``), also at the contact pose with the
   approach's gripper opening.
 
-Friction coefficients are NLP *parameters* ``mu_<a>_<b>`` (robust variants replace them by
-decision variables).
+Friction coefficients come from one factory, ``chain.Friction`` (NLP parameters
+``mu_<a>_<b>``; robust variants replace them by decision variables).
 """
 
 from __future__ import annotations
@@ -39,12 +41,13 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from lgp_force import chain
 from lgp_force import mechanics as mech
+from lgp_force.chain import Body, ChainRecord, FixtureState, Friction
 from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
 from lgp_force.frames import Pose, compose, const, in_frame, inverse, move_wrench
 from lgp_force.kinematics import GRAVITY_W, SymbolicKinematics
 from lgp_force.nlp import NLPWorkspace
-from lgp_force.params import mu_param_name
 from lgp_force.robot import MAX_OPENING_M, RobotModel
 from lgp_force.tasks import GraspKind, GraspSpec
 from skeletons import ModeKind
@@ -64,6 +67,14 @@ class ObjState:
     X_TO: Pose | None = None
     held_by: str | None = None
     rests_on: frozenset = frozenset()  # world bodies it stands on while not carried
+    on: str = ""  # what it rests on: a surface, a place on a movable, or a vise
+    in_vise: str | None = None  # the closed vise clamping it
+
+    on_object: str | None = None  # the movable it was put down on
+
+    def copy(self) -> ObjState:
+        return ObjState(self.pose, self.carried_by, self.X_TO, self.held_by, self.rests_on,
+                        self.on, self.in_vise, self.on_object)
 
 
 @dataclass(frozen=True)
@@ -78,21 +89,6 @@ class ContactGeometry:
     part: str
     by: str | None
     X_W: Pose | None
-
-
-@dataclass(frozen=True)
-class ChainLink:
-    """One joint of a forceful chain for the plan JSON (``keyframe.chains``): ``a`` exerts
-    the wrench ``w`` on ``b``, in the axes of frame ``X_W`` and about its origin; ``model``
-    says which limit holds it (grasp limit surface, patch contact, unilateral support) and
-    ``params`` its numbers (SX or float), so the checker can recompute the margin."""
-
-    chain: str  # "exertion" | "fixturing"
-    model: str  # "grasp" | "patch" | "support"
-    between: tuple[str, str]
-    X_W: Pose
-    w: ca.SX
-    params: dict
 
 
 @dataclass(frozen=True)
@@ -152,6 +148,7 @@ class ActionRecord:
     forces: dict[str, ca.SX] = field(default_factory=dict)
     task_wrench_W: ca.SX | None = None
     task_point_W: Pose | None = None
+    band: tuple[str, str] | None = None  # (stage parameter, unit) whose band is reported
     ee_wrench_W: dict[str, ca.SX] = field(default_factory=dict)
     torques: dict[str, ca.SX] = field(default_factory=dict)
     contacts: list[tuple[str, str]] = field(default_factory=list)
@@ -163,171 +160,8 @@ class ActionRecord:
     aux: list[AuxPose] = field(default_factory=list)  # approach / retreat poses
     geometry: list[ContactGeometry] = field(default_factory=list)
     band_var: str | None = None  # the variable whose feasible band the plan reports
-    chains: list[ChainLink] = field(default_factory=list)  # the forceful chains' joints
-    chain_bodies: list = field(default_factory=list)  # (body, mass, com_W SX) they balance
+    chain: ChainRecord = field(default_factory=ChainRecord)  # the forceful chains' joints
     closed_vises: frozenset = frozenset()
-
-
-def fixture_kind(problem, fixture: str) -> str:
-    """'second_arm' | 'vise' | 'surface' for a symbolic fixture object."""
-    scene = problem.scene
-    if fixture in [r.name for r in scene.robots]:
-        return "second_arm"
-    if fixture in [v.name for v in scene.vises]:
-        return "vise"
-    return "surface"
-
-
-def fixture_label(problem, fixture: str) -> str:
-    kind = fixture_kind(problem, fixture)
-    return {"second_arm": "second_arm", "vise": "vise"}.get(kind, f"surface:{fixture}")
-
-
-def mu_param(ws: NLPWorkspace, problem, a: str, b: str) -> ca.SX:
-    return ws.param(mu_param_name(problem.scene.params.friction_key(a, b)))
-
-
-def grasp_term(ws: NLPWorkspace, k: int, label: str, w_G, N, *, mu, r, c, round_axis,
-               part_radius):
-    """Grasp limit-surface term (DESIGN 3(a)); normalised margin = 1 - lhs / (2 mu N)^2."""
-    m = mech.grasp_margins(w_G, N, mu=mu, r=r, c=c, round_axis=round_axis,
-                           part_radius=part_radius)
-    ws.ineq(label, m["ellipsoid"], k, scale=(2 * mu * N) ** 2)
-
-
-def patch_terms(ws: NLPWorkspace, k: int, label: str, w_C, *, mu, r, c, push_scale):
-    """Patch-contact terms (DESIGN 3(b)): unilateral, friction, centre of pressure."""
-    m = mech.patch_margins(w_C, mu=mu, r=r, c=c)
-    ws.ineq(f"{label}_unilateral", m["unilateral"], k, scale=push_scale)
-    ws.ineq(f"{label}_friction", m["friction"], k, scale=(mu * w_C[2]) ** 2 + 1e-9)
-    ws.ineq(f"{label}_cop", m["cop"], k, scale=(r * w_C[2]) ** 2 + 1e-12)
-
-
-# ----------------------------------------------------------------------------- the chains
-def push_twist_chain(ws: NLPWorkspace, problem, k: int, name: str, *, contact: str,
-                     fixture: str, frames: dict[str, Pose], F, tau, grip: dict[str, ca.SX],
-                     N_surface, links: list | None = None, exerter: str = "hand"
-                     ) -> dict[str, ca.SX]:
-    """Both forceful chains of one push-twist (DESIGN section 3, paper sections 4-5).
-
-    frames: ``C`` cap-top patch frame (z into the cap), ``O`` object frame (base centre),
-    ``T`` exerting TCP, ``H`` hand patch frame (palm/fingertips), ``Tip`` tool tip and
-    ``Otool`` tool frame (tool contact), ``T2`` fixture arm's TCP, ``G`` the vise's grasp
-    frame. Task wrench applied TO the cap, in C axes: ``(0, 0, F, 0, 0, -tau)``.
-    Returns world-axes wrenches the hands exert at their TCPs (``ee_<robot-role>``) and the
-    task wrench in world axes at the cap-top point. ``links``: when given, every joint of
-    both chains is appended as a ``ChainLink`` (``exerter`` names the pushing arm).
-    """
-    def record(chain, model, between, X, w, **params):
-        if links is not None:
-            links.append(ChainLink(chain, model, between, X, w, params))
-
-    data = problem.data
-    task = data.task
-    gr = data.gripper
-    obj = problem.scene.movable(task.obj)
-    g_up = -GRAVITY_W  # (0, 0, 9.81)
-    pC, RC = frames["C"]
-    w_C = ca.vertcat(0, 0, F, 0, 0, -tau)
-    w_task_W = ca.vertcat(RC @ w_C[0:3], RC @ w_C[3:6])  # about pC, world axes
-    out = {"task_W": w_task_W}
-
-    # ---- exertion chain
-    if contact == "grasp":
-        X_WT = frames["T"]
-        w_T = in_frame(move_wrench(w_task_W, pC, X_WT[0]), X_WT)
-        mu = mu_param(ws, problem, gr.pad_material, task.grasp.material)
-        grasp_term(ws, k, f"{name}/grasp_ellipsoid", w_T, grip["exert"], mu=mu,
-                   r=gr.pad_radius, c=gr.c_disc, round_axis="z",
-                   part_radius=task.grasp.round_radius)
-        record("exertion", "grasp", (exerter, obj.name), X_WT, w_T, mu=mu, N=grip["exert"],
-               r=gr.pad_radius, c=gr.c_disc, round_axis="z", R=task.grasp.round_radius,
-               pair=[gr.pad_material, task.grasp.material])
-        out["ee_exert"] = move_wrench(w_task_W, pC, X_WT[0])
-    elif contact in ("palm", "fingertips"):
-        patch = data.patches[contact]
-        X_WH = frames["H"]
-        w_H = in_frame(move_wrench(w_task_W, pC, X_WH[0]), X_WH)
-        mu = mu_param(ws, problem, patch.material, task.face_material)
-        r = min(patch.radius, task.face_radius)
-        patch_terms(ws, k, f"{name}/{contact}", w_H, mu=mu, r=r, c=gr.c_disc,
-                    push_scale=task.push_max)
-        record("exertion", "patch", (exerter, obj.name), X_WH, w_H, mu=mu, r=r, c=gr.c_disc,
-               pair=[patch.material, task.face_material])
-        out["ee_exert"] = move_wrench(w_task_W, pC, frames["T"][0])
-    elif contact == "tool":
-        tool = data.tool
-        tool_obj = problem.scene.movable(tool.name)
-        X_WTip = frames["Tip"]
-        w_tip = in_frame(move_wrench(w_task_W, pC, X_WTip[0]), X_WTip)
-        mu = mu_param(ws, problem, tool.tip_material, task.face_material)
-        r = min(tool.tip_radius, task.face_radius)
-        patch_terms(ws, k, f"{name}/tool_tip", w_tip, mu=mu, r=r, c=gr.c_disc,
-                    push_scale=task.push_max)
-        record("exertion", "patch", (tool.name, obj.name), X_WTip, w_tip, mu=mu, r=r,
-               c=gr.c_disc, pair=[tool.tip_material, task.face_material])
-        # the hand exerts on the tool: the task wrench plus support of the tool's weight
-        X_WO_t = frames["Otool"]
-        p_com_t = X_WO_t[0] + X_WO_t[1] @ ca.DM(tool_obj.com_O)
-        X_WT = frames["T"]
-        w_support = ca.vertcat(ca.DM(tool_obj.mass * g_up), ca.DM.zeros(3))
-        w_hand_W = move_wrench(w_task_W, pC, X_WT[0]) + move_wrench(w_support, p_com_t, X_WT[0])
-        mu_g = mu_param(ws, problem, gr.pad_material, tool.grasp.material)
-        grasp_term(ws, k, f"{name}/tool_grasp_ellipsoid", in_frame(w_hand_W, X_WT),
-                   grip["exert"], mu=mu_g, r=gr.pad_radius, c=gr.c_disc, round_axis="z",
-                   part_radius=tool.grasp.round_radius)
-        record("exertion", "grasp", (exerter, tool.name), X_WT, in_frame(w_hand_W, X_WT),
-               mu=mu_g, N=grip["exert"], r=gr.pad_radius, c=gr.c_disc, round_axis="z",
-               R=tool.grasp.round_radius, pair=[gr.pad_material, tool.grasp.material])
-        out["ee_exert"] = w_hand_W
-    else:
-        raise ValueError(f"unknown contact {contact!r}")
-
-    # ---- fixturing chain: what the fixture must supply = -(hand's wrench + gravity)
-    pO, RO = frames["O"]
-    p_com = pO + RO @ ca.DM(obj.com_O)
-    w_grav = ca.vertcat(ca.DM(-obj.mass * g_up), ca.DM.zeros(3))
-    w_ext_O = move_wrench(w_task_W, pC, pO) + move_wrench(w_grav, p_com, pO)  # about pO
-    w_fix_O = -w_ext_O
-    kind = fixture_kind(problem, fixture)
-    if kind == "surface":
-        surf = problem.scene.surface(fixture)
-        mu = mu_param(ws, problem, obj.base_material, surf.material)
-        w_Cs = in_frame(w_fix_O, frames["O"])  # base patch frame = O (z up, into the object)
-        patch_terms(ws, k, f"{name}/{fixture}", w_Cs, mu=mu, r=obj.base_radius, c=gr.c_disc,
-                    push_scale=task.push_max)
-        record("fixturing", "patch", (fixture, obj.name), frames["O"], w_Cs, mu=mu,
-               r=obj.base_radius, c=gr.c_disc, pair=[obj.base_material, surf.material])
-        return out
-    # the supporting surface carries the compressive normal load, the fixture the rest
-    w_surf = ca.vertcat(RO @ ca.vertcat(0, 0, N_surface), ca.DM.zeros(3))
-    w_rest_O = w_fix_O - w_surf
-    record("fixturing", "support", (problem.scene.table.name, obj.name), frames["O"],
-           in_frame(w_surf, frames["O"]))
-    grasp = data.grasps[obj.name]
-    if kind == "second_arm":
-        X_WT2 = frames["T2"]
-        w_T2_W = move_wrench(w_rest_O, pO, X_WT2[0])
-        mu = mu_param(ws, problem, gr.pad_material, grasp.material)
-        grasp_term(ws, k, f"{name}/{fixture}_hold_ellipsoid", in_frame(w_T2_W, X_WT2),
-                   grip["fixture"], mu=mu, r=gr.pad_radius, c=gr.c_disc, round_axis="x",
-                   part_radius=grasp.round_radius)
-        record("fixturing", "grasp", (fixture, obj.name), X_WT2, in_frame(w_T2_W, X_WT2),
-               mu=mu, N=grip["fixture"], r=gr.pad_radius, c=gr.c_disc, round_axis="x",
-               R=grasp.round_radius, pair=[gr.pad_material, grasp.material])
-        out["ee_fixture"] = w_T2_W
-    else:
-        vise = problem.scene.vise(fixture)
-        X_WG = frames["G"]
-        w_G = in_frame(move_wrench(w_rest_O, pO, X_WG[0]), X_WG)
-        mu = mu_param(ws, problem, vise.jaw_material, obj.base_material)
-        grasp_term(ws, k, f"{name}/vise_ellipsoid", w_G, vise.jaw_force, mu=mu,
-                   r=gr.pad_radius, c=gr.c_disc, round_axis="x",
-                   part_radius=grasp.round_radius)
-        record("fixturing", "grasp", (vise.name, obj.name), X_WG, w_G, mu=mu,
-               N=vise.jaw_force, r=gr.pad_radius, c=gr.c_disc, round_axis="x",
-               R=grasp.round_radius, pair=[vise.jaw_material, obj.base_material])
-    return out
 
 
 # ------------------------------------------------------------------------- the translator
@@ -347,17 +181,20 @@ class KeyframeTranslator:
 
     def grasp_geometry(self, ws, k, name, spec: GraspSpec, X_WO: Pose, X_WT: Pose, hvar):
         """TOP: p_T = X_WF (0,0,h), z_T = -z_F. SIDE: p_T = X_WF (0,0,h) - depth z_T,
-        x_T = +-z_F."""
+        x_T = +-z_F. BAR: p_T = X_WF (h,0,0), z_T = -z_F, x_T = +-x_F."""
         obj = self.problem.scene.movable(spec.obj)
         X_WF = compose(X_WO, const(obj.frame(spec.frame)))
-        p_target = X_WF[0] + X_WF[1][:, 2] * hvar - spec.depth * X_WT[1][:, 2]
+        axis = X_WF[1][:, 0] if spec.kind is GraspKind.BAR else X_WF[1][:, 2]
+        p_target = X_WF[0] + axis * hvar - spec.depth * X_WT[1][:, 2]
         ws.eq(f"{name}/grasp_position", X_WT[0] - p_target, k)
         zF = X_WF[1][:, 2]
-        if spec.kind is GraspKind.TOP:
+        if spec.kind in (GraspKind.TOP, GraspKind.BAR):
             zT = X_WT[1][:, 2]
             ws.eq(f"{name}/grasp_axis", ca.vertcat(ca.dot(zT, X_WF[1][:, 0]),
                                                    ca.dot(zT, X_WF[1][:, 1])), k)
             ws.ineq(f"{name}/grasp_axis_sign", -ca.dot(zT, zF) - 0.9, k)
+            if spec.kind is GraspKind.BAR:  # the pads close across the bar: y_T _|_ x_F
+                ws.eq(f"{name}/grasp_across", ca.dot(X_WT[1][:, 1], X_WF[1][:, 0]), k)
         else:
             xT = X_WT[1][:, 0]
             ws.eq(f"{name}/grasp_axis", ca.vertcat(ca.dot(xT, X_WF[1][:, 0]),
@@ -371,6 +208,10 @@ class KeyframeTranslator:
         obj = self.problem.scene.movable(spec.obj)
         X_WF = X_WO * obj.frame(spec.frame)
         h = _h_seed(spec)
+        if spec.kind is GraspKind.BAR:  # across the bar, from above, either way round
+            flip = np.pi if rng.uniform() < 0.5 else 0.0
+            R = X_WF.rotation @ pin.rpy.rpyToMatrix(np.pi, 0.0, flip)
+            return pin.SE3(R, X_WF.act(np.array([h, 0.0, 0.0])))
         p = X_WF.act(np.array([0.0, 0.0, h]))
         if spec.kind is GraspKind.TOP:
             yaw = rng.uniform(-np.pi, np.pi)
@@ -437,6 +278,9 @@ class KeyframeTranslator:
         carried.update({o: st.held_by for o, st in objects.items() if st.held_by})
         resting = {(o, b) for o, st in objects.items() if not st.carried_by
                    for b in st.rests_on}
+        # an object put down on another one touches it (no penetration)
+        touching = set(touching) | {frozenset((o, st.on_object)) for o, st in
+                                    objects.items() if not st.carried_by and st.on_object}
         return ClearanceRules(carried=carried, touch=frozenset(contacts),
                               exempt=frozenset(exempt), resting=frozenset(resting),
                               exempt_parts=frozenset(exempt_parts),
@@ -453,7 +297,8 @@ class KeyframeTranslator:
         q_cur: dict[str, ca.SX] = {r: ca.SX(ca.DM(self.robots[r].q_home)) for r in self.robots}
         opening = {r: MAX_OPENING_M for r in self.robots}
         objects = {m.name: ObjState(const(m.X_W_init),
-                                    rests_on=frozenset({m.support, scene.table.name}))
+                                    rests_on=frozenset({m.support, scene.table.name}),
+                                    on=m.support)
                    for m in scene.movables}
         closed: set[str] = set()
         lingering: dict[str, tuple[str, str]] = {}
@@ -515,10 +360,12 @@ class KeyframeTranslator:
                     if kindm is ModeKind.CLOSE_VISE:
                         closed.add(vise.name)
                         st.rests_on = st.rests_on | jaws
+                        st.in_vise = vise.name
                         rec.contacts.append((vise.name, mode.arg("obj")))
                     else:
                         closed.discard(vise.name)
                         st.rests_on = st.rests_on - jaws
+                        st.in_vise = None
                 elif kindm in (ModeKind.EXERT_WRENCH, ModeKind.TOOL_WRENCH):
                     self.forceful(ws, k, name, mode, robot, q_cur, objects, rec, num_pose,
                                   num_X_TO, rng, kf, opening)
@@ -561,8 +408,7 @@ class KeyframeTranslator:
         op[robot] = spec.opening
 
         def states(q_arm):
-            objs = {o: ObjState(st.pose, st.carried_by, st.X_TO, st.held_by, st.rests_on)
-                    for o, st in objects.items()}
+            objs = {o: st.copy() for o, st in objects.items()}
             if spec.carried is not None and q_arm is not None:
                 st = objs[spec.carried]
                 st.X_TO = spec.X_TO if spec.X_TO is not None else st.X_TO
@@ -645,11 +491,31 @@ class KeyframeTranslator:
         ws.eq(f"{name}/upright", ca.vertcat(zO[0], zO[1]), k)
         ws.ineq(f"{name}/upright_sign", zO[2] - 0.5, k)
         obj = scene.movable(oname)
-        if kindm is ModeKind.PLACE_ON:
+        on_object = None
+        if kindm is ModeKind.PLACE_ON and scene.region(mode.arg("surface")) is not None:
+            region = scene.region(mode.arg("surface"))
+            host = objects[region.obj]
+            if host.carried_by is not None:
+                raise ValueError(f"{name}: {region.obj} is carried; nothing can be put on it")
+            X_WR = compose(host.pose, const(scene.movable(region.obj).frame(region.frame)))
+            p_R = X_WR[1].T @ (X_WO[0] - X_WR[0])  # the base centre in the region's frame
+            ws.eq(f"{name}/on_{region.name}", p_R[2], k)
+            lo, hi = np.array(region.lo), np.array(region.hi)
+            ws.ineq(f"{name}/in_{region.name}", ca.vertcat(p_R[0:2] - lo, hi - p_R[0:2]), k,
+                    scale=0.05)
+            ws.add_cost(f"{name}/centre_{region.name}", (p_R[0:2] - (lo + hi) / 2) / 0.05, 0.01)
+            X_num_R = num_pose[region.obj] * scene.movable(region.obj).frame(region.frame)
+            target = pin.SE3(num_pose[oname].rotation, X_num_R.act(np.array(
+                [*((lo + hi) / 2), 0.0])))
+            support_bodies = set()
+            on_object = region.obj
+            kf.touching.add(frozenset((oname, region.obj)))
+        elif kindm is ModeKind.PLACE_ON:
             surf = scene.surface(mode.arg("surface"))
             ws.eq(f"{name}/on_{surf.name}", X_WO[0][2] - surf.top_z, k)
-            lo = np.array(surf.center_xy) - np.array(surf.size_xy) / 2 + obj.base_radius
-            hi = np.array(surf.center_xy) + np.array(surf.size_xy) / 2 - obj.base_radius
+            r = obj.footprint.radius
+            lo = np.array(surf.center_xy) - np.array(surf.size_xy) / 2 + r
+            hi = np.array(surf.center_xy) + np.array(surf.size_xy) / 2 - r
             ws.ineq(f"{name}/in_{surf.name}", ca.vertcat(X_WO[0][0:2] - lo,
                                                           hi - X_WO[0][0:2]), k, scale=0.05)
             ws.add_cost(f"{name}/centre_{surf.name}",
@@ -667,9 +533,12 @@ class KeyframeTranslator:
         num_pose[oname] = target
         # lowered onto the support: the pre-place pose is above it, object in hand
         kf.aux.append(_AuxSpec(robot, "pre", ca.DM(DOWN), opening[robot], None, oname,
-                               X_TO=st.X_TO, seed_axis=DOWN))
+                               X_TO=st.X_TO, seed_axis=DOWN,
+                               touching=((oname, on_object),) if on_object else ()))
         st.pose = X_WO
         st.rests_on = frozenset(support_bodies)
+        st.on = mode.arg("surface") if kindm is ModeKind.PLACE_ON else mode.arg("vise")
+        st.on_object = on_object
         st.carried_by = None
         st.X_TO = None
         kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
@@ -687,10 +556,9 @@ class KeyframeTranslator:
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
-        round_axis = "z" if spec.kind is GraspKind.TOP else "x"
-        grasp_term(ws, k, f"{name}/payload_ellipsoid", in_frame(w_T_W, X_WT), N,
-                   mu=mu_param(ws, P, gr.pad_material, spec.material), r=gr.pad_radius,
-                   c=gr.c_disc, round_axis=round_axis, part_radius=spec.round_radius)
+        joint = chain.grasp_joint(Friction(ws, P.scene.params), gr, spec, robot, oname, X_WT,
+                                  N, f"{name}/payload")
+        joint.model.add(ws, k, joint.label, in_frame(w_T_W, X_WT))
         tau = self.torque_terms(ws, k, name, robot, q, w_T_W)
         if not record:
             return
@@ -701,51 +569,50 @@ class KeyframeTranslator:
 
     def forceful(self, ws, k, name, mode, robot, q_cur, objects, rec, num_pose, num_X_TO, rng,
                  kf, opening):
+        """A forceful action: the effector's contact geometry on the task, the stage's
+        wrench, and both chains (``chain.py``) with the fixture resolved from the object's
+        state at this keyframe."""
         P = self.problem
         data = P.data
         task = data.task
         gr = data.gripper
+        fr = Friction(ws, P.scene.params)
         oname = mode.arg("obj")
         st = objects[oname]
-        fixture = mode.arg("fixture")
         contact = "tool" if mode.kind is ModeKind.TOOL_WRENCH else mode.arg("contact")
-        rec.contact, rec.fixture = contact, fixture_label(P, fixture)
+        state = fixture_state(objects, oname)
+        _check_fixture(P, mode.arg("fixture"), state, name)
+        rec.contact, rec.fixture = contact, state.label
         obj = P.scene.movable(oname)
         X_WO = st.pose
-        X_WFtop = compose(X_WO, const(obj.frame(task.frame)))
-        # patch frame on the cap top: z into the cap; its yaw follows the hand (below)
-        F = ws.var(f"push_k{k}", 1, task.push_min, task.push_max,
-                   0.5 * (task.push_min + task.push_max), scale=max(task.push_max, 1.0),
-                   role="push")
-        rec.band_var = f"push_k{k}"
-        ws.add_cost(f"{name}/push_mid", (F - 0.5 * (task.push_min + task.push_max)) / 40.0, 0.01)
-        X_WT = self.tcp(robot, q_cur[robot])
-        frames: dict[str, Pose] = {"O": X_WO, "T": X_WT}
-        grip: dict[str, ca.SX] = {}
-        X_num_O = num_pose[oname]
-        X_num_top = X_num_O * obj.frame(task.frame)
+        X_WF = compose(X_WO, const(obj.frame(task.frame)))
+        X_num_F = num_pose[oname] * obj.frame(task.frame)
         flip = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0), np.zeros(3))
+        X_WT = self.tcp(robot, q_cur[robot])
+        frames: dict[str, Pose] = {"T": X_WT}
+        grip = None
+        tool_body, tool_grasp = None, None
         kf.contacts.add((robot, oname))
         if contact == "grasp":
-            h = ws.var(f"h_cap_k{k}", 1, *task.grasp.h_range, np.mean(task.grasp.h_range))
-            self.grasp_geometry(ws, k, name, task.grasp, X_WO, X_WT, h)
-            grip["exert"] = grip_var(ws, gr, robot, k)
-            frames["C"] = (X_WFtop[0], X_WT[1])
-            rec.seeds[robot] = [self.seed_tcp(task.grasp, X_num_O, robot, rng)]
-            rec.geometry.append(_grasp_geometry(robot, oname, task.grasp))
-            kf.exempt.add((robot, task.grasp.part))
-            opening[robot] = kf.width(task.grasp.width)
+            spec = task.grasp
+            h = ws.var(f"h_{spec.part.replace('/', '_')}_k{k}", 1, *spec.h_range,
+                       np.mean(spec.h_range))
+            self.grasp_geometry(ws, k, name, spec, X_WO, X_WT, h)
+            grip = grip_var(ws, gr, robot, k)
+            rec.seeds[robot] = [self.seed_tcp(spec, num_pose[oname], robot, rng)]
+            rec.geometry.append(_grasp_geometry(robot, oname, spec))
+            kf.exempt.add((robot, spec.part))
+            opening[robot] = kf.width(spec.width)
             kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
             kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
-            kf.released.append((robot, oname, task.grasp.part))
-        elif contact in ("palm", "fingertips"):
+            kf.released.append((robot, oname, spec.part))
+        elif contact in data.patches:
             patch = data.patches[contact]
             X_WH = compose(X_WT, const(patch.X_TH))
-            patch_on_face(ws, k, f"{name}/{contact}", X_WH, X_WFtop)
+            patch_on_face(ws, k, f"{name}/{contact}", X_WH, X_WF)
             frames["H"] = X_WH
-            frames["C"] = (X_WFtop[0], X_WH[1])
             yaw = rng.uniform(-np.pi, np.pi)
-            X_H = X_num_top * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw), np.zeros(3))
+            X_H = X_num_F * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw), np.zeros(3))
             rec.seeds[robot] = [X_H * patch.X_TH.inverse()]
             rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part, "hand",
                                                 X_WH))
@@ -757,63 +624,122 @@ class KeyframeTranslator:
             tool = data.tool
             tst = objects[tool.name]
             X_WOt = compose(X_WT, tst.X_TO)
-            X_WTip = compose(X_WOt, const(tool.X_OTip))
-            patch_on_face(ws, k, f"{name}/tool", X_WTip, X_WFtop)
-            frames.update(Tip=X_WTip, Otool=X_WOt, C=(X_WFtop[0], X_WTip[1]))
-            grip["exert"] = grip_var(ws, gr, robot, k)
-            X_Ot_target = pin.SE3(np.eye(3), X_num_top.translation) * pin.SE3(
-                pin.rpy.rpyToMatrix(0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
-            rec.seeds[robot] = [X_Ot_target * num_X_TO[tool.name].inverse()]
+            X_WJ = compose(X_WOt, const(tool.X_OJ))
+            patch_on_face(ws, k, f"{name}/tool", X_WJ, X_WF)
+            frames["J"] = X_WJ
+            grip = rec_grip = grip_var(ws, gr, robot, k)
+            t_obj = P.scene.movable(tool.name)
+            tool_body = Body(tool.name, t_obj.mass, X_WOt[0] + X_WOt[1] @ ca.DM(t_obj.com_O))
+            tool_grasp = chain.grasp_joint(fr, gr, tool.grasp, robot, tool.name, X_WT, rec_grip,
+                                           f"{name}/tool_grasp",
+                                           what=f"the grasp on the {tool.name}")
+            X_J_target = X_num_F * flip * pin.SE3(pin.rpy.rpyToMatrix(
+                0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
+            rec.seeds[robot] = [X_J_target * tool.X_OJ.inverse() * num_X_TO[tool.name].inverse()]
             rec.contacts.append((tool.name, oname))
-            rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part,
-                                                tool.tip_part, X_WTip))
-            kf.exempt_parts.add(frozenset((tool.tip_part, task.face_part)))
+            kind = "rigid" if tool.contact == "rigid" else "patch"
+            rec.geometry.append(ContactGeometry(kind, robot, oname, task.face_part,
+                                                tool.contact_parts[0], X_WJ))
+            for part in tool.contact_parts:
+                kf.exempt_parts.add(frozenset((part, task.face_part)))
             kf.touching.add(frozenset((tool.name, oname)))
-            # the tool tip approaches along its own axis (into the cap), the tool in hand
+            # the tool makes (breaks) the contact along its approach direction, in hand
+            axis = X_WJ[1] @ ca.DM(tool.approach_J)
+            seed_axis = X_J_target.rotation @ np.asarray(tool.approach_J, float)
             for role in ("pre", "post"):
-                kf.aux.append(_AuxSpec(robot, role, X_WTip[1][:, 2], opening[robot], None,
+                kf.aux.append(_AuxSpec(robot, role, axis, opening[robot], None,
                                        tool.name, X_TO=tst.X_TO,
-                                       touching=((tool.name, oname),),
-                                       seed_axis=-np.asarray(X_num_top.rotation[:, 2])))
-        kind = fixture_kind(P, fixture)
-        N_surface = 0.0
-        if kind == "second_arm":
-            frames["T2"] = self.tcp(fixture, q_cur[fixture])
-            grip["fixture"] = grip_var(ws, gr, fixture, k)
-        elif kind == "vise":
-            frames["G"] = const(P.scene.vise(fixture).X_WG)
-        for gname, gv in grip.items():
-            ws.add_cost(f"{name}/grip_{gname}", (gv - gr.grip_max) / gr.grip_max, 0.01)
-        if kind != "surface":
-            # the support pushes back at most the push plus the object's weight (more
+                                       touching=((tool.name, oname),), seed_axis=seed_axis))
+        if grip is not None:
+            ws.add_cost(f"{name}/grip_{robot}", (grip - gr.grip_max) / gr.grip_max, 0.01)
+            rec.forces[f"grip_{robot}"] = grip
+        # -- the stage's wrench, applied TO the object at the task frame F
+        w_F, forces = chain.stage_wrench(ws, k, task.stage)
+        rec.forces.update(forces)
+        if task.stage.band is not None:
+            rec.band_var = f"{task.stage.band}_k{k}"
+            rec.band = (task.stage.band,
+                        task.stage.units[task.stage.params.index(task.stage.band)])
+        w_task_W = ca.vertcat(X_WF[1] @ w_F[0:3], X_WF[1] @ w_F[3:6])
+        pF = X_WF[0]
+        # -- the exertion chain
+        effector = chain.exertion_joint(fr, P, contact, robot, oname, frames, grip, name)
+        w_ee = chain.exertion_chain(ws, k, w_task_W=w_task_W, p_task=pF, contact=effector,
+                                    X_WT=X_WT, tool=tool_body, tool_grasp=tool_grasp,
+                                    rec=rec.chain)
+        # -- the fixturing chain
+        X_WT2, grip2, N_support = None, None, 0.0
+        n_max = stage_force_max(task.stage) + (obj.mass + sum(
+            P.scene.movable(b).mass for b in state.loads)) * float(np.linalg.norm(GRAVITY_W))
+        if state.held_by is not None:
+            X_WT2 = self.tcp(state.held_by, q_cur[state.held_by])
+            grip2 = grip_var(ws, gr, state.held_by, k)
+            ws.add_cost(f"{name}/grip_{state.held_by}", (grip2 - gr.grip_max) / gr.grip_max,
+                        0.01)
+            rec.forces[f"grip_{state.held_by}"] = grip2
+            kf.contacts.add((state.held_by, oname))
+        elif state.vise is not None:
+            X_WT2 = const(P.scene.vise(state.vise).X_WG)
+        if state.held_by is not None or state.vise is not None:
+            # the support pushes back at most the stage's force plus the weights (more
             # would have to be pulled down again by the fixture)
-            n_max = task.push_max + obj.mass * float(np.linalg.norm(GRAVITY_W))
-            N_surface = ws.var(f"normal_{oname}_k{k}", 1, 0.0, n_max, 0.5 * n_max,
+            N_support = ws.var(f"normal_{oname}_k{k}", 1, 0.0, n_max, 0.5 * n_max,
                                scale=n_max)
-            ws.add_cost(f"{name}/normal_reg", N_surface / 100.0, 1e-4)
-        tau = ca.DM(task.twist)
-        out = push_twist_chain(ws, P, k, name, contact=contact, fixture=fixture, frames=frames,
-                               F=F, tau=tau, grip=grip, N_surface=N_surface, links=rec.chains,
-                               exerter=robot)
-        # the bodies whose balance the chains close, with their weight at the centre of mass
-        rec.chain_bodies.append((oname, obj.mass, X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)))
-        if contact == "tool":
-            t_obj = P.scene.movable(data.tool.name)
-            X_t = frames["Otool"]
-            rec.chain_bodies.append((t_obj.name, t_obj.mass, X_t[0] + X_t[1] @ ca.DM(t_obj.com_O)))
-        rec.forces["push"] = F
-        for kk, v in grip.items():
-            rec.forces[f"grip_{kk}"] = v
-        rec.task_wrench_W = out["task_W"]
-        rec.task_point_W = X_WFtop
-        rec.ee_wrench_W[robot] = out["ee_exert"]
-        rec.torques[robot] = self.torque_terms(ws, k, name, robot, q_cur[robot],
-                                               out["ee_exert"])
-        if "ee_fixture" in out:
-            rec.ee_wrench_W[fixture] = out["ee_fixture"]
-            rec.torques[fixture] = self.torque_terms(ws, k, name, fixture, q_cur[fixture],
-                                                     out["ee_fixture"])
-            kf.contacts.add((fixture, oname))
+            ws.add_cost(f"{name}/normal_reg", N_support / 100.0, 1e-4)
+        supports, closing = chain.fixture_joints(
+            fr, P, state, obj, X_WO=X_WO, X_WT_holder=X_WT2, grip_holder=grip2,
+            N_support=N_support, name=name, scale=max(n_max, 1.0))
+        loads = [load_joint(P, objects, b, oname, name) for b in state.loads]
+        w_fix = chain.fixturing_chain(
+            ws, k, obj=Body(oname, obj.mass, X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)),
+            w_task_W=w_task_W, p_task=pF, loads=loads, supports=supports, closing=closing,
+            rec=rec.chain)
+        rec.task_wrench_W = w_task_W
+        rec.task_point_W = X_WF
+        rec.ee_wrench_W[robot] = w_ee
+        rec.torques[robot] = self.torque_terms(ws, k, name, robot, q_cur[robot], w_ee)
+        if state.held_by is not None:
+            rec.ee_wrench_W[state.held_by] = w_fix
+            rec.torques[state.held_by] = self.torque_terms(ws, k, name, state.held_by,
+                                                           q_cur[state.held_by], w_fix)
+
+
+def fixture_state(objects: dict, oname: str) -> FixtureState:
+    """The fixture of ``oname`` from the objects' states (``chain.FixtureState``)."""
+    st = objects[oname]
+    loads = tuple(sorted(o for o, s in objects.items()
+                         if s.on_object == oname and s.carried_by is None))
+    return FixtureState(st.on, st.held_by, st.in_vise, loads)
+
+
+def _check_fixture(problem, fixture: str, state: FixtureState, name: str) -> None:
+    """The skeleton's fixture argument must be what the state says holds the object."""
+    scene = problem.scene
+    ok = {"second_arm": fixture == state.held_by, "vise": fixture == state.vise}.get(
+        state.label, None)
+    if ok is None:
+        ok = fixture in state.loads if state.loads else fixture == state.support
+    if not ok:
+        raise ValueError(f"{name}: the skeleton names fixture {fixture!r} but the object's "
+                         f"state says {state.label} (robots {[r.name for r in scene.robots]})")
+
+
+def stage_force_max(stage) -> float:
+    """Largest force a stage's parameters can add [N] (its force rows' bounds)."""
+    return float(sum(max(abs(lo), abs(hi)) * float(np.linalg.norm(b[0:3]))
+                     for b, (lo, hi) in zip(stage.basis, stage.bounds, strict=True)))
+
+
+def load_joint(problem, objects: dict, body: str, host: str, name: str):
+    """A body resting on ``host`` presses on it with its weight: a ``support`` link from
+    the body at its base centre, z into the host (down)."""
+    st = objects[body]
+    m = problem.scene.movable(body)
+    X_down = compose(st.pose, const(pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0),
+                                            np.zeros(3))))
+    joint = chain.Joint(chain.SupportModel(), (body, host), X_down, f"{name}/{body}_load",
+                        f"the {body}")
+    return Body(body, m.mass, st.pose[0] + st.pose[1] @ ca.DM(m.com_O)), joint
 
 
 def grip_var(ws: NLPWorkspace, gr, robot: str, k: int) -> ca.SX:

@@ -57,11 +57,13 @@ def test_push_twist_setting_all_contacts_fingertips_narrow(push_twist_plans):
         if a["fixture"] == "surface:red_mat":
             by_contact.setdefault(a["contact"], a)
     assert {"grasp", "fingertips", "palm", "tool"} <= set(by_contact)
-    bands = {c: a["push_band"] for c, a in by_contact.items()}
+    assert all(a["band"]["param"] == "push" and a["band"]["unit"] == "N"
+               for a in by_contact.values())
+    bands = {c: a["band"]["verified"] for c, a in by_contact.items()}
     assert all(b is not None for b in bands.values()), bands  # verified by the full NLP
     for a in by_contact.values():  # the verified band lies inside the statics outer bound
-        assert a["statics_band"][0] <= a["push_band"][0] <= a["push_band"][1] <= \
-            a["statics_band"][1]
+        b = a["band"]
+        assert b["statics"][0] <= b["verified"][0] <= b["verified"][1] <= b["statics"][1]
     # hand calculations: fingertips F >= 0.25 / (0.6 * 0.012 * 1.0) = 34.7 N, palm 26.0 N,
     # tool 23.1 N, grasp: the 10 N task minimum; all capped by the 40 N controller limit
     assert bands["fingertips"][0] == pytest.approx(34.72, abs=0.05)
@@ -133,7 +135,8 @@ def test_cli_infeasible_exit_1_and_params():
     r = run_cli("params", "bottle")
     assert r.returncode == 0
     rows = dict(line.split(" ", 1) for line in r.stdout.splitlines())
-    assert rows["friction.bottle.table"] == "0.15 -" and rows["mass.bottle"] == "0.3 kg"
+    assert rows["friction.bottle.table"] == "0.15 - normal(0.15, 0.03)"  # + distribution
+    assert rows["friction.pad.cap"] == "0.6 - fixed(0.6)" and rows["mass.bottle"] == "0.3 kg"
 
 
 def test_time_limit_gives_typed_timeout():
@@ -194,7 +197,7 @@ def test_mat_friction_holds_by_hand_calculation(push_twist_plans):
             total[2] -= 9.81 * p.scene.movable("pusher").mass
         N = -(total[2] - 9.81 * m.mass)  # table normal force (push + weight)
         lhs = (total[0] ** 2 + total[1] ** 2) / (mu * N) ** 2 + \
-            total[5] ** 2 / (mu * N * 0.6 * m.base_radius) ** 2
+            total[5] ** 2 / (mu * N * 0.6 * m.footprint.radius) ** 2
         assert N > 0 and lhs <= 1.0 + 1e-6, (plan.strategy, lhs)
 
 
@@ -206,7 +209,7 @@ def test_higher_table_friction_makes_table_fixturing_feasible():
     assert plan.status is Status.SOLVED and len(plan.strategy) == 1
     act = _forceful(plan)
     assert act["fixture"] == "surface:table"
-    assert act["statics_band"][0] == pytest.approx(0.25 / (0.6 * 0.04 * 0.3) - 0.3 * 9.81,
-                                                   abs=0.01)
-    assert act["push_band"] is not None and act["push_band"][0] >= act["statics_band"][0]
+    band = act["band"]
+    assert band["statics"][0] == pytest.approx(0.25 / (0.6 * 0.04 * 0.3) - 0.3 * 9.81, abs=0.01)
+    assert band["verified"] is not None and band["verified"][0] >= band["statics"][0]
     assert_executable(plan)

@@ -28,8 +28,17 @@ import pinocchio as pin
 from lgp_force.geometry import Shape
 from lgp_force.params import FRICTION_RANGE, Param, ParameterError, ParamTable, friction_param
 from lgp_force.robot import MAX_OPENING_M, PALM_DEPTH
-from lgp_force.scene import Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
-from lgp_force.tasks import GraspKind, GraspSpec, GripperSpec, HandPatch, PushTwistTask, ToolSpec
+from lgp_force.scene import Footprint, Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
+from lgp_force.tasks import (
+    ContactModel,
+    ForcefulTask,
+    GraspKind,
+    GraspSpec,
+    GripperSpec,
+    HandPatch,
+    ToolSpec,
+    WrenchStage,
+)
 
 POS = (1e-6, 10.0)  # generic positive length range [m]
 
@@ -116,7 +125,8 @@ def bottle_object(P: ParamTable, X_W: pin.SE3, support: str) -> Movable:
         "cap_top": _tr(0, 0, hB + hc),
     }
     com = (0.0, 0.0, 0.45 * hB)
-    return Movable("bottle", parts, P["mass.bottle"], com, "bottle", rb, frames, X_W, support)
+    return Movable("bottle", parts, P["mass.bottle"], com, "bottle", Footprint("disc", (rb,)),
+                   frames, X_W, support)
 
 
 def pusher_object(P: ParamTable) -> Movable:
@@ -129,7 +139,7 @@ def pusher_object(P: ParamTable) -> Movable:
     )
     frames = {"base": pin.SE3.Identity(), "rod": _tr(0, 0, tip)}
     return Movable("pusher", parts, P["mass.pusher"], (0.0, 0.0, tip + rod / 2), "rubber_tip",
-                   rt, frames, _tr(*PUSHER_XY, 0.0), "table")
+                   Footprint("disc", (rt,)), frames, _tr(*PUSHER_XY, 0.0), "table")
 
 
 def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...],
@@ -194,15 +204,24 @@ def hand_patches(P: ParamTable) -> dict[str, HandPatch]:
     }
 
 
-def push_twist_task(P: ParamTable) -> PushTwistTask:
+def push_twist_task(P: ParamTable) -> ForcefulTask:
+    """Push down on the cap and twist it open: applied TO the bottle at the cap top F (z
+    out of the face), ``w_F = (0, 0, 0, 0, 0, tau) + F (0, 0, -1, 0, 0, 0)``: the twist
+    ``tau`` (counter-clockwise seen from above: opening) plus a push ``F`` in
+    [task.push_min, task.push_max] (the controller's commanded-force limit), a decision
+    variable whose feasible band the plan reports."""
     # TCP height h above the cap's centre: the pads (radius 0.008) stay on the cap (h <=
     # height.cap / 2 - 0.008 = 0.007) and the closed fingertips (spheres of 0.015 at the
     # TCP's height, right above the body's rim) stay 2 mm above the body (h >= 0.002)
     cap_grasp = GraspSpec("bottle", "cap", GraspKind.TOP,
                           (0.002, P["height.cap"] / 2 - P["radius.pad"]), P["radius.cap"], "cap",
                           "bottle/cap")
-    return PushTwistTask("bottle", "cap_top", P["task.push_min"], P["task.push_max"],
-                         P["task.twist"], P["radius.cap"], "cap", cap_grasp, "bottle/cap")
+    stage = WrenchStage("push_twist", (0.0, 0.0, 0.0, 0.0, 0.0, P["task.twist"]),
+                        basis=((0.0, 0.0, -1.0, 0.0, 0.0, 0.0),), params=("push",),
+                        bounds=((P["task.push_min"], P["task.push_max"]),), units=("N",),
+                        band="push")
+    return ForcefulTask("bottle", "cap_top", stage, P["radius.cap"], "cap", cap_grasp,
+                        "bottle/cap", "twist")
 
 
 def grasps(P: ParamTable) -> dict[str, GraspSpec]:
@@ -224,5 +243,7 @@ def grasps(P: ParamTable) -> dict[str, GraspSpec]:
 
 
 def tool(P: ParamTable) -> ToolSpec:
+    """The pusher: its rubber tip (a patch, z_J down out of the tip) pressed along its axis."""
     return ToolSpec("pusher", grasps(P)["pusher"], pin.SE3(np.diag([1.0, -1.0, -1.0]),
-                    np.zeros(3)), P["radius.pusher_tip"], "rubber_tip", "pusher/tip")
+                    np.zeros(3)), ContactModel.PATCH, P["radius.pusher_tip"], "rubber_tip",
+                    ("pusher/tip",), (0.0, 0.0, 1.0))
