@@ -216,6 +216,7 @@ class ChainRecord:
     links: list[ChainLink] = field(default_factory=list)
     bodies: list[Body] = field(default_factory=list)
     what: dict[str, str] = field(default_factory=dict)  # term label -> description
+    chain_of: dict[str, str] = field(default_factory=dict)  # term label -> its chain
 
 
 def weight(body: Body) -> ca.SX:
@@ -231,6 +232,7 @@ def hold(ws, k, joint: Joint, w_W, p_W, rec: ChainRecord, chain: str) -> ca.SX:
     params = joint.model.add(ws, k, joint.label, w_J)
     rec.links.append(ChainLink(chain, joint.model.name, joint.between, joint.X_W, w_J, params))
     rec.what[joint.label] = joint.what
+    rec.chain_of[joint.label] = chain
     return w_J
 
 

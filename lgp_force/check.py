@@ -15,11 +15,14 @@
    moved);
 7. timing (velocity limits and rest-to-rest trapezoid minimum times);
 8. payload along carrying motions (joint torques and the grasp limit surface, DESIGN 3(a));
-9. the planner's own term margins.
+9. the planner's own term margins;
+10. the forceful chains (``keyframe.chains``): every link's model (grasp, patch, support,
+    cone hull with its load model, rigid) and every listed body's equilibrium.
 
 Independence: nothing of the planner is used. The checker reads only the plan JSON, the
 Panda URDF / SRDF of ``example-robot-data`` (the FULL 9-joint model, finger joints set to
-``gripper_opening / 2``), and evaluates the physics with Pinocchio, coal and numpy.
+``gripper_opening / 2``), and evaluates the physics with Pinocchio, coal and numpy (the
+friction-cone hull with its own HiGHS LP, ``scipy.optimize.linprog``).
 
 Collision rules as implemented (signed distance >= -1e-4 m unless said otherwise):
 
@@ -43,8 +46,10 @@ Frames and units: W is the world (z up, table top at z = 0); a robot's URDF root
 seconds, newtons, newton metres, kilograms. Poses in the JSON are ``[x, y, z, qx, qy, qz,
 qw]``; internally they are 4x4 homogeneous matrices.
 
-Command line: ``lgp-force check PLAN.json [--step RAD] [--quiet]`` (exit 0 clean, 1 on any
-violation, 2 if the file is not a readable solved plan@2).
+Command line: ``lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]``
+(exit 0 clean, 1 on any violation, 2 if the file is not a readable solved plan@2);
+``--mc`` adds :mod:`lgp_force.montecarlo`'s estimate of the probability that the chains hold
+under the plan's friction distributions (N samples, default 10^4).
 """
 
 from __future__ import annotations
@@ -473,6 +478,278 @@ def patch_utilisation(w_C: np.ndarray, *, mu: float, r: float, c: float
     return N, float(fric), float(cop)
 
 
+#: Load models of the friction-cone hull's corner normal forces that the checker knows.
+CONE_HULL_LOAD_MODELS = ("simply_supported_beam",)
+CONE_HULL_SCALE_CAP = 1e6  # LP scale bound: hull utilisations below 1e-6 count as 1e-6
+CORNER_TOL = 1e-6  # [m] cone-hull corners on the load model's supports
+
+
+def _fmt_v(v) -> str:
+    return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+
+
+def _hull_scale(P: np.ndarray, N: np.ndarray, mu: float, m: int, target: np.ndarray
+                ) -> tuple[float, str]:
+    """Largest s in [0, CONE_HULL_SCALE_CAP] with ``s * target`` = (f_x, f_y, tau_z) in the
+    friction-cone hull of corners P (k x 2) with normal forces N >= 0 (k,) and m
+    generators: an LP over lambda (k m, corner-major) and s, solved with HiGHS. Returns
+    ``(s, "")`` or ``(nan, reason)`` when the LP fails."""
+    from scipy.optimize import linprog
+
+    F = mu * float(N.sum())
+    if F <= 0.0:
+        return 0.0, ""
+    ell = max(float(np.max(np.linalg.norm(P, axis=1))), 1e-9)
+    a = 2.0 * math.pi * np.arange(m) / m
+    d = np.stack([np.cos(a), np.sin(a)], axis=1)  # (m, 2) generators
+    fx = mu * N[:, None] * d[None, :, 0]  # (k, m) corner forces of each generator
+    fy = mu * N[:, None] * d[None, :, 1]
+    tz = P[:, 0, None] * fy - P[:, 1, None] * fx  # (p_i x f)_z
+    k = len(N)
+    scale = np.array([F, F, F * ell])  # rows normalised for conditioning
+    A_eq = np.zeros((3, k * m + 1))
+    A_eq[:, :-1] = np.stack([fx.ravel(), fy.ravel(), tz.ravel()]) / scale[:, None]
+    A_eq[:, -1] = -target / scale
+    A_ub = np.zeros((k, k * m + 1))
+    for i in range(k):
+        A_ub[i, i * m:(i + 1) * m] = 1.0
+    c = np.zeros(k * m + 1)
+    c[-1] = -1.0
+    bounds = [(0.0, None)] * (k * m) + [(0.0, CONE_HULL_SCALE_CAP)]
+    res = linprog(c, A_ub=A_ub, b_ub=np.ones(k), A_eq=A_eq, b_eq=np.zeros(3), bounds=bounds,
+                  method="highs", options={"primal_feasibility_tolerance": 1e-10,
+                                           "dual_feasibility_tolerance": 1e-10})
+    if res.status != 0:
+        return math.nan, f"HiGHS status {res.status}: {res.message}"
+    return float(res.x[-1]), ""
+
+
+def cone_hull_utilisation(w_P: np.ndarray, *, mu: float, corners, normal_forces,
+                          generators: int = 8, length: float, width: float,
+                          load_model: str = "simply_supported_beam") -> dict:
+    """Friction-cone hull of a polygonal footprint on its support (DESIGN 3(c), paper
+    section 5.2, Erdmann 1994), from the link's numbers alone.
+
+    Frame P: origin at the footprint's centre, z = normal INTO the supported body b (up
+    for a beam lying on a table), x along the footprint's length L, y across its width W
+    [m]. ``w_P = (f, tau)`` is the wrench the support exerts on b, in P's axes about its
+    origin [N, N m]. Corner i at ``p_i = corners[i]`` (k x 2, P's x-y plane) carries the
+    normal force ``N_i = normal_forces[i]`` [N]; a normal force N at (x, y) gives the
+    torque (y N, -x N, 0). Checks, forces to ``t_f = 1e-6 (1 + |f_z|)`` N:
+
+    1. ``"normal"``: every ``N_i >= -t_f`` (no corner pulls);
+    2. ``"sum"``: ``|sum_i N_i - f_z| <= t_f``;
+    3. ``"load"`` (``load_model`` simply_supported_beam): supports at x = -L/2 (the corners
+       with x < 0 share the reaction R_0 equally) and x = +L/2 (R_L); ``R_0 + R_L = f_z``
+       and ``tau_y = (L/2)(R_0 - R_L)``, i.e. ``R_0 = f_z/2 + tau_y/L``, ``R_L = f_z/2 -
+       tau_y/L``; every listed N_i within t_f of the model's. ``"corners"``: the corners
+       lie on the supports, ``|x_i| = L/2`` and ``|y_i| <= W/2`` (1e-6 m);
+    4. ``"tip"``: no tipping about the long edges, utilisation ``|tau_x| / ((W/2) f_z)``
+       <= 1 + SURFACE_TOL;
+    5. ``"hull"``: corner i with generators ``d_j = (cos 2 pi j/m, sin 2 pi j/m)``, m =
+       ``generators``, supplies ``f_i = mu N_i sum_j lambda_ij d_j`` with ``lambda_ij >= 0``,
+       ``sum_j lambda_ij <= 1`` (a negative N_i counts as 0). The LP ``max s  s.t.
+       sum_ij mu N_i lambda_ij (d_j, p_i x d_j) = s (f_x, f_y, tau_z)``, ``0 <= s <= 1e6``
+       (scipy.optimize.linprog, HiGHS) gives the utilisation ``1/s``; holds when ``s >= 1
+       - 1e-6``. A zero in-plane wrench has utilisation 0; with the N_i fixed the
+       utilisation scales exactly as ``mu0 / mu``.
+
+    Returns a dict: ``normal_min`` [N], ``sum_error`` [N] (``sum N_i - f_z``), ``R_0``,
+    ``R_L`` [N], ``model_normal_forces`` (k,) [N], ``load_error`` [N] (largest |listed -
+    model|), ``tip`` and ``hull`` (utilisations, <= 1 hold; ``hull`` is NaN when the LP
+    failed), ``scale`` (s; inf for a zero in-plane wrench) and ``failures``: ``{check name:
+    message naming the numbers}`` of the failed checks (empty: the link holds; malformed
+    numbers fail as ``"params"``).
+    """
+    w = np.asarray(w_P, float).ravel()
+    P = np.asarray(corners, float)
+    N = np.asarray(normal_forces, float).ravel()
+    out: dict = {"normal_min": math.nan, "sum_error": math.nan, "R_0": math.nan,
+                 "R_L": math.nan, "model_normal_forces": np.full(len(N), math.nan),
+                 "load_error": math.nan, "tip": math.nan, "hull": math.nan,
+                 "scale": math.nan, "failures": {}}
+    fail = out["failures"]
+    m = int(generators) if float(generators) == int(generators) else -1
+    L, W, mu = float(length), float(width), float(mu)
+    bad = []
+    if w.size != 6:
+        bad.append(f"w has {w.size} entries, not 6")
+    if P.ndim != 2 or P.shape[1:] != (2,) or len(P) == 0:
+        bad.append(f"corners {np.asarray(corners).tolist()} is not a k x 2 list")
+    elif len(N) != len(P):
+        bad.append(f"{len(N)} normal forces for {len(P)} corners")
+    if m < 3:
+        bad.append(f"generators = {generators!r} (an integer >= 3)")
+    if not (L > 0 and W > 0 and mu >= 0):
+        bad.append(f"length {L:g} m, width {W:g} m, mu {mu:g} (need L, W > 0, mu >= 0)")
+    if load_model not in CONE_HULL_LOAD_MODELS:
+        bad.append(f"unknown load model {load_model!r} (known: "
+                   f"{', '.join(CONE_HULL_LOAD_MODELS)})")
+    if not np.all(np.isfinite(w)) or not np.all(np.isfinite(P)) or \
+            not np.all(np.isfinite(N)):
+        bad.append("non-finite numbers")
+    if bad:
+        fail["params"] = "cone hull: " + "; ".join(bad)
+        return out
+    fz, tau_x, tau_y = float(w[2]), float(w[3]), float(w[4])
+    tol = 1e-6 * (1.0 + abs(fz))
+
+    # 1. no corner pulls
+    i = int(np.argmin(N))
+    out["normal_min"] = float(N[i])
+    if N[i] < -tol:
+        fail["normal"] = (f"cone hull: corner {i} pulls (N_{i} = {N[i]:.6g} N < 0; corner "
+                          f"normal forces {_fmt_v(N)} N)")
+    # 2. the corner forces carry the normal force
+    out["sum_error"] = float(N.sum()) - fz
+    if abs(out["sum_error"]) > tol:
+        fail["sum"] = (f"cone hull: corner normal forces {_fmt_v(N)} N sum to "
+                       f"{N.sum():.6g} N, the wrench's f_z is {fz:.6g} N")
+    # 3. the load model reproduces them from the wrench alone
+    x, y = P[:, 0], P[:, 1]
+    off_x = float(np.max(np.abs(np.abs(x) - L / 2)))
+    off_y = float(np.max(np.abs(y))) - W / 2
+    if off_x > CORNER_TOL or off_y > CORNER_TOL:
+        fail["corners"] = (f"cone hull: corners {P.tolist()} m are not on the beam's supports "
+                           f"(x = +-L/2 = +-{L / 2:g} m, |y| <= W/2 = {W / 2:g} m)")
+    end0, endL = x < 0.0, x > 0.0
+    R_0, R_L = 0.5 * fz + tau_y / L, 0.5 * fz - tau_y / L
+    out["R_0"], out["R_L"] = R_0, R_L
+    if end0.any() and endL.any():
+        model = np.where(end0, R_0 / max(int(end0.sum()), 1), R_L / max(int(endL.sum()), 1))
+        model[~(end0 | endL)] = math.nan  # a corner at x = 0 is on no support
+        out["model_normal_forces"] = model
+        err = np.abs(N - model)
+        out["load_error"] = float(np.max(np.nan_to_num(err, nan=math.inf)))
+        if out["load_error"] > tol:
+            fail["load"] = (f"cone hull: simply supported beam (L = {L:g} m): f_z {fz:.6g} N, "
+                            f"tau_y {tau_y:.6g} N m give R_0 = {R_0:.6g} N, R_L = {R_L:.6g} N, "
+                            f"corner forces {_fmt_v(model)} N; listed {_fmt_v(N)} N")
+    else:
+        out["load_error"] = math.inf
+        fail["load"] = (f"cone hull: corners {P.tolist()} m: the simply supported beam needs "
+                        f"corners at both ends (x < 0 and x > 0)")
+    # 4. no tipping about the long edges
+    cap = 0.5 * W * fz
+    out["tip"] = abs(tau_x) / cap if cap > 0 else (0.0 if abs(tau_x) <= 1e-12 else math.inf)
+    if out["tip"] > 1.0 + SURFACE_TOL:
+        fail["tip"] = (f"cone hull: tips about a long edge: |tau_x| = {abs(tau_x):.6g} N m > "
+                       f"(W/2) f_z = {cap:.6g} N m (utilisation {out['tip']:.4f})")
+    # 5. the in-plane wrench lies in the friction-cone hull
+    target = np.array([w[0], w[1], w[5]])
+    if not np.any(target):
+        out["scale"], out["hull"] = math.inf, 0.0
+    else:
+        s, why = _hull_scale(P, np.clip(N, 0.0, None), mu, m, target)
+        out["scale"] = s
+        if why:
+            fail["hull"] = f"cone hull: the LP failed ({why})"
+        else:
+            out["hull"] = 1.0 / s if s > 0 else math.inf
+            if s < 1.0 - 1e-6:
+                fail["hull"] = (f"cone hull: (f_x, f_y, tau_z) = {_fmt_v(target)} N, N m is "
+                                f"outside the friction-cone hull (mu {mu:g}, {m} generators, "
+                                f"corner forces {_fmt_v(N)} N): utilisation "
+                                f"{out['hull']:.4f} (scale {s:.4f} < 1)")
+    return out
+
+
+@dataclass(frozen=True)
+class LinkTerm:
+    """One stability term of a chain link at the plan's friction.
+
+    ``ok``: the term holds; ``message``: what fails, with its numbers ("" when ok; the
+    three terms of a patch share one message). Friction terms have ``mu_power`` p > 0 and
+    the utilisation ``u`` at the link's ``mu`` (holds when ``u <= 1 + SURFACE_TOL``); with
+    every force fixed it scales exactly as ``u(mu') = u (mu / mu')^p`` (p = 2: the grasp
+    and patch friction ellipsoids, p = 1: the cone hull), ``pair`` naming the materials.
+    Terms with p = 0 do not depend on friction.
+    """
+
+    name: str
+    ok: bool
+    message: str = ""
+    utilisation: float | None = None
+    mu_power: int = 0
+    mu: float | None = None
+    pair: tuple[str, str] | None = None
+
+    def needed_mu(self) -> float:
+        """The smallest friction coefficient for which the term holds: ``mu (u / (1 +
+        SURFACE_TOL))^(1/p)`` (0 for u = 0, inf for an infinite or NaN u); a term with p
+        = 0 needs 0 when it holds and inf (nothing helps) when it does not."""
+        if self.mu_power == 0:
+            return 0.0 if self.ok else math.inf
+        u = self.utilisation
+        if u is None or not u < math.inf:  # NaN too
+            return math.inf
+        return float(self.mu) * (max(u, 0.0) / (1.0 + SURFACE_TOL)) ** (1.0 / self.mu_power)
+
+
+def _pair(prm: dict) -> tuple[str, str] | None:
+    p = prm.get("pair")
+    if isinstance(p, (list, tuple)) and len(p) == 2 and all(isinstance(s, str) for s in p):
+        return (p[0], p[1])
+    return None
+
+
+def link_terms(ln: dict) -> tuple[LinkTerm, ...]:
+    """The stability terms of one ``keyframe.chains[].links[]`` entry (docs/plan_format.md)
+    evaluated from its numbers alone: ``grasp`` (limit surface), ``patch`` (unilateral,
+    friction, centre of pressure), ``support`` (unilateral), ``cone_hull`` (corners, normal
+    forces, their sum, the load model, tipping, the friction-cone hull:
+    :func:`cone_hull_utilisation`), ``rigid`` (none: a kinematic pair, its wrench enters
+    the equilibrium only). An unknown model, or missing / malformed numbers, is one failing
+    term."""
+    model = ln.get("model")
+    try:
+        return _link_terms(model, np.asarray(ln["w"], float), ln.get("params") or {})
+    except (KeyError, TypeError, ValueError) as exc:
+        return (LinkTerm("params", False, f"{model} link: params missing or malformed "
+                                          f"({type(exc).__name__}: {exc})"),)
+
+
+def _link_terms(model: str | None, w: np.ndarray, prm: dict) -> tuple[LinkTerm, ...]:
+    pair = _pair(prm)
+    if model == "grasp":
+        u = grasp_utilisation(w, grip_N=prm["N"], mu=prm["mu"], pad_radius=prm["r"],
+                              c=prm["c"], round_axis=prm.get("round_axis"),
+                              round_radius=prm.get("R"))
+        return (LinkTerm("grasp limit surface", u <= 1.0 + SURFACE_TOL,
+                         f"grasp limit surface at {u:.4f} > 1", u, 2, float(prm["mu"]), pair),)
+    if model == "patch":
+        N, fric, cop = patch_utilisation(w, mu=prm["mu"], r=prm["r"], c=prm["c"])
+        msg = (f"patch N {N:.4g} N, friction {fric:.4f}, centre of pressure {cop:.4f} "
+               f"(limits 0, 1, 1)")
+        return (LinkTerm("patch unilateral", N >= -SURFACE_TOL, msg),
+                LinkTerm("patch friction", fric <= 1.0 + SURFACE_TOL, msg, fric, 2,
+                         float(prm["mu"]), pair),
+                LinkTerm("patch centre of pressure", cop <= 1.0 + SURFACE_TOL, msg))
+    if model == "support":
+        return (LinkTerm("support unilateral", w[2] >= -SURFACE_TOL,
+                         f"a support pulls ({w[2]:.4g} N)"),)
+    if model == "rigid":
+        return ()
+    if model == "cone_hull":
+        r = cone_hull_utilisation(w, mu=prm["mu"], corners=prm["corners"],
+                                  normal_forces=prm["normal_forces"],
+                                  generators=prm.get("generators", 8), length=prm["length"],
+                                  width=prm["width"],
+                                  load_model=prm.get("load_model", "simply_supported_beam"))
+        fail = r["failures"]
+        terms = [LinkTerm(f"cone hull {n}", n not in fail, fail.get(n, ""))
+                 for n in ("params", "corners", "normal", "sum", "load", "tip")]
+        u = r["hull"]
+        if math.isnan(u):  # malformed numbers or a failed LP: friction cannot help
+            terms.append(LinkTerm("cone hull friction", False,
+                                  fail.get("hull") or fail.get("params", "")))
+        else:
+            terms.append(LinkTerm("cone hull friction", "hull" not in fail,
+                                  fail.get("hull", ""), u, 1, float(prm["mu"]), pair))
+        return tuple(terms)
+    return (LinkTerm("model", False, f"unknown model {model!r}"),)
+
+
 # --------------------------------------------------------------------- collision sets
 
 
@@ -776,11 +1053,13 @@ class _Run:
                       f"+-{eff[j]:g} N m")
 
     def check_chains(self, f: int, tcp: dict) -> None:
-        """Every joint of the keyframe's forceful chains from its numbers alone: grasp limit
-        surfaces, patch contacts (unilateral, friction, centre of pressure), unilateral
-        supports; a hand's grasp frame is its TCP (1 mm, 1 degree); and every listed body
-        is in equilibrium: the wrenches on it (``a`` exerts ``w`` on ``b``; reactions on
-        ``a``) plus its weight sum to zero (1e-6 N, N m)."""
+        """Every joint of the keyframe's forceful chains from its numbers alone
+        (:func:`link_terms`): grasp limit surfaces, patch contacts (unilateral, friction,
+        centre of pressure), unilateral supports, friction-cone hulls with their load model
+        (:func:`cone_hull_utilisation`), rigid pairs (no limit); a hand's grasp frame is its
+        TCP (1 mm, 1 degree); and every listed body is in equilibrium: the wrenches on it
+        (``a`` exerts ``w`` on ``b``; reactions on ``a``) plus its weight sum to zero (1e-6
+        N, N m)."""
         fr, label = self.frames[f], self.frame_label(f)
         chains = fr.get("chains") or []
         bodies = {b["name"]: b for ch in chains for b in ch.get("bodies", [])}
@@ -792,33 +1071,19 @@ class _Run:
                 X = _pose(ln["X_W"])
                 R, p = X[:3, :3], X[:3, 3]
                 w = np.asarray(ln["w"], float)
-                prm, model = ln.get("params", {}), ln.get("model")
                 a, b = ln["between"]
-                if model == "grasp":
-                    u = grasp_utilisation(w, grip_N=prm["N"], mu=prm["mu"],
-                                          pad_radius=prm["r"], c=prm["c"],
-                                          round_axis=prm.get("round_axis"),
-                                          round_radius=prm.get("R"))
-                    if u > 1.0 + SURFACE_TOL:
-                        self.fail(f"{where}: grasp limit surface at {u:.4f} > 1")
-                    if a in tcp:
-                        T = tcp[a]
-                        dp = float(np.linalg.norm(T[:3, 3] - p))
-                        ang = _rot_angle(T[:3, :3], R)
-                        if dp > RIDE_POS_TOL or ang > RIDE_ROT_TOL:
-                            self.fail(f"{where}: grasp frame is {dp * 1e3:.2f} mm / "
-                                      f"{math.degrees(ang):.2f} deg off {a}'s TCP")
-                elif model == "patch":
-                    N, fric, cop = patch_utilisation(w, mu=prm["mu"], r=prm["r"], c=prm["c"])
-                    if N < -SURFACE_TOL or fric > 1.0 + SURFACE_TOL or \
-                            cop > 1.0 + SURFACE_TOL:
-                        self.fail(f"{where}: patch N {N:.4g} N, friction {fric:.4f}, "
-                                  f"centre of pressure {cop:.4f} (limits 0, 1, 1)")
-                elif model == "support":
-                    if w[2] < -SURFACE_TOL:
-                        self.fail(f"{where}: a support pulls ({w[2]:.4g} N)")
-                else:
-                    self.fail(f"{where}: unknown model {model!r}")
+                said: list[str] = []
+                for t in link_terms(ln):
+                    if not t.ok and t.message not in said:
+                        said.append(t.message)
+                        self.fail(f"{where}: {t.message}")
+                if ln.get("model") == "grasp" and a in tcp:
+                    T = tcp[a]
+                    dp = float(np.linalg.norm(T[:3, 3] - p))
+                    ang = _rot_angle(T[:3, :3], R)
+                    if dp > RIDE_POS_TOL or ang > RIDE_ROT_TOL:
+                        self.fail(f"{where}: grasp frame is {dp * 1e3:.2f} mm / "
+                                  f"{math.degrees(ang):.2f} deg off {a}'s TCP")
                 f_W = R @ w[:3]
                 w_O = np.concatenate([f_W, R @ w[3:] + np.cross(p, f_W)])  # about W's origin
                 if b in total:
@@ -854,7 +1119,7 @@ class _Run:
                         self.fail(f"{label}: grasp {name} {side} pad is {d * 1e3:+.2f} mm from "
                                   f"the surface of {part.name} (|d| <= "
                                   f"{CONTACT_TOL * 1e3:g} mm)")
-            elif kind == "patch":
+            elif kind in ("patch", "rigid"):
                 self.check_patch(label, c, part, shapes[name], bodies)
             else:
                 self.fail(f"{label}: unknown contact kind {kind!r}")
@@ -876,19 +1141,24 @@ class _Run:
                 self.fail(f"{label}: patch {name} on {part.name}: z axis is "
                           f"{math.degrees(ang):.2f} deg off the face's inward normal")
         by = c.get("by", "hand")
-        if by == "hand":
-            idx = np.nonzero(self.panda.hand)[0]
-            d = min(_distance(robot.geoms[i], robot.T[0, i], part.geometry, part.X) for i in idx)
-            who = f"{name}'s hand"
-        elif by in bodies:
-            d = _distance(bodies[by].geometry, bodies[by].X, part.geometry, part.X)
-            who = by
-        else:
-            self.fail(f"{label}: patch {name} on {part.name}: unknown toucher {by!r}")
-            return
-        if abs(d) > CONTACT_TOL:
-            self.fail(f"{label}: patch {name} on {part.name}: {who} is at signed distance "
-                      f"{d * 1e3:+.2f} mm (must touch within {CONTACT_TOL * 1e3:g} mm)")
+        for toucher in (by if isinstance(by, list) else [by]):
+            if toucher == "hand":
+                idx = np.nonzero(self.panda.hand)[0]
+                d = min(_distance(robot.geoms[i], robot.T[0, i], part.geometry, part.X)
+                        for i in idx)
+                who = f"{name}'s hand"
+            elif toucher in bodies:
+                d = _distance(bodies[toucher].geometry, bodies[toucher].X, part.geometry,
+                              part.X)
+                who = toucher
+            else:
+                self.fail(f"{label}: {c['kind']} {name} on {part.name}: unknown toucher "
+                          f"{toucher!r}")
+                continue
+            if abs(d) > CONTACT_TOL:
+                self.fail(f"{label}: {c['kind']} {name} on {part.name}: {who} is at signed "
+                          f"distance {d * 1e3:+.2f} mm (must touch within "
+                          f"{CONTACT_TOL * 1e3:g} mm)")
 
     # ------------------------------------------------------------------ motions
     def check_motions(self) -> None:
@@ -1011,7 +1281,9 @@ class _Run:
         self.run_blocks(blocks, scope)
 
         if straight:
-            self.check_straight(label, scope, T_tcp)
+            # the keyframe this segment enters (approach) or leaves (retreat)
+            f = k + 2 if phase == "approach" else k + 1
+            self.check_straight(label, scope, T_tcp, self.tool_axes(f, name))
         if m.get("payload") is not None:
             self.check_payload(label, scope, m, arm, Q, T_tcp, op)
 
@@ -1045,7 +1317,25 @@ class _Run:
                 self.fail(f"{label} segment {s}: dt {dt:.4f} s < rest-to-rest trapezoid "
                           f"minimum {T_min:.4f} s")
 
-    def check_straight(self, label: str, scope: _Scope, T_tcp: np.ndarray) -> None:
+    def tool_axes(self, f: int, name: str) -> list[np.ndarray]:
+        """The axes of the contact frames of ``name``'s tool contacts (patch or rigid
+        jaw, ``by`` a tool body) at frame f: a tool may be pressed along its patch normal
+        or slid onto a part along its jaw's axes."""
+        if not 0 <= f < len(self.frames):
+            return []
+        out = []
+        for c in self.frames[f].get("contact_geometry") or []:
+            by = c.get("by")
+            if c.get("robot") == name and c.get("kind") in ("patch", "rigid") and \
+                    by not in (None, "hand"):
+                R = _pose(c["X_W"])[:3, :3]
+                out.extend(R[:, j] for j in range(3))
+        return out
+
+    def check_straight(self, label: str, scope: _Scope, T_tcp: np.ndarray,
+                       tool_axes: Sequence[np.ndarray] = ()) -> None:
+        """A straight TCP line of at least 50 mm with a fixed orientation, along the TCP's
+        z axis, the world's z axis or an axis of the tool contact it makes or breaks."""
         p0, p1 = T_tcp[0, :3, 3], T_tcp[-1, :3, 3]
         axis = p1 - p0
         length = float(np.linalg.norm(axis))
@@ -1054,9 +1344,12 @@ class _Run:
         else:
             a_tcp = _line_angle(axis, T_tcp[0, :3, 2])
             a_world = _line_angle(axis, np.array([0.0, 0.0, 1.0]))
-            if min(a_tcp, a_world) > ANGLE_TOL:
+            a_tool = min((_line_angle(axis, a) for a in tool_axes), default=np.pi)
+            if min(a_tcp, a_world, a_tool) > ANGLE_TOL:
                 self.fail(f"{label}: TCP line is {math.degrees(a_tcp):.2f} deg off the TCP z "
-                          f"axis and {math.degrees(a_world):.2f} deg off the world z axis")
+                          f"axis, {math.degrees(a_world):.2f} deg off the world z axis"
+                          + (f" and {math.degrees(a_tool):.2f} deg off the tool contact's "
+                             "axes" if tool_axes else ""))
         P = T_tcp[:, :3, 3]
         u = np.clip((P - p0) @ axis / max(length ** 2, 1e-300), 0.0, 1.0)
         dev = np.linalg.norm(P - (p0 + u[:, None] * axis), axis=1)
@@ -1221,11 +1514,11 @@ def _validate_keyframe_extras(where: str, fr: dict, names: list[str]) -> None:
         _require(isinstance(c, list) and len(c) == 2 and all(isinstance(x, str) for x in c),
                  f"{where}.contacts: {c!r} is not a pair of names")
     for c in fr.get("contact_geometry") or []:
-        _require(isinstance(c, dict) and c.get("kind") in ("grasp", "patch")
+        _require(isinstance(c, dict) and c.get("kind") in ("grasp", "patch", "rigid")
                  and isinstance(c.get("robot"), str) and isinstance(c.get("part"), str),
-                 f"{where}.contact_geometry: {c!r} needs kind grasp|patch, robot, part")
-        _require(c["kind"] != "patch" or _vec(c.get("X_W"), 7),
-                 f"{where}.contact_geometry: patch without an X_W pose")
+                 f"{where}.contact_geometry: {c!r} needs kind grasp|patch|rigid, robot, part")
+        _require(c["kind"] == "grasp" or _vec(c.get("X_W"), 7),
+                 f"{where}.contact_geometry: {c['kind']} without an X_W pose")
     for key, n in (("ee_wrench_W", 6), ("joint_torques", 7)):
         d = fr.get(key) or {}
         _require(isinstance(d, dict), f"{where}.{key} is not an object")
@@ -1283,6 +1576,12 @@ def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--step", type=float, default=0.02, metavar="RAD",
                    help="max joint step between collision samples [rad] (default 0.02)")
     p.add_argument("--quiet", action="store_true", help="print the summary line only")
+    p.add_argument("--mc", type=int, nargs="?", const=10_000, default=None, metavar="N",
+                   help="also estimate, with N friction samples (10000 if N is left out) "
+                        "from the plan's friction map, the probability that every chain "
+                        "holds (lgp_force.montecarlo)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the Monte-Carlo samples (default 0)")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -1294,12 +1593,22 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``check`` for parsed arguments: 0 clean, 1 violations, 2 unreadable input."""
-    if not args.step > 0:
-        print(f"lgp-force check: error: --step must be > 0, got {args.step}", file=sys.stderr)
-        return 2
+    """Run ``check`` for parsed arguments: 0 clean, 1 violations, 2 unreadable input
+    (with ``--mc``: a plan without a usable friction map too). The Monte-Carlo estimate is
+    printed after the summary; it does not change the exit code."""
+    mc, n_mc, seed = None, getattr(args, "mc", None), getattr(args, "seed", 0)
+    for ok, msg in ((args.step > 0, f"--step must be > 0, got {args.step}"),
+                    (n_mc is None or n_mc >= 1, f"--mc must be >= 1 samples, got {n_mc}"),
+                    (seed >= 0, f"--seed must be >= 0, got {seed}")):
+        if not ok:
+            print(f"lgp-force check: error: {msg}", file=sys.stderr)
+            return 2
     try:
         plan = load_plan(args.plan)
+        if n_mc is not None:
+            from lgp_force.montecarlo import monte_carlo
+
+            mc = monte_carlo(plan, n=n_mc, seed=seed)
     except PlanFormatError as exc:
         print(f"lgp-force check: error: {exc}", file=sys.stderr)
         return 2
@@ -1313,11 +1622,13 @@ def run(args: argparse.Namespace) -> int:
         for v in report.violations:
             print(v)
     print(report.summary())
+    if mc is not None:
+        print(mc.summary())
     return 0 if report.ok else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``lgp-force check PLAN.json [--step RAD] [--quiet]``."""
+    """``lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]``."""
     ap = argparse.ArgumentParser(prog="lgp-force check", description=__doc__.split("\n\n")[0])
     _add_arguments(ap)
     return run(ap.parse_args(argv))

@@ -24,7 +24,7 @@ import os
 import sys
 from contextlib import contextmanager
 
-DOMAINS = ("bottle",)
+DOMAINS = ("bottle", "nut")
 
 
 class InputError(Exception):
@@ -41,9 +41,9 @@ class _Parser(argparse.ArgumentParser):
 def _domain_module(name: str):
     if name not in DOMAINS:
         raise InputError(f"unknown domain {name!r}; available: {', '.join(DOMAINS)}")
-    import domains.bottle as mod
+    import importlib
 
-    return mod
+    return importlib.import_module(f"domains.{name}")
 
 
 def _shown(text: str) -> str:

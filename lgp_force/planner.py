@@ -80,30 +80,49 @@ def _forceful(a):
 
 
 def fixture_of(problem, skeleton, i: int) -> FixtureState:
-    """The fixture of action ``i``'s object from the skeleton alone (symbolic): the
-    fixture argument names an arm (a hold), a vise, a body resting on the object, or the
-    surface it stands on; the bodies put down on it earlier (and not picked up again)
-    press on it whatever the fixture (``chain.FixtureState``)."""
+    """The fixture of action ``i``'s object from the skeleton's modes alone (the same
+    resolution the translator makes from the object's state, ``chain.FixtureState``): held
+    by an arm that took hold of it, clamped in a vise closed on it, else its own footprint
+    on what it stands on; bodies put down on it earlier (and not picked up again) press
+    on it whatever the fixture."""
     scene = problem.scene
     obj = problem.data.task.obj
-    fixture = _forceful(skeleton[i])[1]
+    support, held, vise = scene.movable(obj).support, None, None
     loads: list[str] = []
     for a in skeleton[:i]:
         for m in a.modes:
+            o = m.arg("obj")
             region = scene.region(m.arg("surface")) if m.kind is ModeKind.PLACE_ON else None
             if region is not None and region.obj == obj:
-                loads.append(m.arg("obj"))
-            elif m.kind is ModeKind.GRASP and m.arg("obj") in loads:
-                loads.remove(m.arg("obj"))
-    table = scene.table.name
-    loads_t = tuple(sorted(loads))
-    if fixture in [r.name for r in scene.robots]:
-        return FixtureState(table, held_by=fixture, loads=loads_t)
-    if fixture in [v.name for v in scene.vises]:
-        return FixtureState(table, vise=fixture, loads=loads_t)
-    if fixture in loads_t:
-        return FixtureState(scene.movable(obj).support, loads=loads_t)
-    return FixtureState(fixture, loads=loads_t)
+                loads.append(o)
+            elif m.kind is ModeKind.GRASP and o in loads:
+                loads.remove(o)
+            if o != obj:
+                continue
+            if m.kind is ModeKind.HOLD:
+                held = m.arg("arm")
+            elif m.kind is ModeKind.PLACE_ON:
+                support = m.arg("surface")
+            elif m.kind is ModeKind.PLACE_IN_VISE:
+                support = scene.table.name
+            elif m.kind is ModeKind.CLOSE_VISE:
+                vise = m.arg("vise")
+            elif m.kind is ModeKind.OPEN_VISE:
+                vise = None
+    return FixtureState(support, held, vise, tuple(sorted(loads)))
+
+
+def names_fixture(state: FixtureState, fixture: str) -> bool:
+    """Does the skeleton's fixture argument name what ``state`` says holds the object?
+    (A skeleton naming another one -- the table under a held bottle -- duplicates the
+    skeleton that names the real fixture.)"""
+    if state.held_by is not None:
+        return fixture == state.held_by
+    if state.vise is not None:
+        return fixture == state.vise
+    if state.loads:
+        return fixture in state.loads
+    return fixture == state.support
 
 
 @dataclass
@@ -473,7 +492,7 @@ def _geometry_json(rec, v) -> list[dict]:
     out = []
     for j, g in enumerate(rec.geometry):
         d = {"kind": g.kind, "robot": g.robot, "object": g.obj, "part": g.part}
-        if g.kind == "patch":
+        if g.kind in ("patch", "rigid"):
             d.update(by=g.by, X_W=pose7(v["geom"][j]))
         out.append(d)
     return out
@@ -570,7 +589,8 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
     q_cur = {r: m.q_home.copy() for r, m in rmods.items()}
     op_cur = {r: MAX_OPENING_M for r in rmods}
     poses = {m.name: m.X_W_init for m in scene.movables}
-    support = {m.name: frozenset({m.support, scene.table.name}) for m in scene.movables}
+    support = {m.name: frozenset({m.support, scene.table.name, *m.rests_also})
+               for m in scene.movables}
     closed: frozenset = frozenset()
     carried: dict[str, str] = {}  # object -> robot
     held: dict[str, str] = {}
@@ -628,9 +648,12 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
             lowering = pre.carried is not None and pre.carried != (P.data.tool.name if
                                                                      P.data.tool else None)
             rs = _place_support(P, a) if lowering else frozenset()
+            host = _place_host(P, a) if lowering else None
             emit(r, k - 1, "approach", v["q"][r], pre.opening, touch=pre.touch,
                  carry=pre.carried, resting=frozenset((pre.carried, b) for b in rs),
-                 touching=_tool_touching(P, pre), exempt_parts=_tool_parts(P, pre))
+                 touching=_tool_touching(P, pre) | (
+                     {frozenset((pre.carried, host))} if host else frozenset()),
+                 exempt_parts=_tool_parts(P, pre))
         # the keyframe: grasps close, objects change hands, vises change state
         for r in rmods:
             q_cur[r] = np.asarray(v["q"][r], float).copy()
@@ -654,11 +677,22 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
 
 
 def _place_support(problem, action) -> frozenset:
-    """World bodies an object placed by ``action`` rests on (the surface and the table)."""
+    """World bodies an object placed by ``action`` rests on (the surface and the table;
+    only the table under a place on a movable)."""
     for mode in action.modes:
-        if mode.kind is ModeKind.PLACE_ON:
+        if mode.kind is ModeKind.PLACE_ON and problem.scene.region(mode.arg("surface")) is None:
             return frozenset({mode.arg("surface"), problem.scene.table.name})
     return frozenset({problem.scene.table.name})
+
+
+def _place_host(problem, action) -> str | None:
+    """The movable ``action`` puts an object down on (a weight on the beam), if any."""
+    for mode in action.modes:
+        if mode.kind is ModeKind.PLACE_ON:
+            region = problem.scene.region(mode.arg("surface"))
+            if region is not None:
+                return region.obj
+    return None
 
 
 def _tool_touching(problem, aux) -> frozenset:
@@ -807,7 +841,12 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             if f is None:
                 continue
             t0 = time.perf_counter()
-            rel = _relax(ctx, f[0], fixture_of(problem, skel, i))
+            state = fixture_of(problem, skel, i)
+            if not names_fixture(state, f[1]):
+                tree.label_infeasible(tuple(skel[: i + 1]))
+                pruned = True
+                break
+            rel = _relax(ctx, f[0], state)
             timing["nlp_solve_s"] += time.perf_counter() - t0
             if not rel.feasible:
                 tree.label_infeasible(tuple(skel[: i + 1]))

@@ -156,7 +156,7 @@ def _build(ws, problem, contact: str, state: FixtureState, scale) -> tuple[dict,
     chain.fixturing_chain(ws, 0, obj=Body(obj.name, obj.mass, ca.DM(obj.com_O)),
                           w_task_W=w_task, p_task=pF, loads=loads, supports=supports,
                           closing=closing, rec=rec)
-    return forces, rec.what
+    return forces, rec
 
 
 def _margins(ws: NLPWorkspace, x, p) -> list[tuple[str, float]]:
@@ -189,12 +189,34 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
     if not _symmetric(stage):
         return _abstain(task, f"the {stage.name} stage is not symmetric about the task axis "
                               "(the exerter's free angle would have to be fixed)")
+    # both chains together; if that is not conic, each chain alone (dropping the other
+    # chain's terms only enlarges the feasible set: still an outer bound)
+    why = ""
+    for chains in (("exertion", "fixturing"), ("exertion",), ("fixturing",)):
+        try:
+            res = _solve(problem, contact, state, chains)
+        except NotConicError as exc:
+            why = str(exc)
+            continue
+        if len(chains) == 2 or not res.feasible:
+            return res
+    return _abstain(task, f"{why} (an object-relative frame multiplies a variable force; no "
+                          "convex outer bound of both chains is claimed, and neither chain "
+                          "alone is infeasible)")
+
+
+def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResult:
+    """The relaxation with the terms of ``chains`` (raises ``NotConicError``)."""
+    task = problem.data.task
+    stage = task.stage
     results = {}
     modes = ["max_scale"] + (["min_band", "max_band"] if stage.band else [])
     for mode in modes:
         ws = NLPWorkspace()
         scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0) if mode == "max_scale" else 1.0
-        forces, what = _build(ws, problem, contact, state, scale)
+        forces, rec = _build(ws, problem, contact, state, scale)
+        what = rec.what
+        keep = [lb for lb, c in rec.chain_of.items() if c in chains]
         if mode == "max_scale":
             objective = -scale
         else:
@@ -203,18 +225,17 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
         X = ca.vertcat(*ws.x)
         P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
         terms = [(t.name, ca.substitute(g, P, ca.DM(p)), t.kind is TermKind.EQ)
-                 for t, g in zip(ws.terms, ws.g, strict=True)]
-        try:
-            res = solve_socp(ca.substitute(objective, P, ca.DM(p)), X, np.concatenate(ws.lbx),
-                             np.concatenate(ws.ubx), np.concatenate(ws.x0), terms)
-        except NotConicError as exc:
-            return _abstain(task, f"{exc} (an object-relative frame multiplies a variable "
-                                  "force; no convex outer bound is claimed)")
+                 for t, g in zip(ws.terms, ws.g, strict=True)
+                 if any(t.name.startswith(lb) for lb in keep)]
+        res = solve_socp(ca.substitute(objective, P, ca.DM(p)), X, np.concatenate(ws.lbx),
+                         np.concatenate(ws.ubx), np.concatenate(ws.x0), terms)
         split = np.cumsum([v.numel() for v in ws.x])[:-1]
         scales = np.split(np.concatenate(ws.x_scale), split)
         names = dict(zip(ws.x_names, [v * s for v, s in zip(
             np.split(res.x, split), scales, strict=True)], strict=True)) if res.x.size else {}
-        results[mode] = (res, names, _margins(ws, res.x, p) if res.x.size else [], what, p, ws)
+        margins = [(nm, m) for nm, m in _margins(ws, res.x, p)
+                   if any(nm.startswith(lb) for lb in keep)] if res.x.size else []
+        results[mode] = (res, names, margins, what, p, ws)
     res, parts, margins, what, p, ws = results["max_scale"]
     proven = res.status is ConicStatus.OPTIMAL
     s_max = float(parts["scale"][0]) if proven else np.inf
@@ -237,7 +258,7 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
         if band_name:
             b_unit = stage.units[stage.params.index(band_name)]
             at = f" at the largest feasible {band_name} of {F_at:.1f} {b_unit}"
-        keys = _friction_keys(problem, ws, binding)
+        keys = _friction_keys(problem, ws, label or binding)
         reason = (f"{desc} resists at most {s_max * stage.required:.3f} {unit}{at}; "
                   f"{stage.required:.3f} {unit} of {task.what} is required"
                   + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
@@ -245,12 +266,13 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
                             reason)
 
 
-def _friction_keys(problem, ws: NLPWorkspace, term: str) -> str:
-    """The friction coefficients the binding term depends on, as ``key = value``."""
-    idx = [i for i, t in enumerate(ws.terms) if t.name == term]
-    if not idx:
+def _friction_keys(problem, ws: NLPWorkspace, label: str) -> str:
+    """The friction coefficients the binding joint's terms (names starting with
+    ``label``) depend on, as ``key = value``."""
+    rows = [g for t, g in zip(ws.terms, ws.g, strict=True) if t.name.startswith(label)]
+    if not rows:
         return ""
-    g = ws.g[idx[0]]
+    g = ca.vertcat(*rows)
     P = problem.scene.params
     out = []
     for k in P.keys():

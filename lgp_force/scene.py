@@ -91,6 +91,7 @@ class Movable:
     frames: Mapping[str, pin.SE3]
     X_W_init: pin.SE3
     support: str  # surface (or vise) the object initially rests on
+    rests_also: tuple[str, ...] = ()  # other world bodies it initially stands on
 
     def frame(self, name: str) -> pin.SE3:
         if name not in self.frames:

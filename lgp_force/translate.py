@@ -71,10 +71,11 @@ class ObjState:
     in_vise: str | None = None  # the closed vise clamping it
 
     on_object: str | None = None  # the movable it was put down on
+    picked_q: object = None  # the carrier's q at the pick (the object has not moved yet)
 
     def copy(self) -> ObjState:
         return ObjState(self.pose, self.carried_by, self.X_TO, self.held_by, self.rests_on,
-                        self.on, self.in_vise, self.on_object)
+                        self.on, self.in_vise, self.on_object, self.picked_q)
 
 
 @dataclass(frozen=True)
@@ -83,11 +84,11 @@ class ContactGeometry:
     ``kind`` "grasp" (pads on ``part``) or "patch" (patch frame ``X_W``, z into ``part``,
     pressed by the hand or the tool part ``by``)."""
 
-    kind: str
+    kind: str  # "grasp" | "patch" | "rigid" (a tool's jaw: X_W on the face, ``by`` its parts)
     robot: str
     obj: str
     part: str
-    by: str | None
+    by: object  # None | "hand" | a tool part | (rigid) a list of tool parts
     X_W: Pose | None
 
 
@@ -273,10 +274,14 @@ class KeyframeTranslator:
                       rules=rules, margin=margin)
 
     def _rules(self, objects, contacts, exempt=(), exempt_parts=(), touching=(),
-               closed=frozenset()):
+               closed=frozenset(), q_cur=None):
         carried = {o: st.carried_by for o, st in objects.items() if st.carried_by}
         carried.update({o: st.held_by for o, st in objects.items() if st.held_by})
-        resting = {(o, b) for o, st in objects.items() if not st.carried_by
+        # a carried object still where it was picked (its carrier has not moved since,
+        # which phase 1 allows: no retreat poses) still rests on its support
+        resting = {(o, b) for o, st in objects.items()
+                   if not st.carried_by or (q_cur is not None and
+                                            q_cur[st.carried_by] is st.picked_q)
                    for b in st.rests_on}
         # an object put down on another one touches it (no penetration)
         touching = set(touching) | {frozenset((o, st.on_object)) for o, st in
@@ -297,7 +302,8 @@ class KeyframeTranslator:
         q_cur: dict[str, ca.SX] = {r: ca.SX(ca.DM(self.robots[r].q_home)) for r in self.robots}
         opening = {r: MAX_OPENING_M for r in self.robots}
         objects = {m.name: ObjState(const(m.X_W_init),
-                                    rests_on=frozenset({m.support, scene.table.name}),
+                                    rests_on=frozenset({m.support, scene.table.name,
+                                                        *m.rests_also}),
                                     on=m.support)
                    for m in scene.movables}
         closed: set[str] = set()
@@ -379,7 +385,7 @@ class KeyframeTranslator:
                 if (r, o) not in rec.contacts:
                     rec.contacts.append((r, o))
             rules = self._rules(objects, kf.contacts, kf.exempt, kf.exempt_parts, kf.touching,
-                                frozenset(closed))
+                                frozenset(closed), q_cur)
             self.clearance(ws, f"k{k}", k, q_cur, opening, objects, rules,
                            margin=COLLISION_MARGIN)
             rec.closed_vises = frozenset(closed)
@@ -464,6 +470,7 @@ class KeyframeTranslator:
         kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
         if kindm is ModeKind.GRASP:
             st.carried_by = robot
+            st.picked_q = q_cur[robot]
             st.X_TO = compose(inverse(X_WT), st.pose)
             num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
             self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, st.pose, rec)
@@ -581,7 +588,7 @@ class KeyframeTranslator:
         st = objects[oname]
         contact = "tool" if mode.kind is ModeKind.TOOL_WRENCH else mode.arg("contact")
         state = fixture_state(objects, oname)
-        _check_fixture(P, mode.arg("fixture"), state, name)
+        _check_fixture(mode.arg("fixture"), state, name)
         rec.contact, rec.fixture = contact, state.label
         obj = P.scene.movable(oname)
         X_WO = st.pose
@@ -637,9 +644,12 @@ class KeyframeTranslator:
                 0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
             rec.seeds[robot] = [X_J_target * tool.X_OJ.inverse() * num_X_TO[tool.name].inverse()]
             rec.contacts.append((tool.name, oname))
-            kind = "rigid" if tool.contact == "rigid" else "patch"
-            rec.geometry.append(ContactGeometry(kind, robot, oname, task.face_part,
-                                                tool.contact_parts[0], X_WJ))
+            if tool.contact == "rigid":  # the jaw: J on the face, every jaw part touching
+                rec.geometry.append(ContactGeometry("rigid", robot, oname, task.face_part,
+                                                    list(tool.contact_parts), X_WJ))
+            else:
+                rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part,
+                                                    tool.contact_parts[0], X_WJ))
             for part in tool.contact_parts:
                 kf.exempt_parts.add(frozenset((part, task.face_part)))
             kf.touching.add(frozenset((tool.name, oname)))
@@ -712,16 +722,15 @@ def fixture_state(objects: dict, oname: str) -> FixtureState:
     return FixtureState(st.on, st.held_by, st.in_vise, loads)
 
 
-def _check_fixture(problem, fixture: str, state: FixtureState, name: str) -> None:
-    """The skeleton's fixture argument must be what the state says holds the object."""
-    scene = problem.scene
-    ok = {"second_arm": fixture == state.held_by, "vise": fixture == state.vise}.get(
-        state.label, None)
-    if ok is None:
-        ok = fixture in state.loads if state.loads else fixture == state.support
+def _check_fixture(fixture: str, state: FixtureState, name: str) -> None:
+    """The skeleton's fixture argument must name what the state says holds the object
+    (the planner skips skeletons that do not: ``planner.names_fixture``)."""
+    named = {"second_arm": state.held_by, "vise": state.vise}.get(state.label)
+    ok = fixture == named if named else (
+        fixture in state.loads if state.loads else fixture == state.support)
     if not ok:
         raise ValueError(f"{name}: the skeleton names fixture {fixture!r} but the object's "
-                         f"state says {state.label} (robots {[r.name for r in scene.robots]})")
+                         f"state says {state.label}")
 
 
 def stage_force_max(stage) -> float:
