@@ -44,18 +44,37 @@ G_UP = -np.asarray(GRAVITY_W, float)
 
 # ------------------------------------------------------------------------- friction
 class Friction:
-    """The friction coefficient of a material pair as an NLP parameter ``mu_<a>_<b>``
-    (named after its ``friction.<a>.<b>`` table key; ``params.mu_param_name``)."""
+    """The friction coefficient of a material pair in a program.
 
-    def __init__(self, ws: NLPWorkspace, params):
+    Nominal: the NLP parameter ``mu_<a>_<b>`` (named after its ``friction.<a>.<b>`` table
+    key; ``params.mu_param_name``), set to the distribution's nominal value. With
+    ``chance=True`` (the robust variants, DESIGN section 6) every pair with an uncertain
+    distribution gets ONE decision variable ``needed_mu_<a>_<b>`` per program, the
+    friction the plan *needs*, replacing mu in all of that pair's terms in every keyframe:
+    the plan holds for every realisation mu >= m (each term is monotone in mu), with
+    probability ``P(mu >= m)`` (``robust.success_probability_expr``). Fixed pairs stay
+    parameters. The variables are kept in ``ws.chance_pairs``."""
+
+    def __init__(self, ws: NLPWorkspace, params, *, chance: bool = False):
         self.ws = ws
         self.params = params
+        self.chance = chance
 
     def key(self, a: str, b: str) -> str:
         return self.params.friction_key(a, b)
 
     def __call__(self, a: str, b: str) -> ca.SX:
-        return self.ws.param(mu_param_name(self.key(a, b)))
+        key = self.key(a, b)
+        spec = self.params.friction(a, b)
+        if not self.chance or spec is None or spec.model.value == "fixed":
+            return self.ws.param(mu_param_name(key))
+        if key not in self.ws.chance_pairs:
+            lo = max(1e-3, 0.01 * spec.nominal)
+            hi = max(spec.upper(), lo + 1e-3)
+            m = self.ws.var(f"needed_{mu_param_name(key)}", 1, lo, hi,
+                            min(max(spec.nominal, lo), hi), role="needed_mu")
+            self.ws.chance_pairs[key] = (spec, m)
+        return self.ws.chance_pairs[key][1]
 
 
 # --------------------------------------------------------------------------- models

@@ -80,6 +80,12 @@ def validate_args(args) -> None:
     at_least("--distractors", 0, "a non-negative integer")
     at_least("--max-depth", 1, ">= 1")
     at_least("--limit", 1, ">= 1")
+    p = getattr(args, "min_success", None)
+    if p is not None:
+        if not (math.isfinite(p) and 0.0 < p < 1.0):
+            raise InputError(f"--min-success={p:g} must lie strictly between 0 and 1")
+        if getattr(args, "robust", False):
+            raise InputError("--min-success and --robust exclude each other")
     t = getattr(args, "time_limit", None)
     if t is not None:
         if not math.isfinite(t):
@@ -154,7 +160,8 @@ def cmd_solve(args) -> int:
     problem = build_problem(args)
     with _planning():
         plan = lgp_force.solve(problem, seed=args.seed, time_limit_s=args.time_limit,
-                               max_depth=args.max_depth, progress=not args.quiet)
+                               max_depth=args.max_depth, progress=not args.quiet,
+                               min_success=args.min_success, robust=args.robust)
     print(plan.summary())
     if plan.solved:
         _write_outputs(plan, args)
@@ -242,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-depth", type=int, default=4)
     s.add_argument("--html", metavar="PATH")
     s.add_argument("--open", action="store_true", help="start the live meshcat viewer")
+    s.add_argument("--min-success", type=float, metavar="P",
+                   help="robust: a plan that succeeds with probability >= P (0 < P < 1) "
+                        "under the friction distributions")
+    s.add_argument("--robust", action="store_true",
+                   help="robust: the strategy whose most robust plan succeeds most often")
     s.set_defaults(fn=cmd_solve)
     e = sub.add_parser("strategies", help="enumerate all feasible strategies, ranked")
     common(e, "push-twist")

@@ -63,6 +63,9 @@ class Payload:
     c: float
     round_axis: str
     round_radius: float
+    #: the motion NLP holds the grasp with this share of ``mu`` to spare (the dense check
+    #: between its waypoints uses ``mu`` itself); 0 for nominal plans
+    margin: float = 0.0
 
     def to_json(self) -> dict:
         return {"object": self.obj, "mass": self.mass, "com_T": list(self.com_T),
@@ -127,10 +130,11 @@ def _payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
     X_WT = kin.fk(rm.ee_frame)(qv)
     p_com = X_WT[0] + X_WT[1] @ ca.DM(pl.com_T)
     w_W = move_wrench(ca.vertcat(ca.DM(pl.mass * -GRAVITY_W), ca.DM.zeros(3)), p_com, X_WT[0])
-    m = mech.grasp_margins(in_frame(w_W, X_WT), pl.grip_N, mu=pl.mu, r=pl.pad_radius, c=pl.c,
+    mu = pl.mu * (1.0 - pl.margin)
+    m = mech.grasp_margins(in_frame(w_W, X_WT), pl.grip_N, mu=mu, r=pl.pad_radius, c=pl.c,
                            round_axis=pl.round_axis, part_radius=pl.round_radius)
     ws.ineq(f"m{m_i}/t{t}/payload_ellipsoid", m["ellipsoid"], m_i,
-            scale=(2 * pl.mu * pl.grip_N) ** 2)
+            scale=(2 * mu * pl.grip_N) ** 2)
     tq = mech.joint_torque_margins(kin.gravity(qv), kin.jacobian(rm.ee_frame)(qv), w_W,
                                    ca.DM(rm.tau_max))
     ws.ineq(f"m{m_i}/t{t}/torque_upper", tq["tau_upper"], m_i, scale=ca.DM(rm.tau_max))

@@ -58,6 +58,9 @@ class NLPWorkspace:
     g_scale: list[ca.SX] = field(default_factory=list)
     terms: list[TermInfo] = field(default_factory=list)
     cost: list[tuple[str, ca.SX, float]] = field(default_factory=list)
+    objective: list[tuple[str, ca.SX, float]] = field(default_factory=list)  # weight * expr
+    #: chance-constrained friction: table key -> (FrictionSpec, its needed-mu variable)
+    chance_pairs: dict = field(default_factory=dict)
     geometries: dict[str, CollisionObject] = field(default_factory=dict)
     source_exprs: dict[str, ca.SX] = field(default_factory=dict)
     pairs: list[tuple[str, str, float, int]] = field(default_factory=list)  # a, b, margin, k
@@ -107,6 +110,10 @@ class NLPWorkspace:
     def add_cost(self, name: str, expr, weight: float):
         """Least-squares cost ``weight * ||expr||^2``."""
         self.cost.append((name, ca.SX(expr), float(weight)))
+
+    def add_objective(self, name: str, expr, weight: float):
+        """A scalar objective term ``weight * expr`` (e.g. ``-log P(success)``)."""
+        self.objective.append((name, ca.SX(expr), float(weight)))
 
     def add_geometry(self, obj: CollisionObject, source_expr: ca.SX | None):
         self.geometries[obj.name] = obj
@@ -265,7 +272,8 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
     g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
     s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
-    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0))
+    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
+        (w * e for _, e, w in ws.objective), ca.SX(0))
     eval_g = ca.Function("terms", [x_sx, p_sx], [g_sx, s_sx], ["x", "p"], ["g", "scale"])
     lbg, ubg = [], []
     for t in ws.terms:

@@ -110,6 +110,16 @@ class Plan:
                 f"motions: {len(motions)} ({', '.join(f'{n} {p}' for p, n in phases.items())}),"
                 f" {sum(len(m['q']) for m in motions)} waypoints, execution "
                 f"{self.data.get('execution_time_s', 0.0):.1f} s")
+        rob = self.data.get("robust")
+        if rob:
+            goal = (f" (required >= {rob['min_success']:g})" if rob.get("min_success")
+                    else " (maximised)")
+            lines.append(f"success probability: {rob['p_success']:.4f}{goal}")
+            for q in rob["pairs"]:
+                d = q["dist"]
+                lines.append(f"  friction {q['pair']} ~ {d['dist']}("
+                             f"{', '.join(f'{v:g}' for v in d['params'])}): needs "
+                             f"{q['needed_mu']:.3f}, P = {q['p']:.4f}")
         chk = self.data.get("check")
         if chk:
             mc = chk.get("motion_clearance")

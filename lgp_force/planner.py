@@ -34,11 +34,12 @@ from lgp_force.motion import (
     solve_motions,
 )
 from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
+from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
 from lgp_force.relaxation import check_action, mu_values
 from lgp_force.robot import MAX_OPENING_M, load_panda
 from lgp_force.timing import polyline_times
-from lgp_force.translate import STANDOFF, KeyframeTranslator
+from lgp_force.translate import PAYLOAD_SLACK, STANDOFF, Chance, KeyframeTranslator
 from skeletons import ModeKind, SkeletonTree, simulate
 
 FEAS_TOL = 1e-5  # normalised margin tolerance for "holds"
@@ -53,12 +54,13 @@ class Context:
     kin: dict
     relax: dict
     progress: object
+    chance: Chance | None = None  # robust planning (``translate.Chance``)
 
 
-def _context(problem, progress) -> Context:
+def _context(problem, progress, chance=None) -> Context:
     robots = {r.name: load_panda(r.name, r.X_W_base) for r in problem.scene.robots}
     kin = {n: SymbolicKinematics(m) for n, m in robots.items()}
-    return Context(problem, robots, kin, {}, progress)
+    return Context(problem, robots, kin, {}, progress, chance)
 
 
 def _say(ctx, msg):
@@ -145,6 +147,8 @@ class KeyframeSolution:
 #: solved 3 of 12 restarts, 0.3 m 8 of 12), tight from phase 1's solution (phase 2)
 KF_ACTIVE_DISTANCE = 0.30
 KF_ACTIVE_DISTANCE_WARM = 0.10
+#: a solve out of iterations whose worst normalised margin is above -this continues once
+CONTINUE_MARGIN = 0.05
 
 
 class _Compiled:
@@ -221,6 +225,14 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
     if nlp is None:
         return PhaseResult(x, {"return_status": "time limit", "iter_count": 0}, None, False,
                            "time limit reached", [], len(active), n)
+    if stats.get("return_status") == "Maximum_Iterations_Exceeded" and \
+            time.perf_counter() < deadline:
+        # out of iterations but nearly feasible: go on from there once (measured on the
+        # nut's one-arm skeleton: restarts ended with residuals of 2e-4 at 100 iterations)
+        worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
+        if worst > -CONTINUE_MARGIN:
+            x, stats = nlp.solve(x, p, deadline=deadline)
+            n += 1
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
     bad = comp.screen.violated_indices(x).tolist()
@@ -294,7 +306,7 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
     build_s = solve_s = 0.0
     last = None
     nlps = 0
-    translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin)
+    translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin, chance=ctx.chance)
     comp1 = comp2 = None
     for r in range(restarts):
         if time.perf_counter() >= deadline:
@@ -564,19 +576,26 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
         "actions": actions,
         "motions": motions,
         "execution_time_s": float(sum(m["duration_s"] for m in motions)),
+        "friction": friction_table_json(scene.params),
     }
 
 
-def _payload(ctx, robot: str, obj: str, X_TO: pin.SE3, grip: float) -> Payload:
+def _payload(ctx, robot: str, obj: str, X_TO: pin.SE3, grip: float, needed: dict
+             ) -> Payload:
+    """The carried object's load on the hand; the pads' friction is the keyframes' (the
+    nominal value, or the friction a robust plan needs)."""
     P = ctx.problem
     m = P.scene.movable(obj)
     spec = P.data.grasps[obj]
     gr = P.data.gripper
     params = P.scene.params
+    key = params.friction_key(gr.pad_material, spec.material)
+    # a robust plan's keyframes hold the payload with 2 PAYLOAD_SLACK of the needed
+    # friction to spare, its motions with PAYLOAD_SLACK (translate.PAYLOAD_SLACK)
     return Payload(obj, m.mass, tuple(X_TO.act(np.array(m.com_O)).tolist()), grip,
-                   params[params.friction_key(gr.pad_material, spec.material)],
+                   needed.get(key, params[key]),
                    gr.pad_radius, gr.c_disc, spec.round_axis,
-                   spec.round_radius)
+                   spec.round_radius, PAYLOAD_SLACK if key in needed else 0.0)
 
 
 def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[MotionSpec]:
@@ -598,6 +617,7 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
     grip: dict[str, float] = {}
     specs: list[MotionSpec] = []
     pending: list = []  # retreats of the keyframe just passed
+    needed = needed_friction(kf)
 
     def tcp(r, q):
         data = rmods[r].model.createData()
@@ -617,7 +637,7 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
             r, k, phase, q_cur[r].copy(), np.asarray(q_end, float).copy(), others,
             dict(poses), opening, closed, obj, X_TO.get(obj), touch, resting, touching,
             exempt_parts, {o: rb for o, rb in held.items() if rb != r},
-            _payload(ctx, r, obj, X_TO[obj], grip[r]) if obj is not None else None))
+            _payload(ctx, r, obj, X_TO[obj], grip[r], needed) if obj is not None else None))
         q_cur[r] = np.asarray(q_end, float).copy()
         if obj is not None:
             poses[obj] = tcp(r, q_cur[r]) * X_TO[obj]
@@ -810,14 +830,44 @@ def is_minimal(problem, skeleton) -> bool:
 def _relax(ctx, contact: str, state: FixtureState):
     key = (contact, state)
     if key not in ctx.relax:
-        ctx.relax[key] = check_action(ctx.problem, contact, state)
+        success = None if ctx.chance is None else (
+            ctx.chance.min_success if ctx.chance.min_success is not None else 1e-9)
+        ctx.relax[key] = check_action(ctx.problem, contact, state, success=success)
     return ctx.relax[key]
 
 
+def needed_friction(kf: KeyframeSolution) -> dict[str, float]:
+    """The friction each chance-constrained pair needs in the solved plan (table key ->
+    m_k); empty for a nominal plan."""
+    pairs = kf.nlp.ws.chance_pairs
+    if not pairs:
+        return {}
+    X = ca.vertcat(*kf.nlp.ws.x)
+    vals = ca.Function("needed", [X], [ca.vertcat(*(m for _, m in pairs.values()))])(kf.x)
+    return dict(zip(pairs, np.array(vals).ravel().tolist(), strict=True))
+
+
+def robust_json(ctx: Context, kf: KeyframeSolution) -> dict | None:
+    """``data["robust"]``: per uncertain pair its distribution, the friction the plan
+    needs and P(mu >= needed); the plan's success probability (their product: the pairs
+    are independent and every term is monotone in mu)."""
+    if ctx.chance is None:
+        return None
+    params = ctx.problem.scene.params
+    pairs = []
+    for key, m in needed_friction(kf).items():
+        spec = params.param(key).dist
+        pairs.append({"pair": key.split(".", 1)[1], "dist": spec.to_json(),
+                      "needed_mu": m, "p": spec.survival(m)})
+    mode = "min_success" if ctx.chance.min_success is not None else "max_success"
+    return {"mode": mode, "min_success": ctx.chance.min_success, "pairs": pairs,
+            "p_success": float(np.prod([q["p"] for q in pairs])) if pairs else 1.0}
+
+
 def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
-            motions=True):
+            motions=True, chance=None):
     t_start = time.perf_counter()
-    ctx = _context(problem, progress)
+    ctx = _context(problem, progress, chance)
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=max_depth)
     tried: list[Tried] = []
     found: list[Plan] = []
@@ -897,6 +947,8 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         timing["nlp_solve_s"] += time.perf_counter() - t0
         timing["nlps_solved"] += 2 * len(full_band)
         data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
+        if ctx.chance is not None:
+            data["robust"] = robust_json(ctx, kf)
         if motions:
             data["check"] = _check_json(report)
         found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
@@ -912,8 +964,15 @@ def _finish(plan: Plan, tried, timing) -> Plan:
 
 
 def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int = 4,
-          progress: bool = False) -> Plan:
+          progress: bool = False, min_success: float | None = None,
+          robust: bool = False) -> Plan:
     """Find the shortest feasible strategy and its continuous parameters.
+
+    Robust variants (uncertain friction, DESIGN section 6; ``translate.Chance``):
+    ``min_success=P`` -- the first strategy whose plan succeeds with probability >= P
+    (the friction each uncertain pair needs is a decision variable; the usual cost);
+    ``robust=True`` -- every strategy's most robust plan, within the time limit, and the
+    one with the highest success probability (the others are listed in ``tried``).
 
     >>> import lgp_force, domains.bottle
     >>> plan = lgp_force.solve(domains.bottle.problem("fixturing"), seed=0)
@@ -923,9 +982,24 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
     reasons of every skeleton tried.
     """
+    if min_success is not None and robust:
+        raise ValueError("choose min_success or robust, not both")
+    if min_success is not None and not 0.0 < min_success < 1.0:
+        raise ValueError(f"min_success={min_success!r} must lie in (0, 1)")
+    chance = Chance(min_success) if (min_success is not None or robust) else None
     found, tried, timing, status = _search(problem, seed=seed, time_limit_s=time_limit_s,
                                            max_depth=max_depth, progress=progress,
-                                           collect=False, limit=1)
+                                           collect=robust, limit=10 ** 6 if robust else 1,
+                                           chance=chance)
+    if robust and found:
+        found.sort(key=lambda p: -p.data["robust"]["p_success"])
+        best = found[0]
+        runners = [Tried(p.strategy, Status.SOLVED, f"runner-up: success probability "
+                         f"{p.data['robust']['p_success']:.4f} < "
+                         f"{best.data['robust']['p_success']:.4f}") for p in found[1:]]
+        tried = [t for t in tried if not (t.status is Status.SOLVED and t.strategy in
+                                          {p.strategy for p in found[1:]})] + runners
+        return _finish(best, tried, timing)
     if found:
         return _finish(found[0], tried, timing)
     reasons = sorted({t.reason for t in tried if t.reason})

@@ -178,12 +178,19 @@ def _abstain(task, why: str) -> RelaxationResult:
                             f"not pruned: {why}")
 
 
-def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult:
+def check_action(problem, contact: str, state: FixtureState, *,
+                 success: float | None = None) -> RelaxationResult:
     """Solve ``max s`` s.t. both chains hold ``s w0 + sum F_i b_i``; then, at ``s = 1``,
     the band parameter's least and largest feasible value. Each is a second-order-cone
     program solved by Clarabel (``conic.solve_socp``). Only a certified optimum below 1
     prunes (``feasible=False``); anything the solver cannot certify, a non-conic term or
-    an asymmetric stage counts as feasible (``proven=False``)."""
+    an asymmetric stage counts as feasible (``proven=False``). ``success``
+    (robust planning, DESIGN section 6): every uncertain friction at the value it exceeds
+    with probability ``success`` (its ``1 - success`` quantile). A plan that succeeds with
+    probability >= P needs every pair's friction m_k with P(mu >= m_k) >= P (the product
+    of the pairs' probabilities is at most each one), and every term is monotone in mu:
+    so ``success = P`` keeps pruning sound for ``min_success = P``, and ``success =
+    1e-9`` (the most favourable value) for the most robust plan."""
     task = problem.data.task
     stage = task.stage
     if not _symmetric(stage):
@@ -194,7 +201,7 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
     why = ""
     for chains in (("exertion", "fixturing"), ("exertion",), ("fixturing",)):
         try:
-            res = _solve(problem, contact, state, chains)
+            res = _solve(problem, contact, state, chains, success)
         except NotConicError as exc:
             why = str(exc)
             continue
@@ -205,7 +212,8 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
                           "alone is infeasible)")
 
 
-def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResult:
+def _solve(problem, contact: str, state: FixtureState, chains, success: float | None
+           ) -> RelaxationResult:
     """The relaxation with the terms of ``chains`` (raises ``NotConicError``)."""
     task = problem.data.task
     stage = task.stage
@@ -221,7 +229,7 @@ def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResu
             objective = -scale
         else:
             objective = forces[stage.band] if mode == "min_band" else -forces[stage.band]
-        p = mu_values(problem, ws)
+        p = mu_values(problem, ws, success=success)
         X = ca.vertcat(*ws.x)
         P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
         terms = [(t.name, ca.substitute(g, P, ca.DM(p)), t.kind is TermKind.EQ)
@@ -258,7 +266,7 @@ def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResu
         if band_name:
             b_unit = stage.units[stage.params.index(band_name)]
             at = f" at the largest feasible {band_name} of {F_at:.1f} {b_unit}"
-        keys = _friction_keys(problem, ws, label or binding)
+        keys = _friction_keys(problem, ws, label or binding, success)
         reason = (f"{desc} resists at most {s_max * stage.required:.3f} {unit}{at}; "
                   f"{stage.required:.3f} {unit} of {task.what} is required"
                   + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
@@ -266,7 +274,8 @@ def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResu
                             reason)
 
 
-def _friction_keys(problem, ws: NLPWorkspace, label: str) -> str:
+def _friction_keys(problem, ws: NLPWorkspace, label: str, success: float | None = None
+                   ) -> str:
     """The friction coefficients the binding joint's terms (names starting with
     ``label``) depend on, as ``key = value``."""
     rows = [g for t, g in zip(ws.terms, ws.g, strict=True) if t.name.startswith(label)]
@@ -279,14 +288,32 @@ def _friction_keys(problem, ws: NLPWorkspace, label: str) -> str:
         if k.startswith("friction.") and mu_param_name(k) in ws.p_names:
             sym = ws.p[ws.p_names.index(mu_param_name(k))]
             if ca.depends_on(g, sym):
-                out.append(f"{k} = {P[k]:g}")
+                spec = P.param(k).dist
+                if success is not None and spec is not None and spec.model.value != "fixed":
+                    out.append(f"{k} = {_at(spec, success):.4g}, exceeded with probability "
+                               f"{success:g} under {spec}")
+                else:
+                    out.append(f"{k} = {P[k]:g}")
     return ", ".join(out)
 
 
-def mu_values(problem, ws: NLPWorkspace) -> np.ndarray:
-    """Nominal friction for every ``mu_<a>_<b>`` parameter of a workspace, in its order."""
+def _at(spec, success: float) -> float:
+    """The friction a distribution exceeds with probability ``success``."""
+    return spec.upper(success) if success < 1e-6 else spec.quantile(1.0 - success)
+
+
+def mu_values(problem, ws: NLPWorkspace, *, success: float | None = None) -> np.ndarray:
+    """Friction for every ``mu_<a>_<b>`` parameter of a workspace, in its order: the
+    nominal value, or (``success``) the value each uncertain pair exceeds with that
+    probability."""
     P = problem.scene.params
-    table = {mu_param_name(k): P[k] for k in P.keys() if k.startswith("friction.")}
+    table = {}
+    for k in P.keys():
+        if k.startswith("friction."):
+            spec = P.param(k).dist
+            uncertain = spec is not None and spec.model.value != "fixed"
+            table[mu_param_name(k)] = _at(spec, success) if success is not None and \
+                uncertain else P[k]
     return np.array([table[n] for n in ws.p_names])
 
 

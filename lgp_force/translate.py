@@ -35,7 +35,7 @@ Friction coefficients come from one factory, ``chain.Friction`` (NLP parameters
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -53,6 +53,10 @@ from lgp_force.tasks import GraspKind, GraspSpec
 from skeletons import ModeKind
 
 COLLISION_MARGIN = 0.01  # [m] at keyframes and approach/retreat poses
+#: robust plans: the payload grasp holds with twice this share of the needed friction to
+#: spare at the keyframes and once at the motions' waypoints, so the dense check between
+#: them (with the needed friction itself) has room (measured without: 1.001-1.005)
+PAYLOAD_SLACK = 0.01
 #: least and largest TCP travel of an approach / retreat segment [m]
 STANDOFF = 0.05
 STANDOFF_MAX = 0.12
@@ -166,14 +170,46 @@ class ActionRecord:
 
 
 # ------------------------------------------------------------------------- the translator
+@dataclass(frozen=True)
+class Chance:
+    """Robust planning (DESIGN section 6): the friction of every uncertain pair becomes
+    the decision variable m_k it needs (``chain.Friction``), and with ``log P =
+    sum_k log P(mu_k >= m_k)`` (independent pairs) either ``log P >= log min_success``
+    (the usual cost) or, with ``min_success`` None, the objective ``-weight log P``
+    (the most robust plan)."""
+
+    min_success: float | None = None
+    weight: float = 10.0
+
+
 class KeyframeTranslator:
-    """Builds the keyframe NLP of one skeleton into a fresh ``NLPWorkspace``."""
+    """Builds the keyframe NLP of one skeleton into a fresh ``NLPWorkspace``
+    (``chance``: robust planning, else the nominal friction)."""
 
     def __init__(self, problem, robots: dict[str, RobotModel],
-                 kin: dict[str, SymbolicKinematics]):
+                 kin: dict[str, SymbolicKinematics], *, chance: Chance | None = None):
         self.problem = problem
         self.robots = robots
         self.kin = kin
+        self.chance = chance
+
+    def friction(self, ws: NLPWorkspace) -> Friction:
+        """The one friction factory of this translator's programs."""
+        return Friction(ws, self.problem.scene.params, chance=self.chance is not None)
+
+    def chance_terms(self, ws: NLPWorkspace, k: int) -> None:
+        """The chance constraint (or objective) over every needed-friction variable."""
+        from lgp_force.robust import log_success_expr
+
+        if self.chance is None or not ws.chance_pairs:
+            return
+        log_p = sum((log_success_expr(spec, m) for spec, m in ws.chance_pairs.values()),
+                    ca.SX(0))
+        if self.chance.min_success is not None:
+            # a hair above the threshold, so the reported product is never below it
+            ws.ineq("chance/success", log_p - np.log(self.chance.min_success) - 1e-7, k)
+        else:
+            ws.add_objective("chance/log_success", -log_p, self.chance.weight)
 
     # -- small helpers -------------------------------------------------------------
     def tcp(self, robot: str, q) -> Pose:
@@ -401,6 +437,7 @@ class KeyframeTranslator:
                     lingering[r] = (obj, part)
             rec.carried = {o: st.carried_by for o, st in objects.items() if st.carried_by}
             records.append(rec)
+        self.chance_terms(ws, len(skeleton) - 1)
         return records
 
     def _aux_from_spec(self, ws, k, name, rec, spec, q_cur, opening, objects, closed, *,
@@ -563,8 +600,14 @@ class KeyframeTranslator:
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
-        joint = chain.grasp_joint(Friction(ws, P.scene.params), gr, spec, robot, oname, X_WT,
+        joint = chain.grasp_joint(self.friction(ws), gr, spec, robot, oname, X_WT,
                                   N, f"{name}/payload")
+        if self.chance is not None:
+            # a robust plan drives the friction it needs down to where the payload's
+            # grasp is at its limit at the keyframes; the motions between them (checked
+            # densely with that friction) need a little room: PAYLOAD_SLACK of it
+            joint = replace(joint, model=replace(
+                joint.model, mu=joint.model.mu * (1 - 2 * PAYLOAD_SLACK)))
         joint.model.add(ws, k, joint.label, in_frame(w_T_W, X_WT))
         tau = self.torque_terms(ws, k, name, robot, q, w_T_W)
         if not record:
@@ -583,7 +626,7 @@ class KeyframeTranslator:
         data = P.data
         task = data.task
         gr = data.gripper
-        fr = Friction(ws, P.scene.params)
+        fr = self.friction(ws)
         oname = mode.arg("obj")
         st = objects[oname]
         contact = "tool" if mode.kind is ModeKind.TOOL_WRENCH else mode.arg("contact")

@@ -5,6 +5,13 @@
   the vise, or table friction.
 * ``push-twist``: the bottle on the red mat (seeded pose on the mat); contacts grasp,
   fingertips, palm and the pusher tool.
+* ``robust``: the fixturing scene with one arm and no vise, and uncertain friction of the
+  bottle's base (``ROBUST_FRICTION``): the table just rough enough for the table strategy
+  nominally. At the largest push (40 N) the base needs mu >= 0.25 / (0.6 * 0.04 * (40 +
+  2.94)) = 0.2426 on any surface, so P(success) is P(mu >= 0.2426): table normal(0.26,
+  0.03) -> Phi(0.58) = 0.72; blue mat normal(0.32, 0.05) -> Phi(1.55) = 0.94; red mat
+  normal(0.9, 0.1) -> 1.0. With ``--min-success`` 0.5, 0.9, 0.99 the plan moves table ->
+  blue mat -> red mat.
 
 ``without`` removes scene elements: ``second_arm`` (the right arm), ``mats``, ``vise``,
 ``tool``. ``distractors=N`` adds N 4 x 4 x 6 cm boxes at seeded random spots of the free
@@ -27,7 +34,11 @@ from domains.common.clutter import Disc, ProblemError, Rect, distractor_boxes
 from lgp_force.params import ParameterError
 from lgp_force.problem import DomainData, Problem
 
-SETTINGS = ("fixturing", "push-twist")
+SETTINGS = ("fixturing", "push-twist", "robust")
+#: the robust setting's friction distributions (overridable by ``overrides``)
+ROBUST_FRICTION = {"friction.bottle.table": "normal(0.26,0.03)",
+                   "friction.bottle.blue_mat": "normal(0.32,0.05)",
+                   "friction.bottle.red_mat": "normal(0.9,0.1)"}
 REMOVABLE = ("second_arm", "mats", "vise", "tool")
 #: distractor boxes' random stream: default_rng([seed, CLUTTER_STREAM])
 CLUTTER_STREAM = 7
@@ -60,6 +71,9 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ProblemError(f"{name}={v!r} must be a non-negative integer")
     overrides = dict(overrides or {})
+    if setting == "robust":
+        without = tuple(dict.fromkeys((*without, "second_arm", "vise")))
+        overrides = {**ROBUST_FRICTION, **overrides}
     P0 = bscene.default_params()
     for key in overrides:
         P0.param(key)  # unknown keys fail here, naming the key
@@ -90,7 +104,7 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         vises=("vise",) if vise else (), tools=("pusher",) if pusher else (),
         bottle_on=bottle_on,
     )
-    if setting == "fixturing":
+    if setting in ("fixturing", "robust"):
         sym = _only_contacts(sym, ("grasp",))
     data = DomainData(
         gripper=bscene.gripper(params), patches=MappingProxyType(bscene.hand_patches(params)),

@@ -133,7 +133,8 @@ def nut_symbolic_problem(*, arms, weights, tools, surfaces, beam="beam", beam_to
     }
     resting = {beam: "table", **dict.fromkeys(weights, weights_on),
                **dict.fromkeys(tools, tools_on)}
-    init = common_init(arms=arms, resting=resting, vises=()) | {
-        HAS_NUT.fact(beam), PLACE_ON_OBJ.fact(beam_top, beam)} | {
+    init = common_init(arms=arms, resting=resting, vises=()) | {HAS_NUT.fact(beam)} | {
         WEIGHT.fact(w) for w in weights}
+    if beam_top in surfaces:
+        init |= {PLACE_ON_OBJ.fact(beam_top, beam)}
     return SymbolicProblem(objects=objects, init=init, goal=(NUT_TIGHT.fact(beam),))

@@ -72,8 +72,8 @@ WEIGHTS = {"weight_light": 2.6, "weight_medium": 3.5, "weight_heavy": 4.4}
 #: steel cylinders of radius 0.035 m; heights from the nominal masses at 7850 kg/m^3
 WEIGHT_RADIUS = 0.035
 WEIGHT_HEIGHTS = {w: m / (7850.0 * np.pi * WEIGHT_RADIUS ** 2) for w, m in WEIGHTS.items()}
-WEIGHT_XY = {"weight_light": (0.27, 0.42), "weight_medium": (0.38, 0.45),
-             "weight_heavy": (0.30, 0.27)}
+WEIGHT_XY = {"weight_light": (0.64, 0.30), "weight_medium": (0.55, 0.43),
+             "weight_heavy": (0.40, 0.42)}
 
 BEAM = (0.40, 0.07, 0.04)  # length, width, height [m]
 BOLT_RADIUS, NUT_HEIGHT, NUT_ABOVE = 0.006, 0.02, 0.03  # [m]; NUT_ABOVE: nut centre over the beam
@@ -104,9 +104,10 @@ def default_params() -> ParamTable:
         Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
         Param("grip.max", 70.0, "N", 0.0, 500.0, "Panda hand: largest grip force per pad"),
         Param("radius.pad", 0.008, "m", *POS, "effective finger-pad contact radius"),
-        friction_param("beam", "table", 0.3, "wooden beam on the wooden table"),
+        friction_param("beam", "table", "normal(0.3,0.05)", "wooden beam on the wooden table"),
         friction_param("pad", "nut", 0.5, "finger pads on the steel nut"),
-        friction_param("pad", "steel", 0.6, "finger pads on a steel weight"),
+        friction_param("pad", "steel", "normal(0.42,0.05)",
+                       "finger pads on a (painted) steel weight"),
         friction_param("pad", "spanner", 0.6, "finger pads on the spanner's handle"),
         friction_param("pad", "beam", 0.6, "finger pads on the beam"),
         friction_param("steel", "beam", 0.4, "a weight standing on the beam"),
@@ -129,8 +130,9 @@ def beam_object(P: ParamTable) -> Movable:
     z_nut = H + NUT_ABOVE
     parts = (
         Part("beam/body", Shape("box", (L, W, H)), _tr(0, 0, H / 2), "beam"),
-        Part("beam/bolt", Shape("cylinder", (BOLT_RADIUS, NUT_ABOVE + 0.025)),
-             _tr(0, 0, H + (NUT_ABOVE + 0.025) / 2), "steel"),
+        # the bolt ends 3 mm above the nut: nothing for a spanner slid onto the nut to hit
+        Part("beam/bolt", Shape("cylinder", (BOLT_RADIUS, NUT_ABOVE + NUT_HEIGHT / 2 + 0.003)),
+             _tr(0, 0, H + (NUT_ABOVE + NUT_HEIGHT / 2 + 0.003) / 2), "steel"),
         Part("beam/nut", Shape("cylinder", (R, NUT_HEIGHT)), _tr(0, 0, z_nut), "nut"),
     )
     frames = {"base": pin.SE3.Identity(), "top": _tr(0, 0, H), "grip": _tr(0, 0, 0.028),
