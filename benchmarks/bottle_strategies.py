@@ -50,7 +50,10 @@ def _row(rows, key, plan, seconds, share=1):
                               "strategy": " ; ".join(s.split("(")[0] for s in plan.strategy),
                               "contact": forceful["contact"], "fixture": forceful["fixture"],
                               "actions": len(plan.strategy), "times": [], "tried": [],
-                              "nlp_share": [], "push_band": forceful.get("push_band")})
+                              "nlp_share": [],
+                              # plan@2 before the generic chain had "push_band"
+                              "push_band": forceful.get("push_band") or
+                              (forceful.get("band") or {}).get("verified")})
     r["times"].append(seconds)
     r["tried"].append(plan.timing["skeletons_tried"])
     r.setdefault("motion_s", []).append(plan.timing.get("motion_s", 0.0) / share)

@@ -1,0 +1,124 @@
+"""Robust bottle planning: the surface chosen per required success probability.
+
+    python benchmarks/robust_bottle.py [--seeds 10] [--out benchmarks/out/robust_bottle]
+
+The bottle's ``robust`` setting (one arm, no vise; table, blue and red mat with uncertain
+friction, ``domains/bottle/problems.py``), a random bottle pose per seed. For the nominal
+planner and each threshold P (``--min-success``): the fixture chosen, the planning time
+(robust / nominal, same run), the analytic success probability and the Monte-Carlo one
+(``lgp_force.montecarlo``, 10^4 samples, from the plan JSON). Writes ``<out>.json``,
+``<out>.md`` and ``<out>.png`` (stacked bars of the chosen surface, times, probabilities).
+Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import platform
+import statistics
+import time
+
+import domains.bottle as bottle
+import lgp_force
+from lgp_force.check import check_plan
+from lgp_force.montecarlo import monte_carlo
+
+THRESHOLDS = [None, 0.5, 0.9, 0.99]
+SURFACES = ["table", "blue_mat", "red_mat"]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--out", default="benchmarks/out/robust_bottle")
+    args = ap.parse_args()
+    machine = f"{platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
+    print(f"machine: {machine}")
+    rows = []
+    for seed in range(args.seeds):
+        problem = bottle.problem("robust", seed=seed)
+        for P in THRESHOLDS:
+            t = time.perf_counter()
+            plan = lgp_force.solve(problem, seed=seed, min_success=P)
+            dt = time.perf_counter() - t
+            row = {"seed": seed, "threshold": P, "time_s": dt, "solved": plan.solved}
+            if plan.solved:
+                d = plan.to_json()
+                fix = [a for a in d["actions"] if a["contact"]][-1]["fixture"]
+                row["surface"] = fix.split(":", 1)[1]
+                row["check_ok"] = check_plan(d).ok
+                mc = monte_carlo(d, n=10_000, seed=seed)
+                row["p_mc"], row["p_mc_se"] = mc.fraction, mc.standard_error
+                row["p_analytic"] = d["robust"]["p_success"] if "robust" in d else None
+            rows.append(row)
+            print(f"seed {seed} P={P}: {row.get('surface', 'unsolved')} {dt:.2f} s "
+                  f"analytic {row.get('p_analytic')} MC {row.get('p_mc')}", flush=True)
+    lines = [f"machine: {machine}", "",
+             "| threshold | table | blue mat | red mat | unsolved | median time [s] | "
+             "time / nominal | P analytic (median) | P Monte-Carlo (median) | pass check |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    nominal = {r["seed"]: r["time_s"] for r in rows if r["threshold"] is None}
+    summary = []
+    for P in THRESHOLDS:
+        rs = [r for r in rows if r["threshold"] == P]
+        c = collections.Counter(r.get("surface") for r in rs)
+        ratio = statistics.median(r["time_s"] / nominal[r["seed"]] for r in rs)
+        pa = [r["p_analytic"] for r in rs if r.get("p_analytic") is not None]
+        pm = [r["p_mc"] for r in rs if "p_mc" in r]
+        ok = sum(r.get("check_ok", False) for r in rs)
+        summary.append({"threshold": P, "counts": {s: c[s] for s in SURFACES},
+                        "median_s": statistics.median(r["time_s"] for r in rs),
+                        "ratio": ratio})
+        lines.append(
+            f"| {'nominal' if P is None else P} | {c['table']} | {c['blue_mat']} | "
+            f"{c['red_mat']} | {c[None]} | {statistics.median(r['time_s'] for r in rs):.2f} | "
+            f"{ratio:.2f} | {statistics.median(pa) if pa else float('nan'):.4f} | "
+            f"{statistics.median(pm) if pm else float('nan'):.4f} | {ok}/{len(rs)} |")
+    text = "\n".join(lines)
+    print(text)
+    os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+    with open(args.out + ".json", "w") as f:
+        json.dump({"machine": machine, "rows": rows, "summary": summary}, f, indent=1)
+    with open(args.out + ".md", "w") as f:
+        f.write(text + "\n")
+    _figure(rows, summary, args.out + ".png")
+
+
+def _figure(rows, summary, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = ["nominal" if s["threshold"] is None else f"P >= {s['threshold']}"
+              for s in summary]
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    bottom = [0] * len(summary)
+    for surf, col in zip(SURFACES, ["#b08850", "#3b6fd6", "#d23b3b"], strict=True):
+        vals = [s["counts"][surf] for s in summary]
+        ax[0].bar(labels, vals, bottom=bottom, color=col, label=surf)
+        bottom = [b + v for b, v in zip(bottom, vals, strict=True)]
+    ax[0].set_ylabel("plans (seeds)")
+    ax[0].set_title("surface chosen")
+    ax[0].legend(fontsize=8)
+    for P, lab in zip(THRESHOLDS, labels, strict=True):
+        ts = [r["time_s"] for r in rows if r["threshold"] == P]
+        ax[1].scatter([lab] * len(ts), ts, s=12)
+    ax[1].set_ylabel("planning time [s]")
+    ax[1].set_title("time (same run)")
+    pa = [r["p_analytic"] for r in rows if r.get("p_analytic") is not None]
+    pm = [r["p_mc"] for r in rows if r.get("p_analytic") is not None]
+    ax[2].scatter(pa, pm, s=14)
+    ax[2].plot([0.4, 1], [0.4, 1], "k--", lw=0.8)
+    ax[2].set_xlabel("analytic P(success)")
+    ax[2].set_ylabel("Monte-Carlo P(success)")
+    ax[2].set_title("success probability")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    main()
