@@ -57,6 +57,9 @@ COLLISION_MARGIN = 0.01  # [m] at keyframes and approach/retreat poses
 #: spare at the keyframes and once at the motions' waypoints, so the dense check between
 #: them (with the needed friction itself) has room (measured without: 1.001-1.005)
 PAYLOAD_SLACK = 0.01
+#: with ``--min-success``, the weight of -log P(success) in the cost (the usual cost's
+#: regularisers weigh 0.01-0.05)
+MIN_SUCCESS_PULL = 0.01
 #: least and largest TCP travel of an approach / retreat segment [m]
 STANDOFF = 0.05
 STANDOFF_MAX = 0.12
@@ -206,8 +209,12 @@ class KeyframeTranslator:
         log_p = sum((log_success_expr(spec, m) for spec, m in ws.chance_pairs.values()),
                     ca.SX(0))
         if self.chance.min_success is not None:
-            # a hair above the threshold, so the reported product is never below it
+            # a hair above the threshold, so the reported product is never below it; and
+            # a light pull on log P so the needed frictions are the plan's real needs
+            # (without it they sit anywhere the threshold allows: measured, the
+            # Monte-Carlo estimate then exceeded the reported probability, 0.988 vs 0.952)
             ws.ineq("chance/success", log_p - np.log(self.chance.min_success) - 1e-7, k)
+            ws.add_objective("chance/log_success", -log_p, MIN_SUCCESS_PULL)
         else:
             ws.add_objective("chance/log_success", -log_p, self.chance.weight)
 
