@@ -615,7 +615,11 @@ class KeyframeTranslator:
             # densely with that friction) need a little room: PAYLOAD_SLACK of it
             joint = replace(joint, model=replace(
                 joint.model, mu=joint.model.mu * (1 - 2 * PAYLOAD_SLACK)))
-        joint.model.add(ws, k, joint.label, in_frame(w_T_W, X_WT))
+        if record:  # the keyframe's carry as a chain of its own: the hand holds the payload
+            chain.hold(ws, k, joint, w_T_W, X_WT[0], rec.chain, "payload")
+            rec.chain.bodies.append(Body(oname, obj.mass, p_com))
+        else:
+            joint.model.add(ws, k, joint.label, in_frame(w_T_W, X_WT))
         tau = self.torque_terms(ws, k, name, robot, q, w_T_W)
         if not record:
             return
