@@ -357,7 +357,7 @@ def _holds(nlp, x, p) -> bool:
     return min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0) >= -FEAS_TOL
 
 
-def push_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
+def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
                deadline: float = np.inf) -> dict[int, list | None]:
     """Feasible band of each forceful keyframe's band parameter (the bottle's push),
     verified with the full keyframe NLP.
@@ -942,7 +942,7 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         t0 = time.perf_counter()
         statics = {i: band.get(i) for i, a in enumerate(skel) if _forceful(a)}
         # the bands are verified only while time is left (else reported as not verified)
-        full_band = push_bands(ctx, kf, statics, deadline=deadline) \
+        full_band = verify_bands(ctx, kf, statics, deadline=deadline) \
             if time.perf_counter() < deadline else {}
         timing["nlp_solve_s"] += time.perf_counter() - t0
         timing["nlps_solved"] += 2 * len(full_band)
