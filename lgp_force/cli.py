@@ -3,6 +3,7 @@
     lgp-force solve bottle --setting fixturing [--without second_arm,mats,vise,tool]
               [--set KEY=VALUE ...] [--seed N] [--distractors N] [--time-limit S]
               [--max-depth N] [--json PATH] [--html PATH] [--open] [--quiet]
+              [--planner lgp|sampling] [--min-success P]
     lgp-force strategies bottle --setting push-twist [--max-depth N] [--limit N]
               [--distractors N] [--json PATH]
     lgp-force params bottle
@@ -80,6 +81,13 @@ def validate_args(args) -> None:
     at_least("--distractors", 0, "a non-negative integer")
     at_least("--max-depth", 1, ">= 1")
     at_least("--limit", 1, ">= 1")
+    p = getattr(args, "min_success", None)
+    if p is not None:
+        if not 0.0 <= p <= 1.0:
+            raise InputError(f"--min-success={p:g} must be a probability in [0, 1]")
+        if getattr(args, "planner", "lgp") != "sampling":
+            raise InputError("--min-success needs --planner sampling (the LGP planner's "
+                             "robust mode is not available here)")
     t = getattr(args, "time_limit", None)
     if t is not None:
         if not math.isfinite(t):
@@ -152,9 +160,15 @@ def cmd_solve(args) -> int:
     import lgp_force
 
     problem = build_problem(args)
+    sampling = None
+    if args.planner == "sampling":
+        from lgp_force.sampling import SamplingOptions
+
+        sampling = SamplingOptions(min_success=args.min_success)
     with _planning():
         plan = lgp_force.solve(problem, seed=args.seed, time_limit_s=args.time_limit,
-                               max_depth=args.max_depth, progress=not args.quiet)
+                               max_depth=args.max_depth, progress=not args.quiet,
+                               planner=args.planner, sampling=sampling)
     print(plan.summary())
     if plan.solved:
         _write_outputs(plan, args)
@@ -240,6 +254,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="plan one strategy")
     common(s, "fixturing")
     s.add_argument("--max-depth", type=int, default=4)
+    s.add_argument("--planner", choices=("lgp", "sampling"), default="lgp",
+                   help="lgp (skeleton search + NLPs) or sampling (the PDDLStream-style "
+                        "baseline: samplers, IK, OMPL RRT-Connect)")
+    s.add_argument("--min-success", type=float, metavar="P",
+                   help="sampling: reject plans whose Monte-Carlo success probability over "
+                        "the friction distributions is below P")
     s.add_argument("--html", metavar="PATH")
     s.add_argument("--open", action="store_true", help="start the live meshcat viewer")
     s.set_defaults(fn=cmd_solve)

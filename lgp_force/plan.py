@@ -122,7 +122,14 @@ class Plan:
             for t in self.tried:
                 lines.append(f"  [{t.status.value}] {' ; '.join(t.strategy)}"
                              + (f" -- {t.reason}" if t.reason else ""))
-        if self.timing:
+        if self.timing and self.timing.get("planner") == "sampling":
+            tm = self.timing
+            parts = ", ".join(f"{k[:-2]} {v:.2f}" for k, v in tm.items()
+                              if k.endswith("_s") and k not in ("total_s", "search_s") and v)
+            lines.append(f"time: {tm.get('total_s', 0):.2f} s, sampling planner ({parts}; "
+                         f"{tm.get('samples', 0)} keyframe samples, {tm.get('binds', 0)} "
+                         f"binding attempts)")
+        elif self.timing:
             tm = self.timing
             lines.append(
                 f"time: {tm.get('total_s', 0):.2f} s (search {tm.get('search_s', 0):.2f}, "

@@ -911,9 +911,17 @@ def _finish(plan: Plan, tried, timing) -> Plan:
     return replace(plan, tried=tuple(tried), timing=dict(timing))
 
 
+#: planners ``solve`` dispatches to
+PLANNERS = ("lgp", "sampling")
+
+
 def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int = 4,
-          progress: bool = False) -> Plan:
+          progress: bool = False, planner: str = "lgp", sampling=None) -> Plan:
     """Find the shortest feasible strategy and its continuous parameters.
+
+    ``planner="sampling"`` runs the sampling baseline instead (``lgp_force.sampling``,
+    options ``sampling``: a ``SamplingOptions``, e.g. its ``min_success``): same
+    skeletons, physics, plan format and checker.
 
     >>> import lgp_force, domains.bottle
     >>> plan = lgp_force.solve(domains.bottle.problem("fixturing"), seed=0)
@@ -923,6 +931,14 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
     reasons of every skeleton tried.
     """
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+    if planner == "sampling":
+        from lgp_force import sampling as sampling_planner
+
+        return sampling_planner.solve(problem, seed=seed, time_limit_s=time_limit_s,
+                                      max_depth=max_depth, progress=progress,
+                                      options=sampling)
     found, tried, timing, status = _search(problem, seed=seed, time_limit_s=time_limit_s,
                                            max_depth=max_depth, progress=progress,
                                            collect=False, limit=1)
