@@ -2,6 +2,7 @@
 
     python benchmarks/compare.py [--seeds 25] [--budget 60] [--min-success 0.95]
         [--workers 2 | --scheduler tcp://HOST:PORT] [--problems bottle/fixturing,...]
+        [--planners lgp,sampling] [--settings nominal,robust]
         [--out benchmarks/out/compare.json]
 
 One Dask task per (problem, setting, planner, seed) (``lgp_force.sweep``: a LocalCluster
@@ -168,6 +169,37 @@ def table(results: list[dict], info, budget: float, min_success: float) -> str:
     return "\n".join(lines)
 
 
+#: the sampling planner's timing categories (``Plan.timing``), in pipeline order
+SAMPLING_STAGES = ("build", "streams", "ik", "force_qp", "tests", "collision", "extract",
+                   "monte_carlo", "motion_setup", "motion_lines", "motion_rrt", "check")
+LGP_STAGES = ("nlp_build", "nlp_solve", "motion", "check")
+
+
+def time_shares(results: list[dict]) -> str:
+    """Where each planner's time goes: per problem and setting, the median total and the
+    share of every stage (sum over the successful runs of the stage / sum of the
+    totals)."""
+    lines = ["| problem | setting | planner | median total [s] | shares of the time |",
+             "|---|---|---|---|---|"]
+    groups: dict[tuple, list[dict]] = {}
+    for r in results:
+        if r["ok"]:
+            name = problem_name(r["domain"], r["setting"], r["without"])
+            groups.setdefault((name, r["mode"], r["planner"]), []).append(r)
+    for (name, mode, planner), rs in groups.items():
+        total = sum(r["timing"].get("total_s", r["time_s"]) for r in rs)
+        stages = SAMPLING_STAGES if planner == "sampling" else LGP_STAGES
+        shares = [(st, sum(r["timing"].get(f"{st}_s", 0.0) for r in rs) / total)
+                  for st in stages]
+        if planner == "lgp":  # the motion NLPs are part of nlp_build / nlp_solve
+            shares = [(st, v) for st, v in shares if st != "motion"] + [
+                ("of it motions", dict(shares)["motion"])]
+        text = ", ".join(f"{st} {100 * v:.0f} %" for st, v in shares if v >= 0.005)
+        lines.append(f"| {name} | {mode} | {planner} | "
+                     f"{statistics.median(r['time_s'] for r in rs):.2f} | {text} |")
+    return "\n".join(lines)
+
+
 def plot(results: list[dict], path: str) -> None:
     import matplotlib
 
@@ -207,6 +239,7 @@ def main(argv=None):
     ap.add_argument("--problems", help="comma-separated subset of problem names, e.g. "
                                        "'bottle/push-twist,nut/fixturing'")
     ap.add_argument("--planners", default=",".join(PLANNERS))
+    ap.add_argument("--settings", default="nominal,robust")
     ap.add_argument("--out", default="benchmarks/out/compare.json")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
@@ -218,8 +251,9 @@ def main(argv=None):
             ap.error(f"--problems {args.problems!r}: choose from "
                      + ", ".join(problem_name(*p) for p in PROBLEMS))
     planners = tuple(p.strip() for p in args.planners.split(","))
+    settings = tuple(p.strip() for p in args.settings.split(","))
     todo = [c for c in cases(args.seeds, args.budget, args.min_success, problems)
-            if c["planner"] in planners]
+            if c["planner"] in planners and c["mode"] in settings]
     t0 = time.perf_counter()
     results, info = run_sweep(run_case, todo, out=args.out, scheduler=args.scheduler,
                               workers=args.workers, progress=not args.quiet, warmup=warmup,
@@ -227,7 +261,7 @@ def main(argv=None):
                                     "min_success": args.min_success,
                                     "machine": platform.platform(),
                                     "cpus": os.cpu_count()})
-    md = table(results, info, args.budget, args.min_success)
+    md = table(results, info, args.budget, args.min_success) + "\n\n" + time_shares(results)
     md += f"\n\n{len(results)} runs ({info.ran} now) in {time.perf_counter() - t0:.0f} s wall."
     print(md)
     base = os.path.splitext(args.out)[0]

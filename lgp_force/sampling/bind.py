@@ -66,7 +66,8 @@ class SamplingOptions:
         rrt_range: RRT-Connect's extension length [rad].
         resolution_rad: collision-checking step along motions [rad] (L2 in joint
             space, hence also per joint; the checker samples every 0.02 rad).
-        simplify_s: OMPL path-simplification budget per motion [s].
+        simplify_rounds: most rounds of OMPL's vertex-reducing shortcuts per motion (a
+            round that shortens nothing ends them).
         min_success: reject plans whose Monte-Carlo success probability over the
             friction distributions is below this (None: nominal planning).
         mc_samples: Monte-Carlo samples of that estimate.
@@ -81,7 +82,7 @@ class SamplingOptions:
     rrt_time_s: float = 3.0
     rrt_range: float = 0.6
     resolution_rad: float = 0.01
-    simplify_s: float = 0.3
+    simplify_rounds: int = 3
     min_success: float | None = None
     mc_samples: int = 2000
     prune_statics: bool = False
@@ -151,9 +152,14 @@ class SkeletonProgram:
         K = len(self.records)
         self.terms_of = [[j for j, t in enumerate(ws.terms) if t.keyframe == k]
                          for k in range(K)]
-        self.screens = [PairScreen(replace(ws, pairs=[pr for pr in ws.pairs if pr[3] == k]))
-                        for k in range(K)]
-        self.screen_all = PairScreen(ws)
+        self._screens: dict = {}  # per keyframe (None: all pairs), built on first use
+        # the terms of each keyframe that use its approach / retreat poses (tested after
+        # those are made: the stability and torque terms at the keyframe come first)
+        aux = [v for n, v in zip(ws.x_names, ws.x, strict=True) if n.startswith("standoff_")
+               or n.startswith("q_") and n.endswith(("_pre", "_post"))]
+        aux_sym = ca.vertcat(*aux) if aux else None
+        self.uses_aux = [aux_sym is not None and bool(ca.depends_on(e, aux_sym))
+                         for e in ws.g]
         # the force variables completed by the QP: neither kinematic, nor offsets,
         # standoffs, grips or stage parameters; per keyframe, those its terms use
         sampled = ("q_", "h_", "standoff_")
@@ -161,7 +167,9 @@ class SkeletonProgram:
                 and ws.x_roles.get(n) not in ("grip", "stage")]
         cols = np.concatenate([np.arange(self.slices[n].start, self.slices[n].stop)
                                for n in comp]) if comp else np.zeros(0, int)
-        J = ca.jacobian(g, X)[:, cols.tolist()] if comp else ca.SX(g.numel(), 0)
+        sym = {n: v for n, v in zip(ws.x_names, ws.x, strict=True)}
+        J = ca.jacobian(g, ca.vertcat(*[sym[n] for n in comp])) if comp else \
+            ca.SX(g.numel(), 0)
         self.eval_J = ca.Function("terms_jac", [X, P], [J])
         sp = J.sparsity()
         nz_rows, nz_cols = (np.array(v, int) for v in sp.get_triplet())
@@ -182,10 +190,22 @@ class SkeletonProgram:
                 self.eq_row[rows[j]] = True
 
     # ---------------------------------------------------------------- evaluation
-    def margins(self, x: np.ndarray, k: int | None = None) -> list[tuple[TermInfo, np.ndarray]]:
-        """Normalised margins (>= 0 holds) of the terms of keyframe ``k`` (None: all)."""
+    def screen(self, k: int | None) -> PairScreen:
+        """The broad phase over the distance pairs of keyframe ``k`` (None: every pair)."""
+        if k not in self._screens:
+            ws = self.ws if k is None else replace(
+                self.ws, pairs=[pr for pr in self.ws.pairs if pr[3] == k])
+            self._screens[k] = PairScreen(ws)
+        return self._screens[k]
+
+    def margins(self, x: np.ndarray, k: int | None = None, aux: bool | None = None
+                ) -> list[tuple[TermInfo, np.ndarray]]:
+        """Normalised margins (>= 0 holds) of the terms of keyframe ``k`` (None: all);
+        ``aux`` True / False: only the terms that do / do not use approach poses."""
         g, s = (np.array(v).ravel() for v in self.eval_g(x, self.p))
         idx = range(len(self.ws.terms)) if k is None else self.terms_of[k]
+        if aux is not None:
+            idx = [j for j in idx if self.uses_aux[j] == aux]
         out = []
         for j in idx:
             t, r = self.ws.terms[j], self.rows[j]
@@ -196,7 +216,7 @@ class SkeletonProgram:
     def plan_margins(self, x: np.ndarray) -> list[tuple[TermInfo, np.ndarray]]:
         """Every term, and every distance pair closer than ``REPORT_DISTANCE``."""
         out = self.margins(x)
-        scr = self.screen_all
+        scr = self.screen(None)
         d = scr.distances(x, REPORT_DISTANCE)
         for i in np.flatnonzero(d < REPORT_DISTANCE):
             a, b, m, kf = scr.pairs[i]
@@ -295,20 +315,8 @@ class SkeletonProgram:
         elif after is not None and after[0] == "place":
             st.poses[after[1]] = after[2]
             st.X_TO.pop(after[1], None)
-        # -- approach / retreat poses along their straight lines
-        q_key = {r: st.q[r].copy() for r in st.q}
-        for aux in rec.aux:
-            q_a = self._line_pose(k, aux, x, q_key[aux.robot], rng, opts, stats)
-            t0 = time.perf_counter()
-            if q_a is None:
-                return None, "line_ik"
-            if aux.role == "post":
-                st.q[aux.robot] = q_a
-        carried = {o: r for o, r in rec.carried.items()}
-        for o, r in carried.items():
-            if o in st.X_TO:
-                st.poses[o] = self._tcp(r, st.q[r]) * st.X_TO[o]
         # -- forces: grips and stage parameters sampled, the rest by the QP
+        t0 = time.perf_counter()
         for name in self.ws.x_names:
             if self.ws.x_roles.get(name) in ("grip", "stage") and name.endswith(f"_k{k}"):
                 sl = self.slices[name]
@@ -317,25 +325,46 @@ class SkeletonProgram:
         if len(self.comp_of[k]):
             x = self._complete(k, x)
         t0 = stats.timed("force_qp", t0)
-        # -- tests: the keyframe's terms, then its collisions
-        worst, name = np.inf, ""
-        for t, m in self.margins(x, k):
-            v = float(np.min(m))
-            if v < worst:
-                worst, name = v, t.name
+        # -- tests at the keyframe: geometry, both chains, payload, torques
+        failed = self._failed(x, k, aux=False)
         t0 = stats.timed("tests", t0)
-        if worst < -FEAS_TOL:
-            return None, _term_family(name)
-        lo, hi = self.lbx, self.ubx
-        if np.any(x < lo - 1e-9) or np.any(x > hi + 1e-9):
+        if failed:
+            return None, failed
+        # -- approach / retreat poses along their straight lines, and their terms
+        q_key = {r: st.q[r].copy() for r in st.q}
+        for aux in rec.aux:
+            q_a = self._line_pose(k, aux, x, q_key[aux.robot], rng, opts, stats)
+            if q_a is None:
+                return None, "line_ik"
+            if aux.role == "post":
+                st.q[aux.robot] = q_a
+        for o, r in rec.carried.items():
+            if o in st.X_TO:
+                st.poses[o] = self._tcp(r, st.q[r]) * st.X_TO[o]
+        t0 = time.perf_counter()
+        failed = self._failed(x, k, aux=True)
+        t0 = stats.timed("tests", t0)
+        if failed:
+            return None, failed
+        if np.any(x < self.lbx - 1e-9) or np.any(x > self.ubx + 1e-9):
             return None, "bounds"
-        bad = self.screens[k].violated_indices(x)
+        # -- collisions of the keyframe and its approach / retreat poses
+        bad = self.screen(k).violated_indices(x)
         stats.timed("collision", t0)
         if len(bad):
             return None, "collision"
         return x, st
 
     # ---------------------------------------------------------------- helpers
+    def _failed(self, x: np.ndarray, k: int, *, aux: bool) -> str:
+        """The family of the worst failing term of keyframe k (``""``: all hold)."""
+        worst, name = np.inf, ""
+        for t, m in self.margins(x, k, aux=aux):
+            v = float(np.min(m))
+            if v < worst:
+                worst, name = v, t.name
+        return _term_family(name) if worst < -FEAS_TOL else ""
+
     def _tcp(self, robot: str, q) -> pin.SE3:
         rm = self.ctx.robots[robot]
         data = rm.model.createData()
@@ -400,8 +429,11 @@ class SkeletonProgram:
         lb, ub = self.lbx[cols], self.ubx[cols]
         for _ in range(iters):
             g, s = (np.array(v).ravel() for v in self.eval_g(x, self.p))
-            J = np.array(ca.DM(self.eval_J(x, self.p)))[:, self.comp_of[k]][rows]
             g, s = g[rows], np.abs(s[rows]) + 1e-9
+            if np.all(np.abs(g[eq]) < 0.1 * FEAS_TOL) and np.all(g[~eq] / s[~eq] >= 0.0) \
+                    and _ > 0:
+                break  # the linearisation was exact enough: every row holds
+            J = np.array(ca.DM(self.eval_J(x, self.p)))[:, self.comp_of[k]][rows]
             v0 = x[cols]
             # unknowns (v, t): g + J (v - v0) = 0 (eq);  (g + J (v - v0)) / s - t >= 0
             H = np.diag(np.r_[np.full(n, 1e-6), 1e-6])

@@ -195,8 +195,13 @@ def rrt_path(valid: MotionValidity, spec: MotionSpec, opts: SamplingOptions, see
     if not pdef.hasExactSolution() or "Exact" not in str(status):
         return None
     path = pdef.getSolutionPath()
-    og.PathSimplifier(si).simplify(path, max(0.01, min(opts.simplify_s,
-                                                       deadline - time.perf_counter())))
+    # OMPL's shortcutting (deterministic for the seed, unlike the time-bounded
+    # simplify()); no B-spline smoothing: every waypoint of the executed polyline is a
+    # stop, so fewer waypoints execute faster
+    simplifier = og.PathSimplifier(si)
+    for _ in range(opts.simplify_rounds):
+        if not simplifier.reduceVertices(path) or time.perf_counter() > deadline:
+            break
     out = np.array([[path.getState(i)[j] for j in range(rm.nq)]
                     for i in range(path.getStateCount())])
     out[0], out[-1] = spec.q_start, spec.q_end
