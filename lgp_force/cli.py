@@ -3,6 +3,7 @@
     lgp-force solve bottle --setting fixturing [--without second_arm,mats,vise,tool]
               [--set KEY=VALUE ...] [--seed N] [--distractors N] [--time-limit S]
               [--max-depth N] [--json PATH] [--html PATH] [--open] [--quiet]
+              [--planner lgp|sampling] [--min-success P]
     lgp-force strategies bottle --setting push-twist [--max-depth N] [--limit N]
               [--distractors N] [--json PATH]
     lgp-force params bottle
@@ -86,6 +87,9 @@ def validate_args(args) -> None:
             raise InputError(f"--min-success={p:g} must lie strictly between 0 and 1")
         if getattr(args, "robust", False):
             raise InputError("--min-success and --robust exclude each other")
+    if getattr(args, "robust", False) and getattr(args, "planner", "lgp") == "sampling":
+        raise InputError("--robust is the LGP planner's (the sampling planner takes "
+                         "--min-success)")
     t = getattr(args, "time_limit", None)
     if t is not None:
         if not math.isfinite(t):
@@ -158,10 +162,17 @@ def cmd_solve(args) -> int:
     import lgp_force
 
     problem = build_problem(args)
+    sampling = None
+    if args.planner == "sampling":
+        from lgp_force.sampling import SamplingOptions
+
+        sampling = SamplingOptions(min_success=args.min_success)
     with _planning():
         plan = lgp_force.solve(problem, seed=args.seed, time_limit_s=args.time_limit,
                                max_depth=args.max_depth, progress=not args.quiet,
-                               min_success=args.min_success, robust=args.robust)
+                               planner=args.planner, sampling=sampling,
+                               min_success=None if sampling else args.min_success,
+                               robust=args.robust)
     print(plan.summary())
     if plan.solved:
         _write_outputs(plan, args)
@@ -247,11 +258,15 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="plan one strategy")
     common(s, "fixturing")
     s.add_argument("--max-depth", type=int, default=4)
+    s.add_argument("--planner", choices=("lgp", "sampling"), default="lgp",
+                   help="lgp (skeleton search + NLPs) or sampling (the PDDLStream-style "
+                        "baseline: samplers, IK, OMPL RRT-Connect)")
     s.add_argument("--html", metavar="PATH")
     s.add_argument("--open", action="store_true", help="start the live meshcat viewer")
     s.add_argument("--min-success", type=float, metavar="P",
                    help="robust: a plan that succeeds with probability >= P (0 < P < 1) "
-                        "under the friction distributions")
+                        "under the friction distributions (LGP: chance constraints; "
+                        "sampling: Monte-Carlo rejection)")
     s.add_argument("--robust", action="store_true",
                    help="robust: the strategy whose most robust plan succeeds most often")
     s.set_defaults(fn=cmd_solve)

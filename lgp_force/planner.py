@@ -963,9 +963,13 @@ def _finish(plan: Plan, tried, timing) -> Plan:
     return replace(plan, tried=tuple(tried), timing=dict(timing))
 
 
+#: planners ``solve`` dispatches to
+PLANNERS = ("lgp", "sampling")
+
+
 def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int = 4,
           progress: bool = False, min_success: float | None = None,
-          robust: bool = False) -> Plan:
+          robust: bool = False, planner: str = "lgp", sampling=None) -> Plan:
     """Find the shortest feasible strategy and its continuous parameters.
 
     Robust variants (uncertain friction, DESIGN section 6; ``translate.Chance``):
@@ -973,6 +977,10 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     (the friction each uncertain pair needs is a decision variable; the usual cost);
     ``robust=True`` -- every strategy's most robust plan, within the time limit, and the
     one with the highest success probability (the others are listed in ``tried``).
+
+    ``planner="sampling"`` runs the sampling baseline instead (``lgp_force.sampling``,
+    options ``sampling``: a ``SamplingOptions``, e.g. its ``min_success``): same
+    skeletons, physics, plan format and checker.
 
     >>> import lgp_force, domains.bottle
     >>> plan = lgp_force.solve(domains.bottle.problem("fixturing"), seed=0)
@@ -982,6 +990,20 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
     reasons of every skeleton tried.
     """
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+    if planner == "sampling":
+        from lgp_force import sampling as sampling_planner
+
+        if robust:
+            raise ValueError("robust=True is the LGP planner's; the sampling planner takes "
+                             "SamplingOptions(min_success=...)")
+        if min_success is not None:
+            sampling = replace(sampling or sampling_planner.SamplingOptions(),
+                               min_success=min_success)
+        return sampling_planner.solve(problem, seed=seed, time_limit_s=time_limit_s,
+                                      max_depth=max_depth, progress=progress,
+                                      options=sampling)
     if min_success is not None and robust:
         raise ValueError("choose min_success or robust, not both")
     if min_success is not None and not 0.0 < min_success < 1.0:
