@@ -385,12 +385,14 @@ def fixture_joints(fr: Friction, problem, state: FixtureState, obj: Movable, *, 
 
 
 def exertion_joint(fr: Friction, problem, contact: str, robot: str, obj: str, frames: dict,
-                   grip, name: str) -> Joint:
-    """The effector's contact on the task: ``"grasp"`` (pads on the task's grasp part,
-    frame ``T``), a hand patch (frame ``H``) or ``"tool"`` (the tool's contact frame
-    ``J``: a patch or a rigid jaw)."""
+                   grip, name: str, *, task=None) -> Joint:
+    """The effector's contact on ``task`` (default ``DomainData.task``): ``"grasp"`` (pads
+    on the task's grasp part, frame ``T``), a hand patch (frame ``H``) or ``"tool"`` (the
+    tool's contact frame ``J``: a patch or a rigid jaw; ``task.tool_contact`` overrides
+    the tool's own kind)."""
     data = problem.data
-    task, gr = data.task, data.gripper
+    task = task or data.task
+    gr = data.gripper
     scale = max(max((abs(b) for bd in task.stage.bounds for b in bd), default=1.0), 1.0)
     if contact == "grasp":
         return grasp_joint(fr, gr, task.grasp, robot, obj, frames["T"], grip, f"{name}/grasp",
@@ -404,7 +406,7 @@ def exertion_joint(fr: Friction, problem, contact: str, robot: str, obj: str, fr
     if contact == "tool":
         tool = data.tool
         pair = (tool.material, task.face_material)
-        if tool.contact == "rigid":
+        if (task.tool_contact or tool.contact) == "rigid":
             return Joint(RigidModel(pair), (tool.name, obj), frames["J"], f"{name}/{tool.name}",
                          f"the {tool.name}")
         model = PatchModel(fr(*pair), min(tool.radius, task.face_radius), gr.c_disc, pair, scale)

@@ -24,7 +24,7 @@ import os
 import sys
 from contextlib import contextmanager
 
-DOMAINS = ("bottle", "nut")
+DOMAINS = ("bottle", "nut", "cutting")
 
 
 class InputError(Exception):
@@ -154,7 +154,7 @@ def cmd_solve(args) -> int:
     problem = build_problem(args)
     with _planning():
         plan = lgp_force.solve(problem, seed=args.seed, time_limit_s=args.time_limit,
-                               max_depth=args.max_depth, progress=not args.quiet)
+                               max_depth=_max_depth(args, 4), progress=not args.quiet)
     print(plan.summary())
     if plan.solved:
         _write_outputs(plan, args)
@@ -170,14 +170,15 @@ def cmd_strategies(args) -> int:
 
     problem = build_problem(args)
     with _planning():
-        plans = lgp_force.enumerate_strategies(problem, max_depth=args.max_depth,
+        max_depth = _max_depth(args, 2)
+        plans = lgp_force.enumerate_strategies(problem, max_depth=max_depth,
                                                seed=args.seed, limit=args.limit,
                                                time_limit_s=args.time_limit,
                                                progress=not args.quiet)
-    print(f"{len(plans)} feasible strategies (up to {args.max_depth} actions), ranked:")
+    print(f"{len(plans)} feasible strategies (up to {max_depth} actions), ranked:")
     for i, p in enumerate(plans):
         forceful = [a for a in p.data["actions"] if a.get("contact")]
-        band = forceful[-1].get("band") if forceful else None
+        band = next((a["band"] for a in reversed(forceful) if a.get("band")), None)
         extra = ""
         if band and band.get("verified"):
             lo, hi = band["verified"]
@@ -193,6 +194,14 @@ def cmd_strategies(args) -> int:
         _write("--json", args.json, dump)
         print(f"strategies written to {args.json}")
     return 0 if plans else 1
+
+
+def _max_depth(args, default: int) -> int:
+    """``--max-depth``, else the domain's ``MAX_DEPTH`` (the skeleton length its settings
+    need), else ``default``."""
+    if args.max_depth is not None:
+        return args.max_depth
+    return max(default, getattr(_domain_module(args.domain), "MAX_DEPTH", default))
 
 
 def cmd_params(args) -> int:
@@ -239,13 +248,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("solve", help="plan one strategy")
     common(s, "fixturing")
-    s.add_argument("--max-depth", type=int, default=4)
+    s.add_argument("--max-depth", type=int, default=None,
+                   help="longest skeleton (default 4, or the domain's MAX_DEPTH)")
     s.add_argument("--html", metavar="PATH")
     s.add_argument("--open", action="store_true", help="start the live meshcat viewer")
     s.set_defaults(fn=cmd_solve)
     e = sub.add_parser("strategies", help="enumerate all feasible strategies, ranked")
     common(e, "push-twist")
-    e.add_argument("--max-depth", type=int, default=2)
+    e.add_argument("--max-depth", type=int, default=None,
+                   help="longest skeleton (default 2, or the domain's MAX_DEPTH)")
     e.add_argument("--limit", type=int, default=20)
     e.set_defaults(fn=cmd_strategies)
     p = sub.add_parser("params", help="list overridable parameters: KEY VALUE UNIT "

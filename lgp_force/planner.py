@@ -86,7 +86,7 @@ def fixture_of(problem, skeleton, i: int) -> FixtureState:
     on what it stands on; bodies put down on it earlier (and not picked up again) press
     on it whatever the fixture."""
     scene = problem.scene
-    obj = problem.data.task.obj
+    obj = problem.data.task_for(skeleton[i].schema_name).obj
     support, held, vise = scene.movable(obj).support, None, None
     loads: list[str] = []
     for a in skeleton[:i]:
@@ -95,7 +95,7 @@ def fixture_of(problem, skeleton, i: int) -> FixtureState:
             region = scene.region(m.arg("surface")) if m.kind is ModeKind.PLACE_ON else None
             if region is not None and region.obj == obj:
                 loads.append(o)
-            elif m.kind is ModeKind.GRASP and o in loads:
+            elif m.kind in (ModeKind.GRASP, ModeKind.GRASP_AS) and o in loads:
                 loads.remove(o)
             if o != obj:
                 continue
@@ -269,6 +269,8 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> np.ndarray:
             x0[sl] = x1[s1[name]]
     for rec in records2:
         for aux in rec.aux:
+            if f"q_{aux.robot}_k{rec.index}_{aux.role}" not in s2:
+                continue  # an earlier keyframe's configuration (a continued contact)
             rm = ctx.robots[aux.robot]
             q = x0[s2[f"q_{aux.robot}_k{rec.index}"]]
             data = rm.model.createData()
@@ -667,7 +669,8 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
         held.update({mode.arg("obj"): a.robot for mode in a.modes if mode.kind is ModeKind.HOLD})
         for o, r in carried.items():
             if o not in X_TO or a.robot == r and any(
-                    m.kind is ModeKind.GRASP and m.arg("obj") == o for m in a.modes):
+                    m.kind in (ModeKind.GRASP, ModeKind.GRASP_AS) and m.arg("obj") == o
+                    for m in a.modes):
                 X_TO[o] = tcp(r, q_cur[r]).actInv(poses[o])
                 grip[r] = v["forces"][f"grip_{r}"]
         pending.extend((aux, v["aux"][(aux.robot, "post")]) for aux in rec.aux
@@ -807,10 +810,27 @@ def is_minimal(problem, skeleton) -> bool:
     return True
 
 
-def _relax(ctx, contact: str, state: FixtureState):
-    key = (contact, state)
+def tool_grasp_of(problem, skeleton, i: int):
+    """The grasp the tool is carried with at action ``i``: the one a ``GRASP_AS`` pick
+    named last before it (None: ``ToolSpec.grasp``)."""
+    tool = problem.data.tool
+    spec = None
+    for a in skeleton[:i]:
+        for m in a.modes:
+            if tool is not None and m.arg("obj") == tool.name and m.kind in (
+                    ModeKind.GRASP, ModeKind.GRASP_AS):
+                spec = problem.data.grasp_option(tool.name, m.arg("grasp")) \
+                    if m.kind is ModeKind.GRASP_AS else None
+    return spec
+
+
+def _relax(ctx, contact: str, state: FixtureState, schema: str | None = None,
+           tool_grasp=None):
+    task = ctx.problem.data.task_for(schema) if schema else ctx.problem.data.task
+    key = (contact, state, task, tool_grasp)
     if key not in ctx.relax:
-        ctx.relax[key] = check_action(ctx.problem, contact, state)
+        ctx.relax[key] = check_action(ctx.problem, contact, state, task=task,
+                                      tool_grasp=tool_grasp)
     return ctx.relax[key]
 
 
@@ -846,7 +866,8 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                 tree.label_infeasible(tuple(skel[: i + 1]))
                 pruned = True
                 break
-            rel = _relax(ctx, f[0], state)
+            rel = _relax(ctx, f[0], state, a.schema_name,
+                         tool_grasp_of(problem, skel, i) if f[0] == "tool" else None)
             timing["nlp_solve_s"] += time.perf_counter() - t0
             if not rel.feasible:
                 tree.label_infeasible(tuple(skel[: i + 1]))

@@ -12,13 +12,32 @@ from lgp_force.tasks import ForcefulTask, GraspSpec, GripperSpec, HandPatch, Too
 
 @dataclass(frozen=True)
 class DomainData:
-    """What the translator needs from a domain besides the scene (all physical data)."""
+    """What the translator needs from a domain besides the scene (all physical data).
+
+    ``task`` is the forceful task of every forceful schema unless ``tasks`` names one for
+    a schema (a domain with several forceful actions: ``task_for``). ``grasp_options``:
+    alternative grasps of an object by name (a symbolic object of the pick that chooses
+    it, mode ``GRASP_AS``); ``grasps[obj]`` stays its grasp for every other mode."""
 
     gripper: GripperSpec
     patches: Mapping[str, HandPatch]
     task: ForcefulTask
     grasps: Mapping[str, GraspSpec]
     tool: ToolSpec | None
+    tasks: Mapping[str, ForcefulTask] = field(default_factory=lambda: MappingProxyType({}))
+    grasp_options: Mapping[str, Mapping[str, GraspSpec]] = field(
+        default_factory=lambda: MappingProxyType({}))
+
+    def task_for(self, schema: str) -> ForcefulTask:
+        """The task of forceful schema ``schema`` (``tasks[schema]``, else ``task``)."""
+        return self.tasks.get(schema, self.task)
+
+    def grasp_option(self, obj: str, name: str) -> GraspSpec:
+        """The grasp called ``name`` of ``obj`` (``KeyError`` naming the options)."""
+        options = self.grasp_options.get(obj, {})
+        if name not in options:
+            raise KeyError(f"{obj} has no grasp {name!r}; options: {', '.join(options)}")
+        return options[name]
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,19 @@ fixed wrench (the bottle's twist, the nut's torque) is a variable to *maximise*.
 Sound pruning needs an outer bound, and a certificate:
 
 * Fixing the free angle about the task axis (the exerter's yaw about the cap or nut) loses
-  nothing only when the stage is symmetric about z_F (every wrench of the stage along z_F):
+  nothing only when the stage is symmetric about z_F (every wrench of the stage along z_F),
+  or when the task has no free angle (``ForcefulTask.aligned``: a blade's edge along x_F):
   otherwise the action is not pruned.
+* Where the task acts along the part (``offset_range``: a cut's position u), how far a
+  continued contact moved the tool (``stroke``) and the grasps' offsets are variables; a
+  stage with a variable force (or the scale) times such a position is bilinear. When
+  neither the whole program nor a chain alone is conic, each bilinear monomial ``a b`` of
+  a joint's wrench is replaced by a variable ``z`` within its McCormick envelope (four
+  linear inequalities from the bounds of a and b, which every ``z = a b`` satisfies): an
+  outer bound, so a certified infeasibility still proves the action infeasible.
+* A stage with a band parameter and no fixed part (a press of at least F_min) is pruned
+  when the program is certified infeasible; the reason gives the largest band value the
+  chains hold (the band's lower bound dropped).
 * Every term must be a second-order cone on these frames (limit surfaces multiplied out;
   the cone hull with friction components phi = N lambda is linear). Where a frame depends
   on an object-relative variable that multiplies a variable force (a hand's offset along a
@@ -25,7 +36,7 @@ Sound pruning needs an outer bound, and a certificate:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -68,32 +79,117 @@ def _clean(X: pin.SE3) -> pin.SE3:
     return pin.SE3(R, np.where(np.abs(X.translation) < 1e-12, 0.0, X.translation))
 
 
-def _pose_offset(ws, name: str, X_WF: pin.SE3, spec) -> Pose:
-    """The grasp frame of ``spec`` on frame F, its offset along the part a variable."""
+def _pose_offset(ws, name: str, X_WF: pin.SE3, spec, shift=None) -> Pose:
+    """The grasp frame of ``spec`` on frame F, its offset along the part a variable;
+    ``shift``: an SX vector added to F's position (F on a part that moves with variables)."""
     X_FT = _clean(spec.nominal_X_FT())
     h = ws.var(name, 1, *spec.h_range, float(np.mean(spec.h_range)))
-    axis = np.array([1.0, 0.0, 0.0]) if spec.kind.value == "bar" else np.array([0, 0, 1.0])
+    axis = np.array([1.0, 0.0, 0.0]) if spec.along_x else np.array([0, 0, 1.0])
     p_mid = X_FT.translation - axis * float(np.mean(spec.h_range))
     X = const(_clean(X_WF))
     p = X[0] + X[1] @ (ca.DM(p_mid) + ca.DM(axis) * h)
+    if shift is not None:
+        p = p + shift
     return p, X[1] @ ca.DM(X_FT.rotation)
+
+
+class _Lifter:
+    """McCormick lifting of the bilinear monomials of joints' wrenches (one variable per
+    pair of decision variables, shared by every joint of the program)."""
+
+    def __init__(self):
+        self.z: dict[tuple[int, int], ca.SX] = {}
+        self.lifted: dict[str, tuple[object, ca.SX]] = {}  # label -> (model, lifted w)
+
+    def lift(self, ws: NLPWorkspace, k: int, label: str, w) -> ca.SX:
+        """``w`` with every bilinear monomial ``c x_i x_j`` replaced by ``c z_ij`` (in the
+        raw, unscaled variables), ``z_ij`` within the McCormick envelope of the bounds of
+        x_i and x_j. ``NotConicError`` for squares, higher degrees or unbounded factors."""
+        X = ca.vertcat(*ws.x)
+        P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        lb, ub = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
+        x0 = np.concatenate(ws.x0)
+        w = ca.SX(w)
+        rows = []
+        for c in range(w.numel()):
+            wc = w[c]
+            H = ca.hessian(wc, X)[0]
+            if ca.depends_on(H, X):
+                raise NotConicError(f"{label}: wrench row {c} is not quadratic")
+            Hn = np.array(ca.Function("h", [X, P], [ca.densify(H)])(x0, np.zeros(P.numel())))
+            if np.any(np.abs(np.diag(Hn)) > 1e-12):
+                raise NotConicError(f"{label}: wrench row {c} has a square of a variable")
+            for i, j in zip(*np.nonzero(np.triu(np.abs(Hn) > 1e-12, 1)), strict=True):
+                wc = wc - Hn[i, j] * X[i] * X[j] + Hn[i, j] * self._z(ws, k, label, i, j, lb,
+                                                                       ub, x0, X)
+            rows.append(wc)
+        return ca.vertcat(*rows)
+
+    def _z(self, ws, k, label, i, j, lb, ub, x0, X) -> ca.SX:
+        if (i, j) in self.z:
+            return self.z[(i, j)]
+        aL, aU, bL, bU = lb[i], ub[i], lb[j], ub[j]
+        if not np.all(np.isfinite([aL, aU, bL, bU])):
+            raise NotConicError(f"{label}: a bilinear factor is unbounded")
+        corners = [aL * bL, aL * bU, aU * bL, aU * bU]
+        z = ws.var(f"mccormick_{i}_{j}", 1, min(corners), max(corners), x0[i] * x0[j])
+        a, b = X[i], X[j]
+        env = ca.vertcat(z - (aL * b + a * bL - aL * bL), z - (aU * b + a * bU - aU * bU),
+                         (aU * b + a * bL - aU * bL) - z, (aL * b + a * bU - aL * bU) - z)
+        ws.ineq(f"{label}_mccormick_{i}_{j}", env, k,
+                scale=max(max(corners) - min(corners), 1e-6))
+        self.z[(i, j)] = z
+        return z
+
+
+@dataclass(frozen=True)
+class _Lifted:
+    """A contact model whose wrench is lifted (``_Lifter``) before its terms are added."""
+
+    model: object
+    lifter: _Lifter
+
+    @property
+    def name(self) -> str:
+        return self.model.name
+
+    def add(self, ws, k, label, w) -> dict:
+        w = self.lifter.lift(ws, k, label, w)
+        self.lifter.lifted[label] = (self.model, w)
+        return self.model.add(ws, k, label, w)
+
+
+def _lifted(joint, lifter):
+    if lifter is None or joint is None:
+        return joint
+    return replace(joint, model=_Lifted(joint.model, lifter))
 
 
 def _symmetric(stage) -> bool:
     return all(abs(w[i]) < 1e-12 for w in (stage.w0, *stage.basis) for i in (0, 1, 3, 4))
 
 
-def _build(ws, problem, contact: str, state: FixtureState, scale) -> tuple[dict, dict]:
-    """The chains on nominal frames into ``ws``; returns (stage parameters, descriptions)."""
+def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_grasp=None,
+           lifter=None) -> tuple[dict, dict]:
+    """The chains on nominal frames into ``ws``; returns (stage parameters, descriptions).
+    ``task``'s frame slides by a variable u along its x (``offset_range``); a continued
+    contact's tool sits a variable stroke s along the contact frame's x; ``tool_grasp``:
+    the grasp the tool is carried with (default ``ToolSpec.grasp``); ``lifter``: lift the
+    joints' bilinear monomials (``_Lifter``)."""
     data, scene = problem.data, problem.scene
-    task, gr = data.task, data.gripper
+    gr = data.gripper
     fr = Friction(ws, scene.params)
     obj = scene.movable(task.obj)
     rec = chain.ChainRecord()
     X_WF = _clean(obj.frame(task.frame))
+    d_task = ca.DM.zeros(3)  # the task frame's shift along the part
+    if task.offset_range is not None:
+        lo, hi = task.offset_range
+        u = ws.var("offset", 1, lo, hi, 0.5 * (lo + hi))
+        d_task = ca.DM(X_WF.rotation @ np.asarray(task.offset_axis, float)) * u
     flip = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0), np.zeros(3))
     frames: dict[str, Pose] = {}
-    grip = tool_body = tool_grasp = None
+    grip = tool_body = tool_grasp_joint = None
     if contact == "grasp":
         frames["T"] = _pose_offset(ws, "h_exert", obj.frame(task.grasp.frame), task.grasp)
         grip = ws.var("grip_exert", 1, gr.grip_min, gr.grip_max, gr.grip_max)
@@ -103,25 +199,32 @@ def _build(ws, problem, contact: str, state: FixtureState, scale) -> tuple[dict,
         frames["T"] = const(_clean(X_H * data.patches[contact].X_TH.inverse()))
     else:
         tool = data.tool
+        spec = tool_grasp or tool.grasp
         tobj = scene.movable(tool.name)
         X_J = _clean(X_WF * flip)
         X_Ot = _clean(X_J * tool.X_OJ.inverse())
-        frames["J"] = const(X_J)
-        frames["T"] = _pose_offset(ws, "h_tool", X_Ot * tobj.frame(tool.grasp.frame),
-                                   tool.grasp)
+        d_tool = d_task
+        if task.stroke is not None:
+            lo, hi = task.stroke
+            d_tool = d_task + ca.DM(X_J.rotation[:, 0]) * ws.var("stroke", 1, lo, hi, lo)
+        frames["J"] = (ca.DM(X_J.translation) + d_task, ca.DM(X_J.rotation))
+        frames["T"] = _pose_offset(ws, "h_tool", X_Ot * tobj.frame(spec.frame), spec,
+                                   shift=d_tool)
         grip = ws.var("grip_exert", 1, gr.grip_min, gr.grip_max, gr.grip_max)
-        tool_body = Body(tool.name, tobj.mass, ca.DM(X_Ot.act(np.asarray(tobj.com_O))))
-        tool_grasp = chain.grasp_joint(fr, gr, tool.grasp, "exerter", tool.name, frames["T"],
-                                       grip, "relax/tool_grasp",
-                                       what=f"the grasp on the {tool.name}")
+        tool_body = Body(tool.name, tobj.mass,
+                         ca.DM(X_Ot.act(np.asarray(tobj.com_O))) + d_tool)
+        tool_grasp_joint = _lifted(chain.grasp_joint(
+            fr, gr, spec, "exerter", tool.name, frames["T"], grip, "relax/tool_grasp",
+            what=f"the grasp on the {tool.name}"), lifter)
     w_F, forces = chain.stage_wrench(ws, 0, task.stage, scale=scale)
     R_F = ca.DM(X_WF.rotation)
     w_task = ca.vertcat(R_F @ w_F[0:3], R_F @ w_F[3:6])
-    pF = ca.DM(X_WF.translation)
-    effector = chain.exertion_joint(fr, problem, contact, "exerter", obj.name, frames, grip,
-                                    "relax")
+    pF = ca.DM(X_WF.translation) + d_task
+    effector = _lifted(chain.exertion_joint(fr, problem, contact, "exerter", obj.name, frames,
+                                            grip, "relax", task=task), lifter)
     chain.exertion_chain(ws, 0, w_task_W=w_task, p_task=pF, contact=effector,
-                         X_WT=frames["T"], tool=tool_body, tool_grasp=tool_grasp, rec=rec)
+                         X_WT=frames["T"], tool=tool_body, tool_grasp=tool_grasp_joint,
+                         rec=rec)
     # -- the fixture
     X_WO = const(pin.SE3.Identity())
     X_T2, grip2, N_s = None, None, 0.0
@@ -141,6 +244,7 @@ def _build(ws, problem, contact: str, state: FixtureState, scale) -> tuple[dict,
     supports, closing = chain.fixture_joints(
         fr, problem, state, obj, X_WO=X_WO, X_WT_holder=X_T2, grip_holder=grip2,
         N_support=N_s, name="relax", scale=max(n_max / SCALE_MAX, 1.0))
+    closing = _lifted(closing, lifter)
     loads = []
     for b in state.loads:
         region = next(r for r in scene.regions if r.obj == obj.name)
@@ -178,23 +282,28 @@ def _abstain(task, why: str) -> RelaxationResult:
                             f"not pruned: {why}")
 
 
-def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult:
+def check_action(problem, contact: str, state: FixtureState, *, task=None,
+                 tool_grasp=None) -> RelaxationResult:
     """Solve ``max s`` s.t. both chains hold ``s w0 + sum F_i b_i``; then, at ``s = 1``,
     the band parameter's least and largest feasible value. Each is a second-order-cone
     program solved by Clarabel (``conic.solve_socp``). Only a certified optimum below 1
-    prunes (``feasible=False``); anything the solver cannot certify, a non-conic term or
-    an asymmetric stage counts as feasible (``proven=False``)."""
-    task = problem.data.task
+    (or, for a stage without a fixed part, a certified infeasibility) prunes
+    (``feasible=False``); anything the solver cannot certify, a non-conic term or an
+    asymmetric stage counts as feasible (``proven=False``). ``task``: the action's task
+    (default ``DomainData.task``); ``tool_grasp``: the grasp the tool is carried with."""
+    task = task or problem.data.task
     stage = task.stage
-    if not _symmetric(stage):
+    if not _symmetric(stage) and not task.aligned:
         return _abstain(task, f"the {stage.name} stage is not symmetric about the task axis "
                               "(the exerter's free angle would have to be fixed)")
     # both chains together; if that is not conic, each chain alone (dropping the other
-    # chain's terms only enlarges the feasible set: still an outer bound)
+    # chain's terms only enlarges the feasible set: still an outer bound); last, both
+    # chains with their bilinear monomials lifted (McCormick: an outer bound too)
     why = ""
-    for chains in (("exertion", "fixturing"), ("exertion",), ("fixturing",)):
+    for chains, lift in ((("exertion", "fixturing"), False), (("exertion",), False),
+                         (("fixturing",), False), (("exertion", "fixturing"), True)):
         try:
-            res = _solve(problem, contact, state, chains)
+            res = _solve(problem, contact, state, chains, task, tool_grasp, lift)
         except NotConicError as exc:
             why = str(exc)
             continue
@@ -205,41 +314,52 @@ def check_action(problem, contact: str, state: FixtureState) -> RelaxationResult
                           "alone is infeasible)")
 
 
-def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResult:
+def _program(problem, contact, state, chains, task, tool_grasp, lift, mode):
+    """One conic program of ``_solve``: ``mode`` max_scale | min_band | max_band."""
+    stage = task.stage
+    ws = NLPWorkspace()
+    lifter = _Lifter() if lift else None
+    scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0) if mode == "max_scale" else 1.0
+    forces, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, lifter)
+    keep = [lb for lb, c in rec.chain_of.items() if c in chains]
+    if mode == "max_scale":
+        objective = -scale
+    else:
+        objective = forces[stage.band] if mode == "min_band" else -forces[stage.band]
+    p = mu_values(problem, ws)
+    X = ca.vertcat(*ws.x)
+    P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+    terms = [(t.name, ca.substitute(g, P, ca.DM(p)), t.kind is TermKind.EQ)
+             for t, g in zip(ws.terms, ws.g, strict=True)
+             if any(t.name.startswith(lb) for lb in keep)]
+    res = solve_socp(ca.substitute(objective, P, ca.DM(p)), X, np.concatenate(ws.lbx),
+                     np.concatenate(ws.ubx), np.concatenate(ws.x0), terms)
+    split = np.cumsum([v.numel() for v in ws.x])[:-1]
+    scales = np.split(np.concatenate(ws.x_scale), split)
+    names = dict(zip(ws.x_names, [v * s for v, s in zip(
+        np.split(res.x, split), scales, strict=True)], strict=True)) if res.x.size else {}
+    # the lifting's envelopes say nothing about the physics: never the binding term
+    margins = [(nm, m) for nm, m in _margins(ws, res.x, p)
+               if any(nm.startswith(lb) for lb in keep) and "_mccormick_" not in nm
+               ] if res.x.size else []
+    return res, names, margins, rec.what, p, ws, lifter
+
+
+def _solve(problem, contact: str, state: FixtureState, chains, task, tool_grasp=None,
+           lift=False) -> RelaxationResult:
     """The relaxation with the terms of ``chains`` (raises ``NotConicError``)."""
-    task = problem.data.task
     stage = task.stage
     results = {}
     modes = ["max_scale"] + (["min_band", "max_band"] if stage.band else [])
     for mode in modes:
-        ws = NLPWorkspace()
-        scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0) if mode == "max_scale" else 1.0
-        forces, rec = _build(ws, problem, contact, state, scale)
-        what = rec.what
-        keep = [lb for lb, c in rec.chain_of.items() if c in chains]
-        if mode == "max_scale":
-            objective = -scale
-        else:
-            objective = forces[stage.band] if mode == "min_band" else -forces[stage.band]
-        p = mu_values(problem, ws)
-        X = ca.vertcat(*ws.x)
-        P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
-        terms = [(t.name, ca.substitute(g, P, ca.DM(p)), t.kind is TermKind.EQ)
-                 for t, g in zip(ws.terms, ws.g, strict=True)
-                 if any(t.name.startswith(lb) for lb in keep)]
-        res = solve_socp(ca.substitute(objective, P, ca.DM(p)), X, np.concatenate(ws.lbx),
-                         np.concatenate(ws.ubx), np.concatenate(ws.x0), terms)
-        split = np.cumsum([v.numel() for v in ws.x])[:-1]
-        scales = np.split(np.concatenate(ws.x_scale), split)
-        names = dict(zip(ws.x_names, [v * s for v, s in zip(
-            np.split(res.x, split), scales, strict=True)], strict=True)) if res.x.size else {}
-        margins = [(nm, m) for nm, m in _margins(ws, res.x, p)
-                   if any(nm.startswith(lb) for lb in keep)] if res.x.size else []
-        results[mode] = (res, names, margins, what, p, ws)
-    res, parts, margins, what, p, ws = results["max_scale"]
+        results[mode] = _program(problem, contact, state, chains, task, tool_grasp, lift,
+                                 mode)
+    res, parts, margins, what, p, ws, lifter = results["max_scale"]
+    band_name = stage.band
+    if res.status is ConicStatus.INFEASIBLE and band_name and stage.required == 0.0:
+        return _band_infeasible(problem, contact, state, chains, task, tool_grasp, lift)
     proven = res.status is ConicStatus.OPTIMAL
     s_max = float(parts["scale"][0]) if proven else np.inf
-    band_name = stage.band
     F_at = float(parts[f"{band_name}_k0"][0]) if proven and band_name else np.nan
     binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
     feasible = (not proven) or s_max >= 1.0 + 1e-6
@@ -259,11 +379,67 @@ def _solve(problem, contact: str, state: FixtureState, chains) -> RelaxationResu
             b_unit = stage.units[stage.params.index(band_name)]
             at = f" at the largest feasible {band_name} of {F_at:.1f} {b_unit}"
         keys = _friction_keys(problem, ws, label or binding)
-        reason = (f"{desc} resists at most {s_max * stage.required:.3f} {unit}{at}; "
-                  f"{stage.required:.3f} {unit} of {task.what} is required"
+        detail = _grasp_detail(lifter, label, res.x, p, ws)
+        reason = (f"{desc} resists at most {s_max * stage.required:.3f} {unit}{at}"
+                  f"{detail}; {stage.required:.3f} {unit} of {task.what} is required"
                   + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
     return RelaxationResult(feasible, proven, s_max, stage.required, F_at, binding, band,
                             reason)
+
+
+def _band_infeasible(problem, contact, state, chains, task, tool_grasp, lift
+                     ) -> RelaxationResult:
+    """A stage without a fixed part certified infeasible over its band: pruned. The reason
+    gives the largest band value the chains hold with the band's lower bound dropped
+    (itself a certified optimum), and the binding joint there."""
+    stage = task.stage
+    name = stage.band
+    i = stage.params.index(name)
+    unit = stage.units[i]
+    lo, hi = stage.bounds[i]
+    bounds = tuple((0.0, b[1]) if j == i else b for j, b in enumerate(stage.bounds))
+    relaxed = replace(task, stage=replace(stage, bounds=bounds))
+    res, parts, margins, what, p, ws, lifter = _program(
+        problem, contact, state, chains, relaxed, tool_grasp, lift, "max_band")
+    binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
+    label = max((lb for lb in what if binding.startswith(lb)), key=len, default="")
+    if res.status is ConicStatus.OPTIMAL:
+        F_max = float(parts[f"{name}_k0"][0])
+        desc = what.get(label, binding)
+        keys = _friction_keys(problem, ws, label or binding)
+        detail = _grasp_detail(lifter, label, res.x, p, ws)
+        reason = (f"{desc} resists at most {F_max:.3f} {unit} of {name}{detail}; at least "
+                  f"{lo:.3f} {unit} of {name} is required" + (f" ({keys})" if keys else "")
+                  + " (certified by a conic solver)")
+    else:
+        F_max = np.nan
+        reason = (f"the chains cannot hold any {name} in [0, {hi:g}] {unit} (certified "
+                  "infeasible by a conic solver)")
+    return RelaxationResult(False, True, 0.0, stage.required, F_max, binding, None, reason)
+
+
+def _grasp_detail(lifter, label: str, x, p, ws: NLPWorkspace) -> str:
+    """For a binding two-pad grasp (lifted program): which part of its limit surface is
+    at the limit -- the pivot torque about the pad normal (tau_y against 2 mu N c r) or
+    the force in the pads' plane (against 2 mu N). Empty otherwise."""
+    if lifter is None or label not in lifter.lifted or x.size == 0:
+        return ""
+    model, w = lifter.lifted[label]
+    if not isinstance(model, chain.GraspModel):
+        return ""
+    X = ca.vertcat(*ws.x)
+    P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+    fn = ca.Function("g", [X, P], [ca.vertcat(w, ca.SX(model.N), ca.SX(model.mu))])
+    v = np.array(fn(x, p)).ravel()
+    f_inplane, tau_y, N, mu = float(np.hypot(v[0], v[2])), abs(float(v[4])), v[6], v[7]
+    f_cap = 2 * mu * N
+    tau_cap = f_cap * model.c * model.r
+    if tau_cap > 0 and tau_y / tau_cap >= f_inplane / max(f_cap, 1e-12):
+        return (f" (its pivot torque about the pad normal, tau_y = {tau_y:.3f} N m, meets "
+                f"2 mu N c r = 2 x {mu:g} x {N:.1f} N x {model.c:g} x {model.r:g} m = "
+                f"{tau_cap:.3f} N m)")
+    return (f" (the force in the pads' plane, {f_inplane:.2f} N, meets 2 mu N = "
+            f"{f_cap:.2f} N)")
 
 
 def _friction_keys(problem, ws: NLPWorkspace, label: str) -> str:

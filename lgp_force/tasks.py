@@ -22,6 +22,8 @@ class GraspKind(StrEnum):
     TOP = "top"  # approach along -z of the object frame, TCP on the object axis
     SIDE = "side"  # approach horizontal toward the object axis, fingers across it
     BAR = "bar"  # approach along -z_F onto a flat bar lying along x_F, pads on its sides
+    #: approach along +-y_F (across a flat bar lying along x_F), pads on its top and bottom
+    BAR_SIDE = "bar_side"
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,10 @@ class GraspSpec:
     BAR: ``p_T = X_OF * (h, 0, 0)`` (``h``: the offset along the bar), ``z_T = -z_F``,
     ``x_T = +-x_F``: the pads close across the bar (``round_radius`` = its half width); a
     bar is not round, so no twist term (``round_axis`` None).
+    BAR_SIDE: ``p_T = X_OF * (h, 0, 0)``, ``z_T = +-y_F`` (from either side of the bar),
+    ``x_T = +-x_F``: the pads on the bar's top and bottom faces (``y_T = +-z_F``;
+    ``round_radius`` = its half height). A torque about the bar's width axis y_F is then
+    about the approach axis z_T: the fingers resist it by their geometry (DESIGN 3(a)).
     """
 
     obj: str
@@ -55,6 +61,11 @@ class GraspSpec:
         return 2.0 * float(np.sqrt(self.round_radius ** 2 - self.depth ** 2))
 
     @property
+    def along_x(self) -> bool:
+        """The offset h runs along x_F (a bar) rather than z_F (a round part's axis)."""
+        return self.kind in (GraspKind.BAR, GraspKind.BAR_SIDE)
+
+    @property
     def round_axis(self) -> str | None:
         """Axis of the grasp frame about which the part is round (DESIGN 3(a))."""
         return {GraspKind.TOP: "z", GraspKind.SIDE: "x"}.get(self.kind)
@@ -66,6 +77,9 @@ class GraspSpec:
         if self.kind is GraspKind.SIDE:  # x_T = -z_F, z_T horizontal (= x_F)
             R = np.column_stack([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
             return pin.SE3(R, np.array([-self.depth, 0.0, h]))
+        if self.kind is GraspKind.BAR_SIDE:  # x_T = x_F, y_T = -z_F, z_T = y_F
+            R = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+            return pin.SE3(R, np.array([h, 0.0, 0.0]))
         down = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
         p = np.array([h, 0.0, 0.0]) if self.kind is GraspKind.BAR else np.array([0.0, 0.0, h])
         return pin.SE3(down, p)
@@ -168,6 +182,25 @@ class ForcefulTask:
     face_part: str
     what: str
     required_unit: str = "N m"
+    #: the task frame slides along ``offset_axis`` (unit, in its own axes) by a decision
+    #: variable u in this range [m] (where along the part the task acts, e.g. a cut's
+    #: position); None: fixed
+    offset_range: tuple[float, float] | None = None
+    offset_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    #: the tool's contact frame keeps x_J along x_F (no free angle about the face normal;
+    #: e.g. a blade's edge across a vegetable). False: only the normals are aligned
+    aligned: bool = False
+    #: the tool's contact model for this task (None: ``ToolSpec.contact``)
+    tool_contact: ContactModel | None = None
+    #: the schema of the forceful action this one continues (same tool, object and task
+    #: frame): the tool, never released, is moved from its pose there by s along that
+    #: contact frame's x axis, s in ``stroke`` [m] (a blade drawn along its edge); the
+    #: contact frame stays where it was on the face. None: a new contact
+    follows: str | None = None
+    stroke: tuple[float, float] | None = None
+    #: False: the effector stays in contact for the action that follows this one (no
+    #: retreat pose after it)
+    retreat: bool = True
 
 
 @dataclass(frozen=True)

@@ -72,10 +72,15 @@ class ObjState:
 
     on_object: str | None = None  # the movable it was put down on
     picked_q: object = None  # the carrier's q at the pick (the object has not moved yet)
+    grasp: GraspSpec | None = None  # the grasp it is carried with (None: DomainData.grasps)
+    #: its last forceful action's (task frame F, contact frame, exerting arm's q), for an
+    #: action that continues it (``ForcefulTask.follows``)
+    last_task: tuple | None = None
 
     def copy(self) -> ObjState:
         return ObjState(self.pose, self.carried_by, self.X_TO, self.held_by, self.rests_on,
-                        self.on, self.in_vise, self.on_object, self.picked_q)
+                        self.on, self.in_vise, self.on_object, self.picked_q, self.grasp,
+                        self.last_task)
 
 
 @dataclass(frozen=True)
@@ -182,14 +187,20 @@ class KeyframeTranslator:
 
     def grasp_geometry(self, ws, k, name, spec: GraspSpec, X_WO: Pose, X_WT: Pose, hvar):
         """TOP: p_T = X_WF (0,0,h), z_T = -z_F. SIDE: p_T = X_WF (0,0,h) - depth z_T,
-        x_T = +-z_F. BAR: p_T = X_WF (h,0,0), z_T = -z_F, x_T = +-x_F."""
+        x_T = +-z_F. BAR: p_T = X_WF (h,0,0), z_T = -z_F, x_T = +-x_F. BAR_SIDE: p_T =
+        X_WF (h,0,0), z_T = +-y_F, y_T = +-z_F."""
         obj = self.problem.scene.movable(spec.obj)
         X_WF = compose(X_WO, const(obj.frame(spec.frame)))
-        axis = X_WF[1][:, 0] if spec.kind is GraspKind.BAR else X_WF[1][:, 2]
+        axis = X_WF[1][:, 0] if spec.along_x else X_WF[1][:, 2]
         p_target = X_WF[0] + axis * hvar - spec.depth * X_WT[1][:, 2]
         ws.eq(f"{name}/grasp_position", X_WT[0] - p_target, k)
         zF = X_WF[1][:, 2]
-        if spec.kind in (GraspKind.TOP, GraspKind.BAR):
+        if spec.kind is GraspKind.BAR_SIDE:  # z_T _|_ x_F, z_F; the pads across: y_T _|_ x_F
+            zT = X_WT[1][:, 2]
+            ws.eq(f"{name}/grasp_axis", ca.vertcat(ca.dot(zT, X_WF[1][:, 0]), ca.dot(zT, zF)),
+                  k)
+            ws.eq(f"{name}/grasp_across", ca.dot(X_WT[1][:, 1], X_WF[1][:, 0]), k)
+        elif spec.kind in (GraspKind.TOP, GraspKind.BAR):
             zT = X_WT[1][:, 2]
             ws.eq(f"{name}/grasp_axis", ca.vertcat(ca.dot(zT, X_WF[1][:, 0]),
                                                    ca.dot(zT, X_WF[1][:, 1])), k)
@@ -209,6 +220,15 @@ class KeyframeTranslator:
         obj = self.problem.scene.movable(spec.obj)
         X_WF = X_WO * obj.frame(spec.frame)
         h = _h_seed(spec)
+        if spec.kind is GraspKind.BAR_SIDE:  # from the side facing the arm, either way round
+            base = self.robots[robot].X_W_base.translation
+            p = X_WF.act(np.array([h, 0.0, 0.0]))
+            R = X_WF.rotation @ spec.nominal_X_FT().rotation
+            if float(R[:, 2] @ (p - base)) < 0.0:  # z_T = -y_F: turn about x_T
+                R = R @ pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
+            if rng.uniform() < 0.5:  # x_T = -x_F: turn about z_T
+                R = R @ pin.rpy.rpyToMatrix(0.0, 0.0, np.pi)
+            return pin.SE3(R, p)
         if spec.kind is GraspKind.BAR:  # across the bar, from above, either way round
             flip = np.pi if rng.uniform() < 0.5 else 0.0
             R = X_WF.rotation @ pin.rpy.rpyToMatrix(np.pi, 0.0, flip)
@@ -346,13 +366,13 @@ class KeyframeTranslator:
             for oname, st in objects.items():
                 holder = st.carried_by or st.held_by
                 if holder is not None:
-                    spec = data.grasps[oname]
+                    spec = st.grasp or data.grasps[oname]
                     rec.geometry.append(_grasp_geometry(holder, oname, spec))
                     kf.contacts.add((holder, oname))
                     kf.exempt.add((holder, spec.part))
             for mode in action.modes:
                 kindm = mode.kind
-                if kindm in (ModeKind.GRASP, ModeKind.HOLD):
+                if kindm in (ModeKind.GRASP, ModeKind.GRASP_AS, ModeKind.HOLD):
                     self.grasp_mode(ws, k, name, rec, kf, mode, robot, q_cur, opening, objects,
                                     num_pose, num_X_TO, rng)
                 elif kindm in (ModeKind.PLACE_ON, ModeKind.PLACE_IN_VISE):
@@ -377,8 +397,8 @@ class KeyframeTranslator:
                                   num_X_TO, rng, kf, opening)
             for oname, st in objects.items():
                 if st.carried_by is not None and st.X_TO is not None and \
-                        not any(m.kind is ModeKind.GRASP and m.arg("obj") == oname
-                                for m in action.modes):
+                        not any(m.kind in (ModeKind.GRASP, ModeKind.GRASP_AS) and
+                                m.arg("obj") == oname for m in action.modes):
                     st.pose = compose(self.tcp(st.carried_by, q_cur[st.carried_by]), st.X_TO)
             rec.opening = dict(opening)
             for r, o in kf.contacts:
@@ -446,19 +466,22 @@ class KeyframeTranslator:
         if spec.carried is not None:
             self.payload_terms(ws, k, f"{name}/{spec.role}", robot, qa, spec.carried,
                                self.tcp(robot, qa), objs[spec.carried].pose, rec,
-                               grip=rec.forces.get(f"grip_{robot}"), record=False)
+                               grip=rec.forces.get(f"grip_{robot}"), record=False,
+                               spec=objs[spec.carried].grasp)
         if spec.role == "post":
             q_cur[robot] = qa
 
     def grasp_mode(self, ws, k, name, rec, kf, mode, robot, q_cur, opening, objects,
                    num_pose, num_X_TO, rng):
-        """pick (GRASP) / hold (HOLD): the pads close on the grasp part; approach along
-        z_T with the fingers open; a pick then lifts the object along +z_W."""
+        """pick (GRASP, or GRASP_AS with the named grasp) / hold (HOLD): the pads close on
+        the grasp part; approach along z_T with the fingers open; a pick then lifts the
+        object along +z_W."""
         P = self.problem
         kindm = mode.kind
         oname = mode.arg("obj")
         st = objects[oname]
-        spec = P.data.grasps[oname]
+        spec = P.data.grasp_option(oname, mode.arg("grasp")) if kindm is ModeKind.GRASP_AS \
+            else P.data.grasps[oname]
         h = ws.var(f"h_{oname}_k{k}", 1, spec.h_range[0], spec.h_range[1], _h_seed(spec))
         X_WT = self.tcp(robot, q_cur[robot])
         self.grasp_geometry(ws, k, name, spec, st.pose, X_WT, h)
@@ -468,12 +491,14 @@ class KeyframeTranslator:
         kf.exempt.add((robot, spec.part))
         opening[robot] = kf.width(spec.width)
         kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
-        if kindm is ModeKind.GRASP:
+        if kindm in (ModeKind.GRASP, ModeKind.GRASP_AS):
             st.carried_by = robot
             st.picked_q = q_cur[robot]
+            st.grasp = spec if kindm is ModeKind.GRASP_AS else None
             st.X_TO = compose(inverse(X_WT), st.pose)
             num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
-            self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, st.pose, rec)
+            self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, st.pose, rec,
+                               spec=st.grasp)
             kf.aux.append(_AuxSpec(robot, "post", ca.DM(DOWN), opening[robot], None, oname,
                                    seed_axis=DOWN))
         else:
@@ -493,7 +518,8 @@ class KeyframeTranslator:
         st = objects[oname]
         X_WT = self.tcp(robot, q_cur[robot])
         X_WO = compose(X_WT, st.X_TO)
-        self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, X_WO, rec)
+        self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, X_WO, rec,
+                           spec=st.grasp)
         zO = X_WO[1][:, 2]
         ws.eq(f"{name}/upright", ca.vertcat(zO[0], zO[1]), k)
         ws.ineq(f"{name}/upright_sign", zO[2] - 0.5, k)
@@ -533,8 +559,14 @@ class KeyframeTranslator:
             vise = scene.vise(mode.arg("vise"))
             ws.eq(f"{name}/in_vise", X_WO[0] - ca.DM([*vise.bed.center_xy,
                                                         vise.bed.top_z]), k)
-            target = pin.SE3(num_pose[oname].rotation,
-                             np.array([*vise.bed.center_xy, vise.bed.top_z]))
+            R_target = num_pose[oname].rotation
+            if obj.footprint.kind == "rect":
+                # a rectangular base between the jaws: its length across the closing
+                # direction y_G (x_O . y_G = 0), its width (y_O) clamped
+                y_G = ca.DM(vise.X_WG.rotation[:, 1])
+                ws.eq(f"{name}/in_vise_across", ca.dot(X_WO[1][:, 0], y_G), k)
+                R_target = _turned_across(R_target, vise.X_WG.rotation[:, 1])
+            target = pin.SE3(R_target, np.array([*vise.bed.center_xy, vise.bed.top_z]))
             support_bodies = {scene.table.name}
         rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
         num_pose[oname] = target
@@ -549,16 +581,18 @@ class KeyframeTranslator:
         st.carried_by = None
         st.X_TO = None
         kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
-        kf.released.append((robot, oname, P.data.grasps[oname].part))
+        kf.released.append((robot, oname, (st.grasp or P.data.grasps[oname]).part))
+        st.grasp = None
 
     def payload_terms(self, ws, k, name, robot, q, oname, X_WT, X_WO, rec, *, grip=None,
-                      record=True):
+                      record=True, spec=None):
         """Carrying: the grasp holds the payload's weight; joint torques include it. ``grip``
-        reuses a grip force variable (the same grip along a carry) instead of a new one."""
+        reuses a grip force variable (the same grip along a carry) instead of a new one;
+        ``spec``: the grasp it is carried with (default ``DomainData.grasps``)."""
         P = self.problem
         obj = P.scene.movable(oname)
         gr = P.data.gripper
-        spec = P.data.grasps[oname]
+        spec = spec or P.data.grasps[oname]
         N = grip if grip is not None else grip_var(ws, gr, robot, k)
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
@@ -578,10 +612,15 @@ class KeyframeTranslator:
                  kf, opening):
         """A forceful action: the effector's contact geometry on the task, the stage's
         wrench, and both chains (``chain.py``) with the fixture resolved from the object's
-        state at this keyframe."""
+        state at this keyframe. The task is the action's schema's (``DomainData.task_for``):
+        its frame may slide along the part (``offset_range``: a variable u), a tool's
+        contact frame may be aligned with it (``aligned``), and an action that continues
+        an earlier one (``follows``) moves the tool by its ``stroke`` along that contact
+        frame's x axis: ``p_J = p_C + s x_C``, ``R_J = R_C``, the contact frame C staying on
+        the face (the motion between the two keyframes is that straight TCP line)."""
         P = self.problem
         data = P.data
-        task = data.task
+        task = data.task_for(rec.action.schema_name)
         gr = data.gripper
         fr = Friction(ws, P.scene.params)
         oname = mode.arg("obj")
@@ -594,6 +633,19 @@ class KeyframeTranslator:
         X_WO = st.pose
         X_WF = compose(X_WO, const(obj.frame(task.frame)))
         X_num_F = num_pose[oname] * obj.frame(task.frame)
+        prev = st.last_task if task.follows else None
+        if task.follows and (prev is None or contact != "tool"):
+            raise ValueError(f"{name}: continues {task.follows!r} with a tool, but no tool "
+                             f"acted on {oname} before")
+        if task.offset_range is not None:
+            lo, hi = task.offset_range
+            axis_F = np.asarray(task.offset_axis, float)
+            X_num_F = X_num_F * pin.SE3(np.eye(3), 0.5 * (lo + hi) * axis_F)
+            if prev is None:
+                u = ws.var(f"offset_{oname}_k{k}", 1, lo, hi, 0.5 * (lo + hi))
+                X_WF = (X_WF[0] + X_WF[1] @ ca.DM(axis_F) * u, X_WF[1])
+        if prev is not None:
+            X_WF = prev[0]
         flip = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0), np.zeros(3))
         X_WT = self.tcp(robot, q_cur[robot])
         frames: dict[str, Pose] = {"T": X_WT}
@@ -632,34 +684,57 @@ class KeyframeTranslator:
             tst = objects[tool.name]
             X_WOt = compose(X_WT, tst.X_TO)
             X_WJ = compose(X_WOt, const(tool.X_OJ))
-            patch_on_face(ws, k, f"{name}/tool", X_WJ, X_WF)
-            frames["J"] = X_WJ
+            yaw = 0.0 if task.aligned else rng.uniform(-np.pi, np.pi)
+            X_J_target = X_num_F * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw), np.zeros(3))
+            if prev is None:
+                patch_on_face(ws, k, f"{name}/tool", X_WJ, X_WF)
+                if task.aligned:  # x_J along x_F (0.9 keeps the branch)
+                    ws.eq(f"{name}/tool_aligned", ca.dot(X_WJ[1][:, 0], X_WF[1][:, 1]), k)
+                    ws.ineq(f"{name}/tool_aligned_sign",
+                            ca.dot(X_WJ[1][:, 0], X_WF[1][:, 0]) - 0.9, k)
+                X_WC = X_WJ
+            else:  # the stroke: J moved by s along x_C from the contact frame C
+                X_WC = prev[1]
+                lo, hi = task.stroke
+                stroke = ws.var(f"stroke_{tool.name}_k{k}", 1, lo, hi, lo)
+                ws.eq(f"{name}/stroke_line", X_WJ[0] - (X_WC[0] + stroke * X_WC[1][:, 0]), k)
+                E = X_WC[1].T @ X_WJ[1]
+                ws.eq(f"{name}/stroke_orientation",
+                      ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]), k)
+                ws.ineq(f"{name}/stroke_orientation_sign", ca.trace(E) - 2.0, k)
+                X_J_target = X_J_target * pin.SE3(np.eye(3), np.array([lo, 0.0, 0.0]))
+            frames["J"] = X_WC
             grip = rec_grip = grip_var(ws, gr, robot, k)
             t_obj = P.scene.movable(tool.name)
             tool_body = Body(tool.name, t_obj.mass, X_WOt[0] + X_WOt[1] @ ca.DM(t_obj.com_O))
-            tool_grasp = chain.grasp_joint(fr, gr, tool.grasp, robot, tool.name, X_WT, rec_grip,
-                                           f"{name}/tool_grasp",
+            tool_grasp = chain.grasp_joint(fr, gr, tst.grasp or tool.grasp, robot, tool.name,
+                                           X_WT, rec_grip, f"{name}/tool_grasp",
                                            what=f"the grasp on the {tool.name}")
-            X_J_target = X_num_F * flip * pin.SE3(pin.rpy.rpyToMatrix(
-                0, 0, rng.uniform(-np.pi, np.pi)), np.zeros(3))
             rec.seeds[robot] = [X_J_target * tool.X_OJ.inverse() * num_X_TO[tool.name].inverse()]
             rec.contacts.append((tool.name, oname))
-            if tool.contact == "rigid":  # the jaw: J on the face, every jaw part touching
+            if (task.tool_contact or tool.contact) == "rigid":  # J on the face, parts touching
                 rec.geometry.append(ContactGeometry("rigid", robot, oname, task.face_part,
-                                                    list(tool.contact_parts), X_WJ))
+                                                    list(tool.contact_parts), X_WC))
             else:
                 rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part,
-                                                    tool.contact_parts[0], X_WJ))
+                                                    tool.contact_parts[0], X_WC))
             for part in tool.contact_parts:
                 kf.exempt_parts.add(frozenset((part, task.face_part)))
             kf.touching.add(frozenset((tool.name, oname)))
-            # the tool makes (breaks) the contact along its approach direction, in hand
-            axis = X_WJ[1] @ ca.DM(tool.approach_J)
+            # the tool makes (breaks) the contact along its approach direction, in hand; a
+            # continued contact was made by the stroke (from the earlier keyframe's q), one
+            # kept for the next action is not broken here
+            axis = X_WC[1] @ ca.DM(tool.approach_J)
             seed_axis = X_J_target.rotation @ np.asarray(tool.approach_J, float)
-            for role in ("pre", "post"):
+            roles = (("pre",) if prev is None else ()) + (("post",) if task.retreat else ())
+            for role in roles:
                 kf.aux.append(_AuxSpec(robot, role, axis, opening[robot], None,
                                        tool.name, X_TO=tst.X_TO,
                                        touching=((tool.name, oname),), seed_axis=seed_axis))
+            if prev is not None:
+                rec.aux.append(AuxPose(robot, "pre", prev[2], opening[robot], None, tool.name,
+                                       seed_axis))
+            st.last_task = (X_WF, X_WC, q_cur[robot])
         if grip is not None:
             ws.add_cost(f"{name}/grip_{robot}", (grip - gr.grip_max) / gr.grip_max, 0.01)
             rec.forces[f"grip_{robot}"] = grip
@@ -673,7 +748,8 @@ class KeyframeTranslator:
         w_task_W = ca.vertcat(X_WF[1] @ w_F[0:3], X_WF[1] @ w_F[3:6])
         pF = X_WF[0]
         # -- the exertion chain
-        effector = chain.exertion_joint(fr, P, contact, robot, oname, frames, grip, name)
+        effector = chain.exertion_joint(fr, P, contact, robot, oname, frames, grip, name,
+                                        task=task)
         w_ee = chain.exertion_chain(ws, k, w_task_W=w_task_W, p_task=pF, contact=effector,
                                     X_WT=X_WT, tool=tool_body, tool_grasp=tool_grasp,
                                     rec=rec.chain)
@@ -776,3 +852,15 @@ def _h_seed(spec: GraspSpec) -> float:
 
 def _grasp_geometry(robot: str, oname: str, spec: GraspSpec) -> ContactGeometry:
     return ContactGeometry("grasp", robot, oname, spec.part, None, None)
+
+
+def _turned_across(R: np.ndarray, y_G: np.ndarray) -> np.ndarray:
+    """``R`` turned about z_W by the least angle that puts its x axis across ``y_G`` (x .
+    y_G = 0): the seed orientation of a rectangular base placed between vise jaws."""
+    d = np.cross([0.0, 0.0, 1.0], y_G)
+    d /= max(float(np.linalg.norm(d)), 1e-12)
+    x = R[:, 0]
+    if float(x @ d) < 0.0:
+        d = -d
+    ang = float(np.arctan2(np.cross(x, d)[2], x @ d))
+    return pin.rpy.rpyToMatrix(0.0, 0.0, ang) @ R

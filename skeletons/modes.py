@@ -21,6 +21,8 @@ class ModeKind(Enum):
     """The kinds of mode, each with its ordered role names (``ModeKind.X.roles``).
 
     - ``GRASP(arm, obj)``: the arm takes the object in hand to carry it (the object moves with it).
+    - ``GRASP_AS(arm, obj, grasp)``: as ``GRASP``, with the object's grasp named ``grasp``
+      (one of several the domain offers for it, e.g. a knife's top or side grasp).
     - ``PLACE_ON(arm, obj, surface)``: the object is put down on a region of the surface and
       released (stable resting contact).
     - ``PLACE_IN_VISE(arm, obj, vise)``: the object is put between the open vise jaws and released.
@@ -36,6 +38,7 @@ class ModeKind(Enum):
     """
 
     GRASP = ("grasp", ("arm", "obj"))
+    GRASP_AS = ("grasp_as", ("arm", "obj", "grasp"))
     PLACE_ON = ("place_on", ("arm", "obj", "surface"))
     PLACE_IN_VISE = ("place_in_vise", ("arm", "obj", "vise"))
     CLOSE_VISE = ("close_vise", ("vise", "obj"))

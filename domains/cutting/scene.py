@@ -1,0 +1,296 @@
+"""Cutting domain: every physical number in one place, with the hand calculations behind them.
+
+Values follow the seed paper's code where it gave them (pads-knife 0.6, pads-vegetable 0.8,
+vise-vegetable 0.8, knife-vegetable 0.5; grip 40 N per pad, pad radius 0.02 m; a soft cut
+pressing 3 N and slicing 0.5 N with 0.1 N down); the rest are ours, chosen so the hand
+calculations below hold. Every one is overridable by key (``lgp-force params cutting``).
+
+Layout (W: table top z = 0, x away from the robots; the Pandas of the other domains at
+(0, +-0.30) on their pedestals):
+
+* the **knife** stands on its edge in a holder (a 0.06 m block under the blade only, at
+  (0.375, 0.12)), its tip along +x_W, the handle overhanging toward the robots (so the
+  fingers reach under and around it);
+* the **vegetable** (a box) lies on the table (``vise``) or on the cutting board
+  (``board``), at a seeded random pose: centre x in [0.40, 0.48], y in [-0.14, -0.08]
+  (table) or x in [0.42, 0.50], y in [-0.10, -0.02] (board), yaw -pi/2 +- 0.3 (its length
+  along world y, its y_O -- the knife's edge direction -- away from the robots);
+* the **vise** at (0.48, 0.25), jaws closing along world y, with the **blocker** (a
+  wooden block) standing between its open jaws;
+* the **cutting board** (0.30 x 0.28 x 0.015 m, at (0.45, -0.05)) is fixed to the table
+  (a non-slip mat under it): only the vegetable's friction on it matters, so the
+  board-table pair is not a parameter.
+
+Frames. Knife K: origin at the heel of the edge (where blade and handle meet, on the edge
+line), x toward the tip, z toward the spine; the blade (0.14 x 0.002 x 0.035 m) spans x in
+[0, 0.14], the handle (0.11 x 0.018 x 0.022 m) x in [-0.11, 0], z in [0.013, 0.035]. The
+edge frame J (``ToolSpec.X_OJ``) sits on the edge 0.11 m from the heel, z_J down (into
+the vegetable), x_J = x_K. Vegetable O: origin at the centre of its bottom face, x along
+its length; the cut frame ``top`` on its top face has x_F = y_O (the edge's direction
+across the vegetable), z_F up; the cut slides along x_O by u in [-0.03, 0.07] (the part
+that may be cut: the far half and the middle; the grasp end, x_O <= -0.055, stays
+whole).
+
+Hand calculations (``tests/test_cutting.py`` re-derives them through the CLI; N, m):
+
+* knife grasps, pads mu = 0.6 on the handle, N = 40 N per pad, r = 0.02, c = 0.6: force
+  limit 2 mu N = 48 N; pivot limit about the pad normal 2 mu N c r = 0.576 N m;
+* top grasp (pads on the handle's sides, from above): a press F at the edge frame, at
+  the lever 0.11 - h from the grasp (h in [-0.09, -0.03] along the handle: lever 0.14 to
+  0.20 m), is a pivot torque tau_y = F lever about the pad normal, less the knife's weight
+  (0.47 N at x = 0.031: 0.029 N m at h = -0.03). Largest press: 0.14 F - 0.029 = 0.576
+  -> F = 4.3 N (the force term adds 0.1 %): the banana's 3 N holds (band 3 - 4.3 N), the
+  cucumber's 12 N needs 1.65 N m > 0.576 N m: infeasible whatever the grasp's offset;
+* side grasp (pads on the handle's top and bottom, from the side): the press is along the
+  pad normal and its lever turns the knife about the approach axis, both resisted by the
+  fingers' geometry; only the slice's 3 N along the handle meets the force limit (48 N):
+  every press up to the controller's bound holds (the arm's torques permitting);
+* board friction (vegetable on the board, mu = 0.4): the press is vertical (the board
+  carries it); the slice's along-edge force must be carried by friction, at most
+  mu (m g + F_down): cucumber 0.4 (2.94 + 1.5) = 1.78 N < 3 N -> infeasible (and the
+  slice's tipping moment 0.045 x 3 = 0.135 N m exceeds (W/2) N = 0.0225 x 4.44 = 0.10 N m);
+  banana 0.4 (1.47 + 0.1) = 0.63 N >= 0.5 N (tipping 0.035 x 0.5 = 0.018 <= 0.02 x 1.57 =
+  0.031 N m); off the centre the slice also twists it (u x 0.5 N m), which the corners'
+  friction (simply supported beam load model) holds only near the centre: the planner
+  chooses u;
+* table friction (mu = 0.25, laminate): banana 0.25 x 1.57 = 0.39 N < 0.5 N, cucumber
+  0.25 x 4.44 = 1.1 N < 3 N: on the table neither cut holds, so ``vise`` uses the vise;
+* the vise (jaw force 60 N, mu = 0.8 on the vegetable) and a second arm's grasp (pads 0.8,
+  40 N) take the slice along their closing direction by geometry; the support carries the
+  press.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.geometry import Shape
+from lgp_force.params import Param, ParamTable, friction_param
+from lgp_force.scene import Footprint, Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
+from lgp_force.tasks import (
+    ContactModel,
+    ForcefulTask,
+    GraspKind,
+    GraspSpec,
+    GripperSpec,
+    ToolSpec,
+    WrenchStage,
+)
+
+POS = (1e-6, 10.0)
+
+#: the vegetables: (length, width, height) [m] of the box, hard or soft
+VEGETABLES = {"cucumber": (0.20, 0.045, 0.045), "banana": (0.18, 0.04, 0.035)}
+BLADE = (0.14, 0.002, 0.035)  # length, thickness, height [m]
+HANDLE = (0.11, 0.018, 0.022)  # length, thickness, height [m]
+HANDLE_Z = 0.024  # the handle's axis above the edge [m]
+EDGE_X = 0.11  # the edge frame's distance from the heel [m]
+#: where the blade may be drawn: 0.05 m (the checker's least straight line) to 0.07 m
+#: (the edge point at the cut stays 0.04 m or more from the heel)
+STROKE = (0.05, 0.07)
+CUT_RANGE = (-0.03, 0.07)  # the cut's position along the vegetable x_O [m]
+GRIP_Z = 0.027  # a hand grasping a vegetable: TCP height above its base [m]
+BLOCKER = (0.05, 0.04, 0.08)  # length (along x_O = world y in the vise), width, height [m]
+BOARD_XY, BOARD_SIZE, BOARD_T = (0.45, -0.05), (0.30, 0.28), 0.015
+HOLDER_XY, HOLDER_H = (0.30, 0.12), 0.06  # the knife's heel on the holder; its height [m]
+VISE_XY = (0.48, 0.25)
+JAW = (0.04, 0.02, 0.02)  # jaw box [m]; its bottom 3 mm above the table
+ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
+TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
+PEDESTAL_SIZE = (0.24, 0.24, 0.70)
+
+#: seeded start poses of the vegetable: on the table (vise setting) or on the board
+RANDOM_POSE_RANGES = {
+    "table": {"pose.vegetable.x": (0.40, 0.48), "pose.vegetable.y": (-0.14, -0.08),
+              "pose.vegetable.yaw": (-np.pi / 2 - 0.3, -np.pi / 2 + 0.3)},
+    "board": {"pose.vegetable.x": (0.42, 0.50), "pose.vegetable.y": (-0.10, -0.02),
+              "pose.vegetable.yaw": (-np.pi / 2 - 0.3, -np.pi / 2 + 0.3)},
+}
+
+
+def default_params() -> ParamTable:
+    """The cutting domain's parameters with units (``KEY VALUE UNIT``)."""
+    return ParamTable([
+        Param("mass.knife", 0.048, "kg", 1e-3, 5.0, "kitchen knife (blade 0.14 m)"),
+        Param("mass.cucumber", 0.30, "kg", 1e-3, 5.0, "cucumber (0.20 x 0.045 x 0.045 m)"),
+        Param("mass.banana", 0.15, "kg", 1e-3, 5.0, "peeled banana (0.18 x 0.04 x 0.035 m)"),
+        Param("mass.blocker", 0.20, "kg", 1e-3, 5.0, "wooden block standing in the vise"),
+        Param("task.press.cucumber", 12.0, "N", 0.0, 200.0, "least press that cuts a cucumber"),
+        Param("task.press_max.cucumber", 20.0, "N", 0.0, 200.0, "press bound (controller)"),
+        Param("task.slice.cucumber", 3.0, "N", 0.0, 100.0, "slice: force along the edge"),
+        Param("task.slice_down.cucumber", 1.5, "N", 0.0, 100.0, "slice: its downward part"),
+        Param("task.press.banana", 3.0, "N", 0.0, 200.0, "least press that cuts a banana"),
+        Param("task.press_max.banana", 6.0, "N", 0.0, 200.0, "press bound (controller)"),
+        Param("task.slice.banana", 0.5, "N", 0.0, 100.0, "slice: force along the edge"),
+        Param("task.slice_down.banana", 0.1, "N", 0.0, 100.0, "slice: its downward part"),
+        Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
+        Param("grip.max", 40.0, "N", 0.0, 500.0, "grip force per pad (the paper's code)"),
+        Param("radius.pad", 0.02, "m", *POS, "effective finger-pad contact radius"),
+        Param("radius.edge", 0.003, "m", *POS, "the blade's edge on the skin, as a patch"),
+        Param("vise.force", 60.0, "N", 0.0, 5000.0, "vise jaw clamping force"),
+        Param("vise.open_width", 0.08, "m", 0.01, 0.3,
+              "open jaws' gap: the 0.045 m cucumber plus 1.75 cm per side"),
+        friction_param("pad", "knife", 0.6, "finger pads on the knife's handle"),
+        friction_param("pad", "vegetable", 0.8, "finger pads on a vegetable"),
+        friction_param("pad", "wood", 0.6, "finger pads on the wooden blocker"),
+        friction_param("vise_jaw", "vegetable", 0.8, "vise jaws on a vegetable"),
+        friction_param("knife", "vegetable", 0.5, "the blade's edge on the skin"),
+        friction_param("vegetable", "board", 0.4, "a vegetable on the wooden board"),
+        friction_param("vegetable", "table", 0.25, "a vegetable on the laminate table"),
+        Param("pose.vegetable.x", 0.45, "m", 0.2, 0.9, "vegetable centre x (random per seed)"),
+        Param("pose.vegetable.y", -0.06, "m", -0.6, 0.6, "vegetable centre y"),
+        Param("pose.vegetable.yaw", -np.pi / 2, "rad", -np.pi, np.pi, "vegetable yaw"),
+    ])
+
+
+def _tr(x, y, z, yaw=0.0) -> pin.SE3:
+    return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), np.array([x, y, z], dtype=float))
+
+
+def knife_object(P: ParamTable) -> Movable:
+    """The knife K standing on its edge in the holder (module docstring). Centre of mass:
+    blade 0.033 kg at x = 0.07, handle 0.015 kg at x = -0.055 -> x = 0.031, z = 0.02."""
+    L, t, H = BLADE
+    parts = (
+        Part("knife/blade", Shape("box", BLADE), _tr(L / 2, 0, H / 2), "knife"),
+        Part("knife/handle", Shape("box", HANDLE), _tr(-HANDLE[0] / 2, 0, HANDLE_Z), "knife"),
+    )
+    frames = {"base": pin.SE3.Identity(), "handle": _tr(0, 0, HANDLE_Z),
+              "edge": _tr(EDGE_X, 0, 0)}
+    return Movable("knife", parts, P["mass.knife"], (0.031, 0.0, 0.02), "knife",
+                   Footprint("rect", (L, t)), frames,
+                   _tr(HOLDER_XY[0], HOLDER_XY[1], HOLDER_H), "holder")
+
+
+def vegetable_object(P: ParamTable, kind: str, support: str, top_z: float) -> Movable:
+    """A vegetable box on ``support`` (O at its bottom centre, x along it)."""
+    L, W, H = VEGETABLES[kind]
+    parts = (Part(f"{kind}/body", Shape("box", (L, W, H)), _tr(0, 0, H / 2), "vegetable"),)
+    frames = {"base": pin.SE3.Identity(), "grip": _tr(0, 0, GRIP_Z),
+              "top": _tr(0, 0, H, np.pi / 2)}
+    X = _tr(P["pose.vegetable.x"], P["pose.vegetable.y"], top_z, P["pose.vegetable.yaw"])
+    return Movable(kind, parts, P[f"mass.{kind}"], (0.0, 0.0, H / 2), "vegetable",
+                   Footprint("rect", (L, W)), frames, X, support)
+
+
+def blocker_object(P: ParamTable) -> Movable:
+    """The wooden blocker between the open jaws, its x_O along world y (the pads close
+    along world x, away from the jaws)."""
+    L, W, H = BLOCKER
+    parts = (Part("blocker/body", Shape("box", BLOCKER), _tr(0, 0, H / 2), "wood"),)
+    frames = {"base": pin.SE3.Identity(), "grip": _tr(0, 0, H - 0.025)}
+    return Movable("blocker", parts, P["mass.blocker"], (0.0, 0.0, H / 2), "wood",
+                   Footprint("rect", (L, W)), frames, _tr(*VISE_XY, 0.0, np.pi / 2), "vise")
+
+
+def vise_fixture(P: ParamTable, kind: str) -> Vise:
+    """The vise: jaws closing along world y on the vegetable's width; G_v: y = closing
+    (world y), z = approach (world x), x = -world z, at the jaws' centre height."""
+    W = VEGETABLES[kind][1]
+    z_jaw = 0.003 + JAW[2] / 2
+
+    def jaws(half_gap):
+        return tuple(Part(f"vise/jaw_{side}", Shape("box", JAW),
+                          _tr(VISE_XY[0], VISE_XY[1] + s * (half_gap + JAW[1] / 2), z_jaw),
+                          "vise_jaw") for side, s in (("a", 1.0), ("b", -1.0)))
+
+    R = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    bed = SurfaceRegion("vise", "table", VISE_XY, (0.004, 0.004), 0.0, 0.001)
+    return Vise("vise", pin.SE3(R, np.array([*VISE_XY, z_jaw])), P["vise.force"], "vise_jaw",
+                jaws(W / 2), jaws(P["vise.open_width"] / 2), bed)
+
+
+def build_scene(P: ParamTable, *, kind: str, robots: tuple[str, ...], vise: bool,
+                board: bool) -> Scene:
+    table = SurfaceRegion("table", "table", *TABLE_SIZE, top_z=0.0, thickness=0.04)
+    holder_c = (HOLDER_XY[0] + 0.075, HOLDER_XY[1])
+    surfaces = [table, SurfaceRegion("holder", "holder", holder_c, (0.13, 0.03), HOLDER_H,
+                                     HOLDER_H)]
+    if board:
+        surfaces.append(SurfaceRegion("board", "board", BOARD_XY, BOARD_SIZE, BOARD_T,
+                                      BOARD_T))
+    veg = vegetable_object(P, kind, "board" if board else "table", BOARD_T if board else 0.0)
+    movables = [veg, knife_object(P)]
+    vises = ()
+    if vise:
+        vises = (vise_fixture(P, kind),)
+        movables.append(blocker_object(P))
+    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0), f"pedestal_{r}") for r in robots)
+    pedestals = tuple(
+        Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
+             _tr(*ROBOT_BASES[r], -PEDESTAL_SIZE[2] / 2), "steel") for r in robots)
+    return Scene(robot_specs, table, tuple(surfaces), vises, tuple(movables), P,
+                 static_parts=pedestals)
+
+
+def gripper(P: ParamTable) -> GripperSpec:
+    return GripperSpec("pad", P["radius.pad"], P["grip.min"], P["grip.max"])
+
+
+def knife_grasps(P: ParamTable) -> dict[str, GraspSpec]:
+    """The knife's two grasps on its handle, each with its offset h along the handle in
+    [-0.09, -0.03] m (the pads, radius 0.02, on the handle; the fingers 0.03 m or more from
+    the blade): ``top`` (BAR: from above, pads on the handle's sides, opening = its 0.018
+    m thickness) and ``side`` (BAR_SIDE: from the side, pads on its top and bottom,
+    opening = its 0.022 m height)."""
+    h = (-0.09, -0.03)
+    return {
+        "top": GraspSpec("knife", "handle", GraspKind.BAR, h, HANDLE[1] / 2, "knife",
+                         "knife/handle"),
+        "side": GraspSpec("knife", "handle", GraspKind.BAR_SIDE, h, HANDLE[2] / 2, "knife",
+                          "knife/handle"),
+    }
+
+
+def grasps(P: ParamTable, kind: str) -> dict[str, GraspSpec]:
+    """How each object is grasped to carry or hold it (the knife: its side grasp unless a
+    pick names one, ``knife_grasps``)."""
+    L, W, _ = VEGETABLES[kind]
+    return {
+        # across its width from above at the grasp end (pads inside its length)
+        kind: GraspSpec(kind, "grip", GraspKind.BAR, (-(L / 2 - 0.02), -0.055), W / 2,
+                        "vegetable", f"{kind}/body"),
+        "blocker": GraspSpec("blocker", "grip", GraspKind.BAR, (-0.005, 0.005),
+                             BLOCKER[1] / 2, "wood", "blocker/body"),
+        "knife": knife_grasps(P)["side"],
+    }
+
+
+def tool(P: ParamTable) -> ToolSpec:
+    """The knife: its edge frame J (z_J down into the vegetable, x_J along the edge toward
+    the tip) pressed onto the cut along z_J; the blade is what touches."""
+    X_OJ = pin.SE3(np.diag([1.0, -1.0, -1.0]), np.array([EDGE_X, 0.0, 0.0]))
+    return ToolSpec("knife", knife_grasps(P)["side"], X_OJ, ContactModel.PATCH,
+                    P["radius.edge"], "knife", ("knife/blade",), (0.0, 0.0, 1.0))
+
+
+def cut_tasks(P: ParamTable, kind: str) -> dict[str, ForcefulTask]:
+    """The cut's two forceful actions, applied TO the vegetable at the cut frame F (x_F
+    along the edge, z_F up, at u in ``CUT_RANGE`` along the vegetable):
+
+    * ``press``: ``w_F = F (0, 0, -1, 0, 0, 0)``, F in [task.press.<kind>,
+      task.press_max.<kind>] (a variable whose band the plan reports), through the edge
+      on the skin (a patch, knife-vegetable friction); the blade stays in the cut;
+    * ``slice``: the blade drawn by s in ``STROKE`` along its edge from where it pressed,
+      ``w_F = (F_s, 0, -F_d, 0, 0, 0)`` (task.slice / task.slice_down); the blade in the
+      cut transmits it (a rigid pair: the slice force is the cut's resistance, not
+      friction).
+    """
+    L, W, H = VEGETABLES[kind]
+    lo, hi = P[f"task.press.{kind}"], P[f"task.press_max.{kind}"]
+    press = WrenchStage("press", (0.0,) * 6, basis=((0.0, 0.0, -1.0, 0.0, 0.0, 0.0),),
+                        params=("press",), bounds=((lo, hi),), units=("N",), band="press")
+    slice_ = WrenchStage("slice", (P[f"task.slice.{kind}"], 0.0, -P[f"task.slice_down.{kind}"],
+                                   0.0, 0.0, 0.0))
+    offset = (0.0, -1.0, 0.0)  # u along x_O = -y_F
+    common = dict(obj=kind, frame="top", face_radius=W / 2, face_material="vegetable",
+                  grasp=None, face_part=f"{kind}/body", offset_range=CUT_RANGE,
+                  offset_axis=offset, aligned=True)
+    return {
+        "press": ForcefulTask(stage=press, what="press force", required_unit="N",
+                              tool_contact=ContactModel.PATCH, retreat=False, **common),
+        "slice": ForcefulTask(stage=slice_, what="slice force", required_unit="N",
+                              tool_contact=ContactModel.RIGID, follows="press", stroke=STROKE,
+                              **common),
+    }
