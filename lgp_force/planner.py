@@ -685,6 +685,9 @@ def _place_support(problem, action) -> frozenset:
     for mode in action.modes:
         if mode.kind is ModeKind.PLACE_ON and problem.scene.region(mode.arg("surface")) is None:
             return frozenset({mode.arg("surface"), problem.scene.table.name})
+        if mode.kind is ModeKind.PLACE_IN_VISE:  # the table and the vise's bed (if a body)
+            return frozenset({problem.scene.table.name,
+                              problem.scene.vise(mode.arg("vise")).bed.name})
     return frozenset({problem.scene.table.name})
 
 

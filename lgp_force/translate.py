@@ -224,7 +224,8 @@ class KeyframeTranslator:
             base = self.robots[robot].X_W_base.translation
             p = X_WF.act(np.array([h, 0.0, 0.0]))
             R = X_WF.rotation @ spec.nominal_X_FT().rotation
-            if float(R[:, 2] @ (p - base)) < 0.0:  # z_T = -y_F: turn about x_T
+            away = float(R[:, 2] @ (p - base)) >= 0.0
+            if away != (rng.uniform() < 0.7):  # mostly from the arm's side; z_T -> -z_T
                 R = R @ pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
             if rng.uniform() < 0.5:  # x_T = -x_F: turn about z_T
                 R = R @ pin.rpy.rpyToMatrix(0.0, 0.0, np.pi)
@@ -567,7 +568,7 @@ class KeyframeTranslator:
                 ws.eq(f"{name}/in_vise_across", ca.dot(X_WO[1][:, 0], y_G), k)
                 R_target = _turned_across(R_target, vise.X_WG.rotation[:, 1])
             target = pin.SE3(R_target, np.array([*vise.bed.center_xy, vise.bed.top_z]))
-            support_bodies = {scene.table.name}
+            support_bodies = {scene.table.name, vise.bed.name}  # its bed, if a body
         rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
         num_pose[oname] = target
         # lowered onto the support: the pre-place pose is above it, object in hand

@@ -87,7 +87,8 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
         scene = replace(scene, static_parts=scene.static_parts + boxes)
     surface = "board" if board else "table"
     sym = cutting_symbolic_problem(arms=robots, vegetable=kind, vegetable_on=surface,
-                                   surfaces=(surface,), vises=() if board else ("vise",),
+                                   surfaces=(surface,) if board else ("tray", "table"),
+                                   vises=() if board else ("vise",),
                                    blocker=None if board else "blocker")
     tasks = cscene.cut_tasks(params, kind)
     data = DomainData(

@@ -15,8 +15,9 @@ Layout (W: table top z = 0, x away from the robots; the Pandas of the other doma
   (``board``), at a seeded random pose: centre x in [0.40, 0.48], y in [-0.14, -0.08]
   (table) or x in [0.42, 0.50], y in [-0.10, -0.02] (board), yaw -pi/2 +- 0.3 (its length
   along world y, its y_O -- the knife's edge direction -- away from the robots);
-* the **vise** at (0.48, 0.25), jaws closing along world y, with the **blocker** (a
-  wooden block) standing between its open jaws;
+* the **vise** at (0.48, 0.25) on a 0.10 m column, jaws closing along world y, with the
+  **blocker** (a wooden block) standing between its open jaws; a free spot of the table
+  (``tray``, at (0.30, 0.42)) to put it down;
 * the **cutting board** (0.30 x 0.28 x 0.015 m, at (0.45, -0.05)) is fixed to the table
   (a non-slip mat under it): only the vegetable's friction on it matters, so the
   board-table pair is not a parameter.
@@ -85,17 +86,20 @@ VEGETABLES = {"cucumber": (0.20, 0.045, 0.045), "banana": (0.18, 0.04, 0.035)}
 BLADE = (0.14, 0.002, 0.035)  # length, thickness, height [m]
 HANDLE = (0.11, 0.018, 0.022)  # length, thickness, height [m]
 HANDLE_Z = 0.024  # the handle's axis above the edge [m]
-EDGE_X = 0.11  # the edge frame's distance from the heel [m]
-#: where the blade may be drawn: 0.05 m (the checker's least straight line) to 0.07 m
-#: (the edge point at the cut stays 0.04 m or more from the heel)
-STROKE = (0.05, 0.07)
+EDGE_X = 0.06  # the edge frame (where the blade presses) from the heel [m]
+#: the slice draws the blade back toward the handle by 0.05 m (the checker's least
+#: straight line) to 0.07 m: the edge point in the cut moves to 0.11-0.13 m (tip: 0.14)
+STROKE = (-0.07, -0.05)
 CUT_RANGE = (-0.03, 0.07)  # the cut's position along the vegetable x_O [m]
 GRIP_Z = 0.027  # a hand grasping a vegetable: TCP height above its base [m]
 BLOCKER = (0.05, 0.04, 0.08)  # length (along x_O = world y in the vise), width, height [m]
-BOARD_XY, BOARD_SIZE, BOARD_T = (0.45, -0.05), (0.30, 0.28), 0.015
-HOLDER_XY, HOLDER_H = (0.30, 0.12), 0.06  # the knife's heel on the holder; its height [m]
-VISE_XY = (0.48, 0.25)
-JAW = (0.04, 0.02, 0.02)  # jaw box [m]; its bottom 3 mm above the table
+#: the cutting board on its stand (top 0.12 m: a hand gripping the knife from the side
+#: reaches 0.125 m below its TCP), narrow across (x) so that hand passes beside it
+BOARD_XY, BOARD_SIZE, BOARD_T = (0.46, -0.05), (0.12, 0.34), 0.12
+HOLDER_XY, HOLDER_H = (0.30, 0.12), 0.12  # the knife's heel on the holder; its height [m]
+TRAY_XY, TRAY_SIZE = (0.30, 0.42), (0.12, 0.12)  # a free spot of the table (the blocker's)
+VISE_XY, VISE_BED = (0.48, 0.25), 0.10  # the vise on a 0.04 x 0.09 m column, bed 0.10 m up
+JAW = (0.04, 0.02, 0.02)  # jaw box [m]; its bottom 3 mm above the bed
 ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
 TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
 PEDESTAL_SIZE = (0.24, 0.24, 0.70)
@@ -104,8 +108,8 @@ PEDESTAL_SIZE = (0.24, 0.24, 0.70)
 RANDOM_POSE_RANGES = {
     "table": {"pose.vegetable.x": (0.40, 0.48), "pose.vegetable.y": (-0.14, -0.08),
               "pose.vegetable.yaw": (-np.pi / 2 - 0.3, -np.pi / 2 + 0.3)},
-    "board": {"pose.vegetable.x": (0.42, 0.50), "pose.vegetable.y": (-0.10, -0.02),
-              "pose.vegetable.yaw": (-np.pi / 2 - 0.3, -np.pi / 2 + 0.3)},
+    "board": {"pose.vegetable.x": (0.455, 0.465), "pose.vegetable.y": (-0.09, -0.01),
+              "pose.vegetable.yaw": (-np.pi / 2 - 0.08, -np.pi / 2 + 0.08)},
 }
 
 
@@ -121,7 +125,7 @@ def default_params() -> ParamTable:
         Param("task.slice.cucumber", 3.0, "N", 0.0, 100.0, "slice: force along the edge"),
         Param("task.slice_down.cucumber", 1.5, "N", 0.0, 100.0, "slice: its downward part"),
         Param("task.press.banana", 3.0, "N", 0.0, 200.0, "least press that cuts a banana"),
-        Param("task.press_max.banana", 6.0, "N", 0.0, 200.0, "press bound (controller)"),
+        Param("task.press_max.banana", 8.0, "N", 0.0, 200.0, "press bound (controller)"),
         Param("task.slice.banana", 0.5, "N", 0.0, 100.0, "slice: force along the edge"),
         Param("task.slice_down.banana", 0.1, "N", 0.0, 100.0, "slice: its downward part"),
         Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
@@ -179,16 +183,17 @@ def blocker_object(P: ParamTable) -> Movable:
     along world x, away from the jaws)."""
     L, W, H = BLOCKER
     parts = (Part("blocker/body", Shape("box", BLOCKER), _tr(0, 0, H / 2), "wood"),)
-    frames = {"base": pin.SE3.Identity(), "grip": _tr(0, 0, H - 0.025)}
+    frames = {"base": pin.SE3.Identity(), "grip": _tr(0, 0, H - 0.02)}  # palm above the top
     return Movable("blocker", parts, P["mass.blocker"], (0.0, 0.0, H / 2), "wood",
-                   Footprint("rect", (L, W)), frames, _tr(*VISE_XY, 0.0, np.pi / 2), "vise")
+                   Footprint("rect", (L, W)), frames, _tr(*VISE_XY, VISE_BED, np.pi / 2), "vise",
+                   rests_also=("vise_bed",))
 
 
 def vise_fixture(P: ParamTable, kind: str) -> Vise:
     """The vise: jaws closing along world y on the vegetable's width; G_v: y = closing
     (world y), z = approach (world x), x = -world z, at the jaws' centre height."""
     W = VEGETABLES[kind][1]
-    z_jaw = 0.003 + JAW[2] / 2
+    z_jaw = VISE_BED + 0.003 + JAW[2] / 2
 
     def jaws(half_gap):
         return tuple(Part(f"vise/jaw_{side}", Shape("box", JAW),
@@ -196,7 +201,7 @@ def vise_fixture(P: ParamTable, kind: str) -> Vise:
                           "vise_jaw") for side, s in (("a", 1.0), ("b", -1.0)))
 
     R = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
-    bed = SurfaceRegion("vise", "table", VISE_XY, (0.004, 0.004), 0.0, 0.001)
+    bed = SurfaceRegion("vise_bed", "table", VISE_XY, (0.004, 0.004), VISE_BED, VISE_BED)
     return Vise("vise", pin.SE3(R, np.array([*VISE_XY, z_jaw])), P["vise.force"], "vise_jaw",
                 jaws(W / 2), jaws(P["vise.open_width"] / 2), bed)
 
@@ -207,21 +212,25 @@ def build_scene(P: ParamTable, *, kind: str, robots: tuple[str, ...], vise: bool
     holder_c = (HOLDER_XY[0] + 0.075, HOLDER_XY[1])
     surfaces = [table, SurfaceRegion("holder", "holder", holder_c, (0.13, 0.03), HOLDER_H,
                                      HOLDER_H)]
+    if vise:  # a marked spot of the (laminate) table, clear of the vise and the knife
+        surfaces.append(SurfaceRegion("tray", "table", TRAY_XY, TRAY_SIZE, 0.001, 0.001))
     if board:
         surfaces.append(SurfaceRegion("board", "board", BOARD_XY, BOARD_SIZE, BOARD_T,
                                       BOARD_T))
     veg = vegetable_object(P, kind, "board" if board else "table", BOARD_T if board else 0.0)
     movables = [veg, knife_object(P)]
-    vises = ()
+    vises, statics = (), ()
     if vise:
         vises = (vise_fixture(P, kind),)
         movables.append(blocker_object(P))
+        statics = (Part("vise_bed", Shape("box", (0.04, 0.09, VISE_BED)),
+                        _tr(*VISE_XY, VISE_BED / 2), "steel"),)
     robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0), f"pedestal_{r}") for r in robots)
     pedestals = tuple(
         Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
              _tr(*ROBOT_BASES[r], -PEDESTAL_SIZE[2] / 2), "steel") for r in robots)
     return Scene(robot_specs, table, tuple(surfaces), vises, tuple(movables), P,
-                 static_parts=pedestals)
+                 static_parts=pedestals + statics)
 
 
 def gripper(P: ParamTable) -> GripperSpec:
@@ -272,8 +281,9 @@ def cut_tasks(P: ParamTable, kind: str) -> dict[str, ForcefulTask]:
     * ``press``: ``w_F = F (0, 0, -1, 0, 0, 0)``, F in [task.press.<kind>,
       task.press_max.<kind>] (a variable whose band the plan reports), through the edge
       on the skin (a patch, knife-vegetable friction); the blade stays in the cut;
-    * ``slice``: the blade drawn by s in ``STROKE`` along its edge from where it pressed,
-      ``w_F = (F_s, 0, -F_d, 0, 0, 0)`` (task.slice / task.slice_down); the blade in the
+    * ``slice``: the blade drawn back by |s|, s in ``STROKE``, along its edge from where
+      it pressed (toward the handle), dragging the vegetable along -x_F:
+      ``w_F = (-F_s, 0, -F_d, 0, 0, 0)`` (task.slice / task.slice_down); the blade in the
       cut transmits it (a rigid pair: the slice force is the cut's resistance, not
       friction).
     """
@@ -281,8 +291,8 @@ def cut_tasks(P: ParamTable, kind: str) -> dict[str, ForcefulTask]:
     lo, hi = P[f"task.press.{kind}"], P[f"task.press_max.{kind}"]
     press = WrenchStage("press", (0.0,) * 6, basis=((0.0, 0.0, -1.0, 0.0, 0.0, 0.0),),
                         params=("press",), bounds=((lo, hi),), units=("N",), band="press")
-    slice_ = WrenchStage("slice", (P[f"task.slice.{kind}"], 0.0, -P[f"task.slice_down.{kind}"],
-                                   0.0, 0.0, 0.0))
+    slice_ = WrenchStage("slice", (-P[f"task.slice.{kind}"], 0.0,
+                                   -P[f"task.slice_down.{kind}"], 0.0, 0.0, 0.0))
     offset = (0.0, -1.0, 0.0)  # u along x_O = -y_F
     common = dict(obj=kind, frame="top", face_radius=W / 2, face_material="vegetable",
                   grasp=None, face_part=f"{kind}/body", offset_range=CUT_RANGE,
