@@ -77,7 +77,8 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
         raise ParameterError(f"vise.open_width={params['vise.open_width']} m is narrower "
                              f"than the {kind} ({cscene.VEGETABLES[kind][1]} m)")
     robots = ("left", "right") if setting == "board-two-arm" else ("left",)
-    scene = cscene.build_scene(params, kind=kind, robots=robots, vise=not board, board=board)
+    scene = cscene.build_scene(params, kind=kind, robots=robots, vise=not board, board=board,
+                               holder=setting)
     if distractors:
         keep = (*(Disc(tuple(m.X_W_init.translation[:2]), 0.26 if m.name == kind else None)
                   for m in scene.movables),

@@ -83,21 +83,26 @@ POS = (1e-6, 10.0)
 
 #: the vegetables: (length, width, height) [m] of the box, hard or soft
 VEGETABLES = {"cucumber": (0.20, 0.045, 0.045), "banana": (0.18, 0.04, 0.035)}
-BLADE = (0.14, 0.002, 0.035)  # length, thickness, height [m]
+BLADE = (0.14, 0.002, 0.045)  # length, thickness, height [m]
 HANDLE = (0.11, 0.018, 0.022)  # length, thickness, height [m]
-HANDLE_Z = 0.024  # the handle's axis above the edge [m]
+HANDLE_Z = 0.035  # the handle's axis above the edge (level with the spine) [m]
 EDGE_X = 0.06  # the edge frame (where the blade presses) from the heel [m]
 #: the slice draws the blade back toward the handle by 0.05 m (the checker's least
 #: straight line) to 0.07 m: the edge point in the cut moves to 0.11-0.13 m (tip: 0.14)
 STROKE = (-0.07, -0.05)
-CUT_RANGE = (-0.03, 0.07)  # the cut's position along the vegetable x_O [m]
+CUT_RANGE = (-0.07, 0.03)  # the cut's position along the vegetable x_O [m]
 GRIP_Z = 0.027  # a hand grasping a vegetable: TCP height above its base [m]
 BLOCKER = (0.05, 0.04, 0.08)  # length (along x_O = world y in the vise), width, height [m]
 #: the cutting board on its stand (top 0.12 m: a hand gripping the knife from the side
 #: reaches 0.125 m below its TCP), narrow across (x) so that hand passes beside it
-BOARD_XY, BOARD_SIZE, BOARD_T = (0.46, -0.05), (0.12, 0.34), 0.12
-HOLDER_XY, HOLDER_H = (0.30, 0.12), 0.12  # the knife's heel on the holder; its height [m]
-TRAY_XY, TRAY_SIZE = (0.30, 0.42), (0.12, 0.12)  # a free spot of the table (the blocker's)
+BOARD_XY, BOARD_SIZE, BOARD_T = (0.46, -0.05), (0.08, 0.34), 0.12
+#: the knife's heel on the holder and its yaw per setting (one arm: the tip along -y_W,
+#: near the left arm; two arms: along +x_W, beyond the board and the holding hand, within
+#: both arms' reach); the holder's height [m]
+HOLDERS = {"vise": ((0.33, 0.40), -np.pi / 2), "board": ((0.33, 0.40), -np.pi / 2),
+           "board-two-arm": ((0.64, -0.22), 0.0)}
+HOLDER_H = 0.12
+TRAY_XY, TRAY_SIZE = (0.27, -0.25), (0.12, 0.12)  # a free spot of the table (the blocker's)
 VISE_XY, VISE_BED = (0.48, 0.25), 0.10  # the vise on a 0.04 x 0.09 m column, bed 0.10 m up
 JAW = (0.04, 0.02, 0.02)  # jaw box [m]; its bottom 3 mm above the bed
 ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
@@ -106,10 +111,10 @@ PEDESTAL_SIZE = (0.24, 0.24, 0.70)
 
 #: seeded start poses of the vegetable: on the table (vise setting) or on the board
 RANDOM_POSE_RANGES = {
-    "table": {"pose.vegetable.x": (0.40, 0.48), "pose.vegetable.y": (-0.14, -0.08),
-              "pose.vegetable.yaw": (-np.pi / 2 - 0.3, -np.pi / 2 + 0.3)},
-    "board": {"pose.vegetable.x": (0.455, 0.465), "pose.vegetable.y": (-0.09, -0.01),
-              "pose.vegetable.yaw": (-np.pi / 2 - 0.08, -np.pi / 2 + 0.08)},
+    "table": {"pose.vegetable.x": (0.40, 0.48), "pose.vegetable.y": (-0.05, 0.01),
+              "pose.vegetable.yaw": (np.pi / 2 - 0.3, np.pi / 2 + 0.3)},
+    "board": {"pose.vegetable.x": (0.457, 0.463), "pose.vegetable.y": (-0.09, -0.01),
+              "pose.vegetable.yaw": (np.pi / 2 - 0.05, np.pi / 2 + 0.05)},
 }
 
 
@@ -144,7 +149,7 @@ def default_params() -> ParamTable:
         friction_param("vegetable", "table", 0.25, "a vegetable on the laminate table"),
         Param("pose.vegetable.x", 0.45, "m", 0.2, 0.9, "vegetable centre x (random per seed)"),
         Param("pose.vegetable.y", -0.06, "m", -0.6, 0.6, "vegetable centre y"),
-        Param("pose.vegetable.yaw", -np.pi / 2, "rad", -np.pi, np.pi, "vegetable yaw"),
+        Param("pose.vegetable.yaw", np.pi / 2, "rad", -np.pi, np.pi, "vegetable yaw"),
     ])
 
 
@@ -152,7 +157,7 @@ def _tr(x, y, z, yaw=0.0) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, yaw), np.array([x, y, z], dtype=float))
 
 
-def knife_object(P: ParamTable) -> Movable:
+def knife_object(P: ParamTable, at: str) -> Movable:
     """The knife K standing on its edge in the holder (module docstring). Centre of mass:
     blade 0.033 kg at x = 0.07, handle 0.015 kg at x = -0.055 -> x = 0.031, z = 0.02."""
     L, t, H = BLADE
@@ -162,9 +167,9 @@ def knife_object(P: ParamTable) -> Movable:
     )
     frames = {"base": pin.SE3.Identity(), "handle": _tr(0, 0, HANDLE_Z),
               "edge": _tr(EDGE_X, 0, 0)}
-    return Movable("knife", parts, P["mass.knife"], (0.031, 0.0, 0.02), "knife",
+    return Movable("knife", parts, P["mass.knife"], (0.031, 0.0, 0.025), "knife",
                    Footprint("rect", (L, t)), frames,
-                   _tr(HOLDER_XY[0], HOLDER_XY[1], HOLDER_H), "holder")
+                   _tr(*HOLDERS[at][0], HOLDER_H, HOLDERS[at][1]), "holder")
 
 
 def vegetable_object(P: ParamTable, kind: str, support: str, top_z: float) -> Movable:
@@ -172,7 +177,7 @@ def vegetable_object(P: ParamTable, kind: str, support: str, top_z: float) -> Mo
     L, W, H = VEGETABLES[kind]
     parts = (Part(f"{kind}/body", Shape("box", (L, W, H)), _tr(0, 0, H / 2), "vegetable"),)
     frames = {"base": pin.SE3.Identity(), "grip": _tr(0, 0, GRIP_Z),
-              "top": _tr(0, 0, H, np.pi / 2)}
+              "top": _tr(0, 0, H, -np.pi / 2)}
     X = _tr(P["pose.vegetable.x"], P["pose.vegetable.y"], top_z, P["pose.vegetable.yaw"])
     return Movable(kind, parts, P[f"mass.{kind}"], (0.0, 0.0, H / 2), "vegetable",
                    Footprint("rect", (L, W)), frames, X, support)
@@ -207,18 +212,21 @@ def vise_fixture(P: ParamTable, kind: str) -> Vise:
 
 
 def build_scene(P: ParamTable, *, kind: str, robots: tuple[str, ...], vise: bool,
-                board: bool) -> Scene:
+                board: bool, holder: str) -> Scene:
+    """The scene of a setting (``holder``: the key of ``HOLDERS``)."""
     table = SurfaceRegion("table", "table", *TABLE_SIZE, top_z=0.0, thickness=0.04)
-    holder_c = (HOLDER_XY[0] + 0.075, HOLDER_XY[1])
-    surfaces = [table, SurfaceRegion("holder", "holder", holder_c, (0.13, 0.03), HOLDER_H,
-                                     HOLDER_H)]
+    (hx, hy), yaw = HOLDERS[holder]
+    d = (np.cos(yaw), np.sin(yaw))  # under the blade only
+    size = (0.03 + 0.10 * abs(d[0]), 0.03 + 0.10 * abs(d[1]))
+    surfaces = [table, SurfaceRegion("holder", "holder", (hx + 0.075 * d[0], hy + 0.075 * d[1]),
+                                     size, HOLDER_H, HOLDER_H)]
     if vise:  # a marked spot of the (laminate) table, clear of the vise and the knife
         surfaces.append(SurfaceRegion("tray", "table", TRAY_XY, TRAY_SIZE, 0.001, 0.001))
     if board:
         surfaces.append(SurfaceRegion("board", "board", BOARD_XY, BOARD_SIZE, BOARD_T,
                                       BOARD_T))
     veg = vegetable_object(P, kind, "board" if board else "table", BOARD_T if board else 0.0)
-    movables = [veg, knife_object(P)]
+    movables = [veg, knife_object(P, holder)]
     vises, statics = (), ()
     if vise:
         vises = (vise_fixture(P, kind),)
@@ -258,7 +266,7 @@ def grasps(P: ParamTable, kind: str) -> dict[str, GraspSpec]:
     L, W, _ = VEGETABLES[kind]
     return {
         # across its width from above at the grasp end (pads inside its length)
-        kind: GraspSpec(kind, "grip", GraspKind.BAR, (-(L / 2 - 0.02), -0.055), W / 2,
+        kind: GraspSpec(kind, "grip", GraspKind.BAR, (0.055, L / 2 - 0.02), W / 2,
                         "vegetable", f"{kind}/body"),
         "blocker": GraspSpec("blocker", "grip", GraspKind.BAR, (-0.005, 0.005),
                              BLOCKER[1] / 2, "wood", "blocker/body"),
@@ -293,7 +301,7 @@ def cut_tasks(P: ParamTable, kind: str) -> dict[str, ForcefulTask]:
                         params=("press",), bounds=((lo, hi),), units=("N",), band="press")
     slice_ = WrenchStage("slice", (-P[f"task.slice.{kind}"], 0.0,
                                    -P[f"task.slice_down.{kind}"], 0.0, 0.0, 0.0))
-    offset = (0.0, -1.0, 0.0)  # u along x_O = -y_F
+    offset = (0.0, 1.0, 0.0)  # u along x_O = y_F
     common = dict(obj=kind, frame="top", face_radius=W / 2, face_material="vegetable",
                   grasp=None, face_part=f"{kind}/body", offset_range=CUT_RANGE,
                   offset_axis=offset, aligned=True)
