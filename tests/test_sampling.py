@@ -86,11 +86,11 @@ def test_cli_sampling_plan_passes_lgp_force_check(tmp_path):
     assert json.loads(out.read_text())["planner"] == "sampling"
 
 
-def test_cli_min_success_needs_the_sampling_planner():
-    r = run_cli("solve", "bottle", "--min-success", "0.9")
-    assert r.returncode == 2 and "--planner sampling" in r.stderr
+def test_cli_robust_options_of_the_sampling_planner_are_checked():
+    r = run_cli("solve", "bottle", "--planner", "sampling", "--robust")
+    assert r.returncode == 2 and "--robust is the LGP planner's" in r.stderr
     r = run_cli("solve", "bottle", "--planner", "sampling", "--min-success", "1.5")
-    assert r.returncode == 2 and "probability" in r.stderr
+    assert r.returncode == 2 and "strictly between 0 and 1" in r.stderr
 
 
 def _compare_module():
