@@ -1,6 +1,6 @@
 """LGP planner vs the sampling planner on the same problems, seeds and checker, on Dask.
 
-    python benchmarks/compare.py [--seeds 25] [--budget 60] [--min-success 0.95]
+    python benchmarks/compare.py [--seeds 25] [--budget 60] [--min-success 0.99]
         [--workers 2 | --scheduler tcp://HOST:PORT] [--problems bottle/fixturing,...]
         [--planners lgp,sampling] [--settings nominal,robust]
         [--out benchmarks/out/compare.json]
@@ -107,13 +107,15 @@ def warmup() -> None:
 
 
 def cases(seeds: int, budget: float, min_success: float, problems) -> list[dict]:
+    # submitted seed by seed, the planners of a seed next to each other: a change of the
+    # machine's load during the sweep hits both alike
     out = []
     for domain, setting, without in problems:
-        for mode in ("nominal", "robust"):
-            for planner in PLANNERS:
-                if mode == "robust" and planner not in ROBUST_PLANNERS:
-                    continue
-                for seed in range(seeds):
+        for seed in range(seeds):
+            for mode in ("nominal", "robust"):
+                for planner in PLANNERS:
+                    if mode == "robust" and planner not in ROBUST_PLANNERS:
+                        continue
                     key = (f"{problem_name(domain, setting, without)}|{mode}|{planner}|"
                            f"{seed}|budget {budget:g}"
                            + (f"|min_success {min_success:g}" if mode == "robust" else ""))
@@ -233,7 +235,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=25)
     ap.add_argument("--budget", type=float, default=60.0, help="time budget per run [s]")
-    ap.add_argument("--min-success", type=float, default=0.95)
+    ap.add_argument("--min-success", type=float, default=0.99)
     ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers")
     ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--problems", help="comma-separated subset of problem names, e.g. "

@@ -16,6 +16,7 @@ environment for a LocalCluster; ``pin_threads`` in the task itself for any clust
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 from collections.abc import Callable, Iterable
@@ -110,5 +111,7 @@ def run_sweep(fn: Callable[[dict], dict], cases: Iterable[dict], *, out: str,
     finally:
         client.close()
         if cluster is not None:
+            # every result is in: a worker slow to exit is killed without a warning
+            logging.getLogger("distributed.nanny").setLevel(logging.ERROR)
             cluster.close()
     return [done[k] for k in keys if k in done], sweep
