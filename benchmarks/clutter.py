@@ -8,9 +8,13 @@ action and the wall-clock time. The bottle's pose for a seed is the same for eve
 of those of a larger one, so each column differs from N = 0 only by the clutter.
 
     python benchmarks/clutter.py [--seeds 5] [--n 0 8 16 32] [--time-limit 120]
-                                 [--out benchmarks/out]
+        [--planner lgp|sampling] [--workers 2 | --scheduler tcp://HOST:PORT]
+        [--out benchmarks/out]
 
-Writes ``clutter.md`` and ``clutter.json``; prints the table with the machine it ran on.
+One Dask task per (N, seed) (``lgp_force.sweep``: a LocalCluster of single-threaded
+workers by default; the runs stream to ``clutter_runs.json``, an interrupted sweep
+resumes). Writes ``clutter.md`` and ``clutter.json``; prints the table with the machine
+it ran on and the number of workers.
 """
 
 from __future__ import annotations
@@ -40,17 +44,31 @@ def machine_line(m: dict) -> str:
             f"casadi {m['casadi']}")
 
 
-def run_one(n: int, seed: int, time_limit: float) -> dict:
-    run = {"n": n, "seed": seed, "status": None, "strategy": None, "actions": None,
-           "fixture": None, "contact": None, "time_s": None, "skeletons_tried": None,
-           "reason": ""}
+def run_case(case: dict) -> dict:
+    """One (N, seed) as a Dask task (threads pinned), keyed for the sweep file."""
+    from lgp_force.sweep import pin_threads
+
+    pin_threads()
+    return {"key": case["key"], **run_one(case["n"], case["seed"], case["time_limit"],
+                                           planner=case["planner"])}
+
+
+def warmup() -> None:
+    """Imports and model loading once per worker, outside the timed runs."""
+    lgp_force.solve(bottle.problem("push-twist", seed=0), seed=0, time_limit_s=20.0)
+
+
+def run_one(n: int, seed: int, time_limit: float, *, planner: str = "lgp") -> dict:
+    run = {"n": n, "seed": seed, "planner": planner, "status": None, "strategy": None,
+           "actions": None, "fixture": None, "contact": None, "time_s": None,
+           "skeletons_tried": None, "reason": ""}
     try:
         problem = bottle.problem("fixturing", seed=seed, distractors=n)
     except bottle.ProblemError as exc:  # the boxes do not fit: nothing to plan
         run.update(status="unplaceable", reason=str(exc))
         return run
     t = time.perf_counter()
-    plan = lgp_force.solve(problem, seed=seed, time_limit_s=time_limit)
+    plan = lgp_force.solve(problem, seed=seed, time_limit_s=time_limit, planner=planner)
     run["time_s"] = time.perf_counter() - t
     run["status"] = plan.status.value
     run["reason"] = plan.reason
@@ -92,11 +110,13 @@ def summarise(runs: list[dict], ns: list[int], seeds: int) -> list[dict]:
     return rows
 
 
-def markdown(rows: list[dict], m: dict, seeds: int, time_limit: float) -> str:
+def markdown(rows: list[dict], m: dict, seeds: int, time_limit: float, workers: int = 1,
+             planner: str = "lgp") -> str:
     def f(x):
         return "-" if x is None else f"{x:.2f}"
 
-    lines = [f"Machine: {machine_line(m)}", "",
+    lines = [f"Machine: {machine_line(m)}; planner {planner}; {workers} Dask workers x 1 "
+             "thread", "",
              f"fixturing setting, seeds 0..{seeds - 1}, time limit {time_limit:g} s per solve",
              "", "| N boxes | solved | median [s] | IQR [s] | skeletons tried | strategies found "
              "[fixture] (seeds) | same strategy as N=0 |",
@@ -124,6 +144,9 @@ def main(argv=None):
     ap.add_argument("--n", type=int, nargs="+", default=[0, 8, 16, 32], metavar="N",
                     help="numbers of distractor boxes")
     ap.add_argument("--time-limit", type=float, default=120.0, help="per solve [s]")
+    ap.add_argument("--planner", choices=("lgp", "sampling"), default="lgp")
+    ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers")
+    ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--out", default="benchmarks/out")
     args = ap.parse_args(argv)
     if args.seeds < 1 or min(args.n) < 0 or not args.time_limit > 0:
@@ -131,17 +154,21 @@ def main(argv=None):
     ns = sorted(set(args.n))
     os.makedirs(args.out, exist_ok=True)
     m = machine()
-    runs = []
-    for seed in range(args.seeds):
-        for n in ns:
-            run = run_one(n, seed, args.time_limit)
-            runs.append(run)
-            t = "-" if run["time_s"] is None else f"{run['time_s']:.2f} s"
-            print(f"seed {seed} N={n}: {run['status']} {t} "
-                  f"{run['strategy'] or run['reason']}"
-                  + (f" [{run['fixture']}]" if run["fixture"] else ""), flush=True)
+    from lgp_force.sweep import run_sweep
+
+    cases = [{"key": f"{args.planner}|N={n}|seed={seed}|limit={args.time_limit:g}", "n": n,
+              "seed": seed, "time_limit": args.time_limit, "planner": args.planner}
+             for seed in range(args.seeds) for n in ns]
+    runs, info = run_sweep(run_case, cases, out=os.path.join(args.out, "clutter_runs.json"),
+                           scheduler=args.scheduler, workers=args.workers, warmup=warmup,
+                           meta={"machine": m})
+    for run in runs:
+        t = "-" if run["time_s"] is None else f"{run['time_s']:.2f} s"
+        print(f"seed {run['seed']} N={run['n']}: {run['status']} {t} "
+              f"{run['strategy'] or run['reason']}"
+              + (f" [{run['fixture']}]" if run["fixture"] else ""), flush=True)
     rows = summarise(runs, ns, args.seeds)
-    text = markdown(rows, m, args.seeds, args.time_limit)
+    text = markdown(rows, m, args.seeds, args.time_limit, info.workers, args.planner)
     print(text)
     with open(os.path.join(args.out, "clutter.md"), "w") as f:
         f.write(text + "\n")
