@@ -69,6 +69,13 @@ def test_robust_threshold_met_by_the_returned_plan():
     assert_executable(plan)
 
 
+def test_options_validated():
+    with pytest.raises(ValueError, match="standoff"):
+        SamplingOptions(standoff=(0.01, 0.05))
+    with pytest.raises(ValueError, match="probability"):
+        SamplingOptions(min_success=1.2)
+
+
 def test_unknown_planner_rejected():
     with pytest.raises(ValueError, match="unknown planner"):
         lgp_force.solve(bottle.problem("push-twist"), planner="rrt")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -169,6 +170,7 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     stats.timed("search", t_start)
     progs: dict[int, SkeletonProgram] = {}
     last_reason: dict[int, str] = {}
+    failed: dict[int, Counter] = {}  # per skeleton: failed tests
     attempts: dict[int, int] = {}
     rng = np.random.default_rng([seed, 104729])
     found = None
@@ -187,8 +189,10 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
                     stats.timed("build", t0)
                 a = attempts.get(i, 0)
                 attempts[i] = a + 1
+                before = Counter(stats.failures)
                 data, why = _attempt(ctx, progs[i], rng, options, stats, seed=seed, attempt=a,
                                      deadline=deadline)
+                failed.setdefault(i, Counter()).update(stats.failures - before)
                 _say(progress, f"[{time.perf_counter() - t_start:6.2f} s] round {r} "
                                f"{' ; '.join(strat)}: " + ("solved" if data else why))
                 if data is not None:
@@ -203,8 +207,11 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
         if i in attempts:
             strat = tuple(action_str(a) for a in skel)
             ok = found is not None and found[0] is skel
+            tests = ", ".join(f"{k} {v}" for k, v in failed.get(i, Counter()).most_common(3))
             tried.append(Tried(strat, Status.SOLVED if ok else Status.INFEASIBLE,
-                               "" if ok else f"{attempts[i]} attempts; last: {last_reason[i]}"))
+                               "" if ok else f"no plan in {attempts[i]} binding attempts (not "
+                               f"a proof); failed tests: {tests or '-'}; last: "
+                               f"{last_reason[i]}"))
     total = time.perf_counter() - t_start
     timing = {"planner": "sampling", "total_s": total,
               **{f"{k}_s": v for k, v in sorted(stats.seconds.items())},

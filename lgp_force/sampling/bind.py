@@ -40,7 +40,7 @@ from lgp_force.nlp import NLPWorkspace, PairScreen, TermInfo, TermKind
 from lgp_force.planner import FEAS_TOL, _x_slices
 from lgp_force.relaxation import mu_values
 from lgp_force.sampling.streams import sample_face_contact, sample_grasp, sample_placement
-from lgp_force.translate import KeyframeTranslator
+from lgp_force.translate import STANDOFF, STANDOFF_MAX, KeyframeTranslator
 from skeletons import ModeKind
 
 #: IK accepted below this weighted SE(3) error (``ik.solve_ik``'s norm)
@@ -86,6 +86,20 @@ class SamplingOptions:
     min_success: float | None = None
     mc_samples: int = 2000
     prune_statics: bool = False
+
+    def __post_init__(self) -> None:
+        lo, hi = self.standoff
+        if not STANDOFF <= lo <= hi <= STANDOFF_MAX:
+            raise ValueError(f"standoff {self.standoff}: must lie in [{STANDOFF}, "
+                             f"{STANDOFF_MAX}] m (the keyframe NLP's standoff bounds)")
+        if self.min_success is not None and not 0.0 <= self.min_success <= 1.0:
+            raise ValueError(f"min_success={self.min_success}: a probability in [0, 1]")
+        for name in ("level_tries", "mc_samples"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} must be >= 1")
+        for name in ("line_step", "rrt_time_s", "rrt_range", "resolution_rad"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name}={getattr(self, name)} must be > 0")
 
 
 @dataclass
@@ -444,7 +458,7 @@ class SkeletonProgram:
             C = np.vstack([np.hstack([Js, -np.ones((len(Js), 1))]),
                            np.hstack([np.eye(n), np.zeros((n, 1))]),
                            np.r_[np.zeros(n), 1.0][None]])
-            lo = np.r_[-(g[~eq] - J[~eq] @ v0) / s[~eq], lb, -1e3]
+            lo = np.r_[-(g[~eq] - J[~eq] @ v0) / s[~eq], np.maximum(lb, -1e20), -1e3]
             hi = np.r_[np.full(len(Js), 1e20), np.minimum(ub, 1e20), 1.0]
             qp = proxsuite.proxqp.dense.QP(n + 1, A.shape[0], C.shape[0])
             qp.settings.eps_abs = 1e-9
