@@ -90,3 +90,22 @@ def _w(strategy) -> str:
 def test_bad_robust_options_are_refused_before_planning(args, msg):
     res = run_cli("solve", "bottle", "--setting", "robust", *args)
     assert res.returncode == 2 and msg in res.stderr, res.stderr
+
+
+def test_cutting_most_robust_top_grasp_holds_the_knife_toward_the_blade(tmp_path):
+    """Top grasps only, the soft cut on the board, pads on the handle normal(0.6, 0.1): the
+    press's pivot torque F (0.11 - h) about the pads' normal grows with the lever from the
+    grasp to the blade, so the most robust plan holds the knife at the handle's end toward
+    the blade (h = -0.03: +0.025 m from the handle's centre) and presses the least (3 N)."""
+    plan = _solve(tmp_path, "cutting", "--setting", "board", "--without", "side_grasp",
+                  "--robust")
+    pick = next(a for a in plan["actions"] if a["name"] == "pick_knife")
+    assert pick["args"][2] == "top"
+    from benchmarks.robust_cutting import grasp_offset
+
+    assert grasp_offset(plan) == pytest.approx(0.025, abs=1e-3)
+    press = next(a for a in plan["actions"] if a["name"] == "press")
+    assert press["forces"]["press"] == pytest.approx(3.0, abs=0.05)
+    assert plan["robust"]["p_success"] > 0.99
+    _mc_agrees(plan)
+    assert_executable(plan)

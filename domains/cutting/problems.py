@@ -28,7 +28,9 @@ from lgp_force.params import ParameterError
 from lgp_force.problem import DomainData, Problem
 
 SETTINGS = ("vise", "board", "board-two-arm")
-REMOVABLE: tuple[str, ...] = ()
+#: ``side_grasp``: the knife is picked with the top grasp only (the robust benchmark's
+#: "top grasps": where along the handle a robust plan holds the knife)
+REMOVABLE: tuple[str, ...] = ("side_grasp",)
 #: skeleton length the settings need (vise: pick_from_vise ; place ; pick ; place_in_vise
 #: ; close_vise ; pick_knife ; press ; slice)
 MAX_DEPTH = 8
@@ -52,8 +54,10 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
         raise ProblemError(f"unknown setting {setting!r}; choose one of {', '.join(SETTINGS)}")
     without = tuple(dict.fromkeys(w.strip() for w in without if w.strip()))
     for w in without:
-        raise ProblemError(f"unknown element to remove {w!r}; the cutting settings remove "
-                           "nothing (choose board or board-two-arm for one or two arms)")
+        if w not in REMOVABLE:
+            raise ProblemError(f"unknown element to remove {w!r}; choose from "
+                               f"{', '.join(REMOVABLE)} (board or board-two-arm for one or "
+                               "two arms)")
     for name, v in (("seed", seed), ("distractors", distractors)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
             raise ProblemError(f"{name}={v!r} must be a non-negative integer")
@@ -90,7 +94,9 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
     sym = cutting_symbolic_problem(arms=robots, vegetable=kind, vegetable_on=surface,
                                    surfaces=(surface,) if board else ("tray", "table"),
                                    vises=() if board else ("vise",),
-                                   blocker=None if board else "blocker")
+                                   blocker=None if board else "blocker",
+                                   grasps=("top",) if "side_grasp" in without else
+                                   ("top", "side"))
     tasks = cscene.cut_tasks(params, kind)
     data = DomainData(
         gripper=cscene.gripper(params), patches=MappingProxyType({}), task=tasks["press"],
