@@ -18,6 +18,7 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -31,6 +32,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--settings", default=",".join(cutting.SETTINGS))
+    ap.add_argument("--time-limit", type=float, default=120.0, help="per plan [s]")
     ap.add_argument("--out", default="benchmarks/out/cutting.json")
     args = ap.parse_args()
     print(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
@@ -45,8 +47,10 @@ def main():
         for seed in range(args.seeds):
             t = time.perf_counter()
             plan = lgp_force.solve(cutting.problem(setting, seed=seed), seed=seed,
-                                   max_depth=cutting.MAX_DEPTH)
+                                   max_depth=cutting.MAX_DEPTH, time_limit_s=args.time_limit)
             times.append(time.perf_counter() - t)
+            print(f"    {setting} seed {seed}: {plan.status.value} in {times[-1]:.2f} s",
+                  file=sys.stderr, flush=True)
             tm = plan.timing or {}
             nlp.append((tm.get("nlp_build_s", 0.0) + tm.get("nlp_solve_s", 0.0)) /
                        max(tm.get("total_s", times[-1]), 1e-9))

@@ -224,8 +224,9 @@ class KeyframeTranslator:
             base = self.robots[robot].X_W_base.translation
             p = X_WF.act(np.array([h, 0.0, 0.0]))
             R = X_WF.rotation @ spec.nominal_X_FT().rotation
-            away = float(R[:, 2] @ (p - base)) >= 0.0
-            if away != (rng.uniform() < 0.7):  # mostly from the arm's side; z_T -> -z_T
+            # either side: z_T toward or away from the arm's base (which one leaves room
+            # for the wrist depends on the distance); z_T -> -z_T is a turn about x_T
+            if (float(R[:, 2] @ (p - base)) >= 0.0) != (rng.uniform() < 0.5):
                 R = R @ pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
             if rng.uniform() < 0.5:  # x_T = -x_F: turn about z_T
                 R = R @ pin.rpy.rpyToMatrix(0.0, 0.0, np.pi)

@@ -6,42 +6,48 @@ pressing 3 N and slicing 0.5 N with 0.1 N down); the rest are ours, chosen so th
 calculations below hold. Every one is overridable by key (``lgp-force params cutting``).
 
 Layout (W: table top z = 0, x away from the robots; the Pandas of the other domains at
-(0, +-0.30) on their pedestals):
+(0, +-0.30) on their pedestals). A hand gripping the knife from the side (pads on the
+handle's top and bottom) stands on end: the Panda hand reaches 0.125 m below its TCP, so
+what is cut from the side is raised:
 
-* the **knife** stands on its edge in a holder (a 0.06 m block under the blade only, at
-  (0.375, 0.12)), its tip along +x_W, the handle overhanging toward the robots (so the
-  fingers reach under and around it);
+* the **knife** stands on its edge in a holder 0.12 m high (a block under the blade only,
+  so the fingers reach around the overhanging handle): heel at (0.33, 0.40), tip along
+  -y_W with one arm; at (0.64, -0.22), tip along +x_W (beyond the board and the holding
+  hand) with two;
 * the **vegetable** (a box) lies on the table (``vise``) or on the cutting board
-  (``board``), at a seeded random pose: centre x in [0.40, 0.48], y in [-0.14, -0.08]
-  (table) or x in [0.42, 0.50], y in [-0.10, -0.02] (board), yaw -pi/2 +- 0.3 (its length
-  along world y, its y_O -- the knife's edge direction -- away from the robots);
-* the **vise** at (0.48, 0.25) on a 0.10 m column, jaws closing along world y, with the
-  **blocker** (a wooden block) standing between its open jaws; a free spot of the table
-  (``tray``, at (0.30, 0.42)) to put it down;
-* the **cutting board** (0.30 x 0.28 x 0.015 m, at (0.45, -0.05)) is fixed to the table
-  (a non-slip mat under it): only the vegetable's friction on it matters, so the
-  board-table pair is not a parameter.
+  (``board*``) at a seeded random pose: centre x in [0.40, 0.48], y in [-0.05, 0.01], yaw
+  pi/2 +- 0.3 (table) or x in [0.457, 0.463], y in [-0.09, -0.01], yaw pi/2 +- 0.05
+  (board); its length along world y, its grasp end (x_O >= 0.055) toward +y;
+* the **vise** at (0.48, 0.25) on a 0.04 x 0.09 m column (bed 0.10 m up), jaws closing
+  along world y, with the **blocker** (a wooden block) standing between its open jaws; a
+  free spot of the table (``tray``, at (0.27, -0.25)) to put it down;
+* the **cutting board** on its stand (0.08 x 0.34 m, top 0.12 m up, at (0.46, -0.05)) is
+  fixed to the table: only the vegetable's friction on it matters (the board-table pair
+  is not a parameter). Narrow across, so a side-gripping hand passes beside it.
 
 Frames. Knife K: origin at the heel of the edge (where blade and handle meet, on the edge
-line), x toward the tip, z toward the spine; the blade (0.14 x 0.002 x 0.035 m) spans x in
-[0, 0.14], the handle (0.11 x 0.018 x 0.022 m) x in [-0.11, 0], z in [0.013, 0.035]. The
-edge frame J (``ToolSpec.X_OJ``) sits on the edge 0.11 m from the heel, z_J down (into
-the vegetable), x_J = x_K. Vegetable O: origin at the centre of its bottom face, x along
-its length; the cut frame ``top`` on its top face has x_F = y_O (the edge's direction
-across the vegetable), z_F up; the cut slides along x_O by u in [-0.03, 0.07] (the part
-that may be cut: the far half and the middle; the grasp end, x_O <= -0.055, stays
-whole).
+line), x toward the tip, z toward the spine; the blade (0.14 x 0.002 x 0.045 m) spans x in
+[0, 0.14], the handle (0.11 x 0.018 x 0.022 m) x in [-0.11, 0], its axis 0.035 m above
+the edge (level with the spine). The edge frame J (``ToolSpec.X_OJ``) sits on the edge
+0.06 m from the heel, z_J down (into the vegetable), x_J = x_K; the slice draws the knife
+back toward the handle by 0.05-0.07 m, so the edge point in the cut ends 0.11-0.13 m from
+the heel. Vegetable O: origin at the centre of its bottom face, x along its length; the
+cut frame ``top`` on its top face has x_F = -y_O (the edge's direction across the
+vegetable, tip away from the robots), z_F up; the cut slides along x_O by u in [-0.07,
+0.03] (the part that may be cut; the grasp end stays whole).
 
 Hand calculations (``tests/test_cutting.py`` re-derives them through the CLI; N, m):
 
 * knife grasps, pads mu = 0.6 on the handle, N = 40 N per pad, r = 0.02, c = 0.6: force
   limit 2 mu N = 48 N; pivot limit about the pad normal 2 mu N c r = 0.576 N m;
 * top grasp (pads on the handle's sides, from above): a press F at the edge frame, at
-  the lever 0.11 - h from the grasp (h in [-0.09, -0.03] along the handle: lever 0.14 to
-  0.20 m), is a pivot torque tau_y = F lever about the pad normal, less the knife's weight
-  (0.47 N at x = 0.031: 0.029 N m at h = -0.03). Largest press: 0.14 F - 0.029 = 0.576
-  -> F = 4.3 N (the force term adds 0.1 %): the banana's 3 N holds (band 3 - 4.3 N), the
-  cucumber's 12 N needs 1.65 N m > 0.576 N m: infeasible whatever the grasp's offset;
+  the lever 0.06 - h from the grasp (h in [-0.09, -0.03] along the handle: lever 0.09 to
+  0.15 m), is a pivot torque tau_y = F lever about the pad normal, less the knife's weight
+  (0.47 N at x = 0.031: 0.029 N m at h = -0.03). Largest press: 0.09 F - 0.029 = 0.576
+  -> F = 6.7 N (the force term (F / 48)^2 takes 1 %: 6.66 N): the banana's 3 N holds
+  (band 3 - 6.7 N), the cucumber's 12 N needs 1.05 N m > 0.576 N m: infeasible whatever
+  the grasp's offset (the relaxation's certified bound, the grasp offset's product with
+  the press lifted to its McCormick envelope, is 6.87 N);
 * side grasp (pads on the handle's top and bottom, from the side): the press is along the
   pad normal and its lever turns the knife about the approach axis, both resisted by the
   fingers' geometry; only the slice's 3 N along the handle meets the force limit (48 N):
