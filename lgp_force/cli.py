@@ -106,7 +106,11 @@ def build_problem(args):
     mod = _domain_module(args.domain)
     without = [w for w in (args.without or "").split(",") if w.strip()]
     overrides = parse_overrides(args.set or [])
-    return mod.problem(args.setting, without=without, overrides=overrides, seed=args.seed,
+    setting = args.setting
+    if setting is None:  # the command's default when the domain has it, else its first
+        setting = args.default_setting if args.default_setting in mod.SETTINGS else \
+            mod.SETTINGS[0]
+    return mod.problem(setting, without=without, overrides=overrides, seed=args.seed,
                        distractors=getattr(args, "distractors", 0))
 
 
@@ -235,7 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(p, default_setting):
         p.add_argument("domain")
-        p.add_argument("--setting", default=default_setting)
+        p.add_argument("--setting", default=None,
+                       help=f"default {default_setting}, or the domain's first setting")
+        p.set_defaults(default_setting=default_setting)
         p.add_argument("--without", default="", help="comma-separated: second_arm,mats,...")
         p.add_argument("--set", action="append", metavar="KEY=VALUE")
         p.add_argument("--seed", type=int, default=0, help="problem and planner seed (>= 0)")
