@@ -106,6 +106,29 @@ def test_check_command_and_replay(vise_run, tmp_path):
     assert html.stat().st_size > 10_000
 
 
+def test_replay_presses_and_slices_with_force_arrows(vise_run):
+    """The replay's timeline: at the press and the slice keyframes an arrow for the task
+    force (tail at the cut) and one for the hand; between them the blade slides along its
+    edge (the stroke is the approach motion into the slice)."""
+    from lgp_force import viz
+
+    _, d = vise_run
+    arms = viz._arms(d)
+    tl = viz._Builder(d, arms, 1.0).build()
+    names = [a["name"] for a in d["actions"]]
+    for name in ("press", "slice"):
+        k = names.index(name)
+        kinds = {a.kind for a in tl.arrows if a.key == f"k{k}"}
+        assert {"task", "hand:left"} <= kinds
+        task = next(a for a in tl.arrows if a.key == f"k{k}" and a.kind == "task")
+        assert task.force[2] < 0.0  # pressing down on the vegetable
+    blade = np.array([X.translation for X in tl.X["knife/blade"]])
+    Xp = _body(d["actions"][names.index("press")]["keyframe"], "knife/blade")
+    Xs = _body(d["actions"][names.index("slice")]["keyframe"], "knife/blade")
+    for X in (Xp, Xs):  # the replay passes through both keyframe poses
+        assert np.min(np.linalg.norm(blade - X.translation, axis=1)) < 1e-6
+
+
 def test_board_soft_cut_held_by_friction(tmp_path):
     """One arm, the banana on the board: the board's friction holds the slice (0.4 x 1.57
     N = 0.63 N >= 0.5 N); the top grasp holds the 3 N press (band up to the pivot limit,
