@@ -224,9 +224,13 @@ class KeyframeTranslator:
             base = self.robots[robot].X_W_base.translation
             p = X_WF.act(np.array([h, 0.0, 0.0]))
             R = X_WF.rotation @ spec.nominal_X_FT().rotation
-            # either side: z_T toward or away from the arm's base (which one leaves room
-            # for the wrist depends on the distance); z_T -> -z_T is a turn about x_T
-            if (float(R[:, 2] @ (p - base)) >= 0.0) != (rng.uniform() < 0.5):
+            # either side (z_T -> -z_T is a turn about x_T); near the base (< 0.45 m) mostly
+            # toward it, the hand beyond the bar: a hand between bar and base folds the arm
+            # onto itself (measured on the knife in its holder 0.36 m out)
+            d = p - base
+            toward = float(R[:, 2] @ d) < 0.0
+            p_toward = 0.8 if float(np.hypot(d[0], d[1])) < 0.45 else 0.5
+            if toward != (rng.uniform() < p_toward):
                 R = R @ pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
             if rng.uniform() < 0.5:  # x_T = -x_F: turn about z_T
                 R = R @ pin.rpy.rpyToMatrix(0.0, 0.0, np.pi)
