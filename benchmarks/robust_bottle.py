@@ -1,6 +1,7 @@
 """Robust bottle planning: the surface chosen per required success probability.
 
     python benchmarks/robust_bottle.py [--seeds 10] [--out benchmarks/out/robust_bottle]
+        [--workers 2 | --scheduler tcp://HOST:PORT]
 
 The bottle's ``robust`` setting (one arm, no vise; table, blue and red mat with uncertain
 friction, ``domains/bottle/problems.py``), a random bottle pose per seed. For the nominal
@@ -8,7 +9,9 @@ planner and each threshold P (``--min-success``): the fixture chosen, the planni
 (robust / nominal, same run), the analytic success probability and the Monte-Carlo one
 (``lgp_force.montecarlo``, 10^4 samples, from the plan JSON). Writes ``<out>.json``,
 ``<out>.md`` and ``<out>.png`` (stacked bars of the chosen surface, times, probabilities).
-Not a test.
+One Dask task per (seed, threshold) (``lgp_force.sweep``: a LocalCluster of
+single-threaded workers by default; results streamed to ``<out>_runs.json``, an
+interrupted run resumes). Not a test.
 """
 
 from __future__ import annotations
@@ -30,32 +33,49 @@ THRESHOLDS = [None, 0.5, 0.9, 0.99]
 SURFACES = ["table", "blue_mat", "red_mat"]
 
 
+def run_case(case: dict) -> dict:
+    """One seed at one threshold (a Dask task)."""
+    from lgp_force.sweep import pin_threads
+
+    pin_threads()
+    seed, P = case["seed"], case["threshold"]
+    problem = bottle.problem("robust", seed=seed)
+    t = time.perf_counter()
+    plan = lgp_force.solve(problem, seed=seed, min_success=P)
+    row = {**case, "time_s": time.perf_counter() - t, "solved": plan.solved}
+    if plan.solved:
+        d = plan.to_json()
+        fix = [a for a in d["actions"] if a["contact"]][-1]["fixture"]
+        row["surface"] = fix.split(":", 1)[1]
+        row["check_ok"] = check_plan(d).ok
+        mc = monte_carlo(d, n=10_000, seed=seed)
+        row["p_mc"], row["p_mc_se"] = mc.fraction, mc.standard_error
+        row["p_analytic"] = d["robust"]["p_success"] if "robust" in d else None
+    return row
+
+
+def warmup() -> None:
+    """Imports and model loading once per worker, outside the timed cases."""
+    lgp_force.solve(bottle.problem("robust", seed=0), seed=0, time_limit_s=20.0)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--out", default="benchmarks/out/robust_bottle")
     args = ap.parse_args()
     machine = f"{platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
     print(f"machine: {machine}")
-    rows = []
-    for seed in range(args.seeds):
-        problem = bottle.problem("robust", seed=seed)
-        for P in THRESHOLDS:
-            t = time.perf_counter()
-            plan = lgp_force.solve(problem, seed=seed, min_success=P)
-            dt = time.perf_counter() - t
-            row = {"seed": seed, "threshold": P, "time_s": dt, "solved": plan.solved}
-            if plan.solved:
-                d = plan.to_json()
-                fix = [a for a in d["actions"] if a["contact"]][-1]["fixture"]
-                row["surface"] = fix.split(":", 1)[1]
-                row["check_ok"] = check_plan(d).ok
-                mc = monte_carlo(d, n=10_000, seed=seed)
-                row["p_mc"], row["p_mc_se"] = mc.fraction, mc.standard_error
-                row["p_analytic"] = d["robust"]["p_success"] if "robust" in d else None
-            rows.append(row)
-            print(f"seed {seed} P={P}: {row.get('surface', 'unsolved')} {dt:.2f} s "
-                  f"analytic {row.get('p_analytic')} MC {row.get('p_mc')}", flush=True)
+    from lgp_force.sweep import run_sweep
+
+    cases = [{"key": f"{seed}|{P}", "seed": seed, "threshold": P}
+             for seed in range(args.seeds) for P in THRESHOLDS]
+    rows, info = run_sweep(run_case, cases, out=args.out + "_runs.json",
+                           scheduler=args.scheduler, workers=args.workers,
+                           meta={"machine": machine}, warmup=warmup)
+    machine += f"; {info.workers} Dask workers x {info.threads_per_worker} thread"
     lines = [f"machine: {machine}", "",
              "| threshold | table | blue mat | red mat | unsolved | median time [s] | "
              "time / nominal | P analytic (median) | P Monte-Carlo (median) | pass check |",

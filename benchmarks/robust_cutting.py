@@ -1,6 +1,7 @@
 """Robust cutting: where along the handle a top grasp holds the knife, per required success.
 
     python benchmarks/robust_cutting.py [--seeds 10] [--out benchmarks/out/robust_cutting]
+        [--workers 2 | --scheduler tcp://HOST:PORT]
 
 The ``board`` setting (one arm, the soft vegetable on the board) with the top grasp only
 (``--without side_grasp``): the press's pivot torque about the pads' normal grows with the
@@ -10,7 +11,8 @@ blade. For the nominal planner, ``--min-success`` 0.9 and 0.97, and ``--robust``
 random vegetable poses: the grasp's position along the handle (x of the TCP in the handle's
 frame: +0.025 m is the end toward the blade, -0.035 m the far end), the analytic and the
 Monte-Carlo success probability, the time. Writes ``<out>.json``, ``<out>.md``,
-``<out>.png``. Not a test.
+``<out>.png``; the runs are Dask tasks (``lgp_force.sweep``; streamed to
+``<out>_runs.json``, resumable). Not a test.
 """
 
 from __future__ import annotations
@@ -48,31 +50,48 @@ def grasp_offset(d: dict) -> float:
     return float(H.actInv(T.translation)[0])
 
 
+def run_case(case: dict) -> dict:
+    """One seed in one mode (a Dask task)."""
+    from lgp_force.sweep import pin_threads
+
+    pin_threads()
+    seed = case["seed"]
+    problem = cutting.problem("board", without=("side_grasp",), seed=seed)
+    t = time.perf_counter()
+    plan = lgp_force.solve(problem, seed=seed, **case["kw"])
+    row = {**case, "time_s": time.perf_counter() - t, "solved": plan.solved}
+    if plan.solved:
+        d = plan.to_json()
+        row["offset_m"] = grasp_offset(d)
+        row["check_ok"] = check_plan(d).ok
+        row["p_mc"] = monte_carlo(d, n=10_000, seed=seed).fraction
+        if "robust" in d:
+            row["p_analytic"] = d["robust"]["p_success"]
+    return row
+
+
+def warmup() -> None:
+    """Imports and model loading once per worker, outside the timed cases."""
+    lgp_force.solve(cutting.problem("board", seed=0), seed=0, time_limit_s=30.0)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--out", default="benchmarks/out/robust_cutting")
     args = ap.parse_args()
     machine = f"{platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
     print(f"machine: {machine}")
-    rows = []
-    for seed in range(args.seeds):
-        problem = cutting.problem("board", without=("side_grasp",), seed=seed)
-        for label, kw in MODES:
-            t = time.perf_counter()
-            plan = lgp_force.solve(problem, seed=seed, **kw)
-            row = {"seed": seed, "mode": label, "time_s": time.perf_counter() - t,
-                   "solved": plan.solved}
-            if plan.solved:
-                d = plan.to_json()
-                row["offset_m"] = grasp_offset(d)
-                row["check_ok"] = check_plan(d).ok
-                row["p_mc"] = monte_carlo(d, n=10_000, seed=seed).fraction
-                if "robust" in d:
-                    row["p_analytic"] = d["robust"]["p_success"]
-            rows.append(row)
-            print(f"seed {seed} {label}: offset {row.get('offset_m')} P {row.get('p_analytic')}"
-                  f" MC {row.get('p_mc')} {row['time_s']:.1f} s", flush=True)
+    from lgp_force.sweep import run_sweep
+
+    cases = [{"key": f"{seed}|{label}", "seed": seed, "mode": label, "kw": kw}
+             for seed in range(args.seeds) for label, kw in MODES]
+    rows, info = run_sweep(run_case, cases, out=args.out + "_runs.json",
+                           scheduler=args.scheduler, workers=args.workers,
+                           meta={"machine": machine}, warmup=warmup)
+    machine += f"; {info.workers} Dask workers x {info.threads_per_worker} thread"
     lines = [f"machine: {machine}", "",
              "| mode | solved | grasp x on the handle [m], median (min-max) | P analytic | "
              "P Monte-Carlo | median [s] | pass check |", "|---|---|---|---|---|---|---|"]

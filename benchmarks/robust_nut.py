@@ -2,6 +2,7 @@
 
     python benchmarks/robust_nut.py [--seeds 10] [--placements 100]
                                     [--out benchmarks/out/robust_nut]
+                                    [--workers 2 | --scheduler tcp://HOST:PORT]
 
 1. The trade-off, per weight (statics, ``relaxation.check_action`` with the weight fixed
    at each of ``--placements`` positions along its place on the beam): the beam's
@@ -12,7 +13,8 @@
 2. Planning, one arm (``--without second_arm``), a random beam pose per seed: the weight
    the plan puts on the beam for the nominal planner, ``--min-success`` 0.95 and 0.985,
    and ``--robust``; time per mode; analytic and Monte-Carlo success probability.
-Writes ``<out>.json``, ``<out>.md``, ``<out>.png``. Not a test.
+Writes ``<out>.json``, ``<out>.md``, ``<out>.png``. The planning runs are Dask tasks
+(``lgp_force.sweep``; streamed to ``<out>_runs.json``, resumable). Not a test.
 """
 
 from __future__ import annotations
@@ -61,10 +63,38 @@ def tradeoff(n: int) -> dict:
     return out
 
 
+def run_case(case: dict) -> dict:
+    """One seed in one mode (a Dask task)."""
+    from lgp_force.sweep import pin_threads
+
+    pin_threads()
+    seed = case["seed"]
+    problem = nut.problem("fixturing", without=("second_arm",), seed=seed)
+    t = time.perf_counter()
+    plan = lgp_force.solve(problem, seed=seed, time_limit_s=300, **case["kw"])
+    row = {**case, "time_s": time.perf_counter() - t, "solved": plan.solved}
+    if plan.solved:
+        d = plan.to_json()
+        row["weight"] = [a for a in d["actions"] if a["contact"]][-1]["fixture"].split(
+            ":", 1)[1]
+        row["check_ok"] = check_plan(d).ok
+        if "robust" in d:
+            row["p_analytic"] = d["robust"]["p_success"]
+            row["p_mc"] = monte_carlo(d, n=10_000, seed=seed).fraction
+    return row
+
+
+def warmup() -> None:
+    """Imports and model loading once per worker, outside the timed cases."""
+    lgp_force.solve(nut.problem("fixturing", seed=0), seed=0, time_limit_s=30.0)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--placements", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--out", default="benchmarks/out/robust_nut")
     args = ap.parse_args()
     machine = f"{platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
@@ -78,25 +108,14 @@ def main():
         lines.append(f"| {w} | {c['p_fixture'][i]:.4f} | {c['x'][i]:.3f} | "
                      f"{c['needed_pad']:.3f} | {c['p_grasp']:.4f} | "
                      f"{c['p_fixture'][i] * c['p_grasp']:.4f} |")
-    rows = []
-    for seed in range(args.seeds):
-        problem = nut.problem("fixturing", without=("second_arm",), seed=seed)
-        for label, kw in MODES:
-            t = time.perf_counter()
-            plan = lgp_force.solve(problem, seed=seed, time_limit_s=300, **kw)
-            row = {"seed": seed, "mode": label, "time_s": time.perf_counter() - t,
-                   "solved": plan.solved}
-            if plan.solved:
-                d = plan.to_json()
-                row["weight"] = [a for a in d["actions"] if a["contact"]][-1][
-                    "fixture"].split(":", 1)[1]
-                row["check_ok"] = check_plan(d).ok
-                if "robust" in d:
-                    row["p_analytic"] = d["robust"]["p_success"]
-                    row["p_mc"] = monte_carlo(d, n=10_000, seed=seed).fraction
-            rows.append(row)
-            print(f"seed {seed} {label}: {row.get('weight', 'unsolved')} "
-                  f"{row['time_s']:.1f} s P {row.get('p_analytic')}", flush=True)
+    from lgp_force.sweep import run_sweep
+
+    cases = [{"key": f"{seed}|{label}", "seed": seed, "mode": label, "kw": kw}
+             for seed in range(args.seeds) for label, kw in MODES]
+    rows, info = run_sweep(run_case, cases, out=args.out + "_runs.json",
+                           scheduler=args.scheduler, workers=args.workers,
+                           meta={"machine": machine}, warmup=warmup)
+    lines[0] += f"; {info.workers} Dask workers x {info.threads_per_worker} thread"
     lines += ["", "Planning (one arm):", "",
               "| mode | weight_light | weight_medium | weight_heavy | unsolved | median [s] | "
               "time / nominal | P analytic (median) | P MC (median) | pass check |",
