@@ -171,8 +171,6 @@ class SolveOptions:
     constr_viol_tol: float = 1e-7
     print_level: int = 0
     max_wall_time: float = 60.0
-    #: False: IPOPT's limited-memory (L-BFGS) Hessian instead of the exact SX one
-    exact_hessian: bool = True
 
 
 @dataclass
@@ -312,15 +310,13 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         # the Hessian of the Lagrangian, built in SX (~4x faster to construct than CasADi's
         # MX derivative of the embedded SX call); the distances' curvature is zero, as
         # their Callback declares (DESIGN section 5)
-        **({"hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_sx, len(ws.pairs))}
-           if options.exact_hessian else {}),
+        "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_sx, len(ws.pairs)),
         "ipopt.print_level": options.print_level,
         "print_time": False,
         "ipopt.max_iter": options.max_iter,
         "ipopt.tol": options.tol,
         "ipopt.constr_viol_tol": options.constr_viol_tol,
-        "ipopt.hessian_approximation": "exact" if options.exact_hessian else
-        "limited-memory",
+        "ipopt.hessian_approximation": "exact",
         "ipopt.max_wall_time": options.max_wall_time,
         "ipopt.mu_strategy": "adaptive",
         "ipopt.sb": "yes",
