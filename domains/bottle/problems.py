@@ -31,6 +31,7 @@ import numpy as np
 from domains.bottle import scene as bscene
 from domains.bottle.actions import bottle_domain, bottle_symbolic_problem
 from domains.common.clutter import Disc, ProblemError, Rect, distractor_boxes
+from domains.common.settings import checked_arguments
 from lgp_force.params import ParameterError
 from lgp_force.problem import DomainData, Problem
 
@@ -60,16 +61,8 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
     >>> [r.name for r in p.scene.robots]
     ['left']
     """
-    if setting not in SETTINGS:
-        raise ProblemError(f"unknown setting {setting!r}; choose one of {', '.join(SETTINGS)}")
-    without = tuple(dict.fromkeys(w.strip() for w in without if w.strip()))
-    for w in without:
-        if w not in REMOVABLE:
-            raise ProblemError(f"unknown element to remove {w!r}; choose from "
-                               f"{', '.join(REMOVABLE)}")
-    for name, v in (("seed", seed), ("distractors", distractors)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
-            raise ProblemError(f"{name}={v!r} must be a non-negative integer")
+    without = checked_arguments(setting, without, seed, distractors, settings=SETTINGS,
+                                removable=REMOVABLE)
     overrides = dict(overrides or {})
     if setting == "robust":
         without = tuple(dict.fromkeys((*without, "second_arm", "vise")))

@@ -22,6 +22,7 @@ from types import MappingProxyType
 import numpy as np
 
 from domains.common.clutter import Disc, ProblemError, Rect, distractor_boxes
+from domains.common.settings import checked_arguments
 from domains.cutting import scene as cscene
 from domains.cutting.actions import cutting_domain, cutting_symbolic_problem
 from lgp_force.params import ParameterError
@@ -50,17 +51,9 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
     >>> [r.name for r in p.scene.robots], p.data.task.obj
     (['left'], 'banana')
     """
-    if setting not in SETTINGS:
-        raise ProblemError(f"unknown setting {setting!r}; choose one of {', '.join(SETTINGS)}")
-    without = tuple(dict.fromkeys(w.strip() for w in without if w.strip()))
-    for w in without:
-        if w not in REMOVABLE:
-            raise ProblemError(f"unknown element to remove {w!r}; choose from "
-                               f"{', '.join(REMOVABLE)} (board or board-two-arm for one or "
-                               "two arms)")
-    for name, v in (("seed", seed), ("distractors", distractors)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
-            raise ProblemError(f"{name}={v!r} must be a non-negative integer")
+    without = checked_arguments(setting, without, seed, distractors, settings=SETTINGS,
+                                removable=REMOVABLE,
+                                hint=" (board or board-two-arm for one or two arms)")
     overrides = dict(overrides or {})
     kind = str(overrides.pop("vegetable", DEFAULT_VEGETABLE[setting]))
     if kind not in cscene.VEGETABLES:

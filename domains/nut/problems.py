@@ -17,6 +17,7 @@ from types import MappingProxyType
 import numpy as np
 
 from domains.common.clutter import ProblemError, distractor_boxes
+from domains.common.settings import checked_arguments
 from domains.nut import scene as nscene
 from domains.nut.actions import nut_domain, nut_symbolic_problem
 from lgp_force.params import ParameterError
@@ -39,16 +40,8 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
     >>> [r.name for r in p.scene.robots], p.data.tool.name
     (['left'], 'spanner')
     """
-    if setting not in SETTINGS:
-        raise ProblemError(f"unknown setting {setting!r}; choose one of {', '.join(SETTINGS)}")
-    without = tuple(dict.fromkeys(w.strip() for w in without if w.strip()))
-    for w in without:
-        if w not in REMOVABLE:
-            raise ProblemError(f"unknown element to remove {w!r}; choose from "
-                               f"{', '.join(REMOVABLE)}")
-    for name, v in (("seed", seed), ("distractors", distractors)):
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
-            raise ProblemError(f"{name}={v!r} must be a non-negative integer")
+    without = checked_arguments(setting, without, seed, distractors, settings=SETTINGS,
+                                removable=REMOVABLE)
     overrides = dict(overrides or {})
     P0 = nscene.default_params()
     for key in overrides:
