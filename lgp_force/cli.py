@@ -205,6 +205,10 @@ def cmd_strategies(args) -> int:
         if band and band.get("verified"):
             lo, hi = band["verified"]
             extra = f"  {band['param']} band {lo:.1f}-{hi:.1f} {band['unit']}"
+        elif band and band.get("statics"):
+            lo, hi = band["statics"]
+            extra = (f"  {band['param']} band {lo:.1f}-{hi:.1f} {band['unit']} (statics "
+                     "bound; its ends not verified by the full NLP)")
         c = forceful[-1]["contact"] if forceful else "-"
         print(f"  {i + 1}. [{c}, {len(p.strategy)} actions] {' ; '.join(p.strategy)}{extra}")
     if args.json:

@@ -359,6 +359,11 @@ def _holds(nlp, x, p) -> bool:
     return min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0) >= -FEAS_TOL
 
 
+def _within(nlp, x, p, lbx, ubx) -> bool:
+    """Every term holds at ``x`` and ``x`` is within the bounds."""
+    return _holds(nlp, x, p) and bool(np.all(x >= lbx - 1e-6) and np.all(x <= ubx + 1e-6))
+
+
 def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
                deadline: float = np.inf) -> dict[int, list | None]:
     """Feasible band of each forceful keyframe's band parameter (the bottle's push),
@@ -397,8 +402,11 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue
             x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx, deadline=deadline)
-            ok_all &= _holds(kf.nlp, x, kf.p) and bool(
-                np.all(x >= lbx - 1e-6) and np.all(x <= ubx + 1e-6))
+            if not _within(kf.nlp, x, kf.p, lbx, ubx) and time.perf_counter() < deadline:
+                # the warm start's 40 iterations were not enough (measured on a cutting
+                # strategy whose 20 N end needs the arm to move): a full solve from there
+                x, _ = kf.nlp.solve(x, kf.p, lbx=lbx, ubx=ubx, deadline=deadline)
+            ok_all &= _within(kf.nlp, x, kf.p, lbx, ubx)
         out[k] = ends if ok_all else None
     return out
 

@@ -191,7 +191,10 @@ def test_strategies_list_grasp_kinds_with_their_press_bands():
     r = run_cli("strategies", "cutting", "--setting", "vise", "--quiet", timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
     rows = [ln for ln in r.stdout.splitlines() if "pick_knife" in ln]
+    # every strategy shows its band: verified by the full NLP, or (not every strategy's
+    # ends are reached from its plan) the statics bound, said so
     assert rows and all("side" in ln and "press band 12.0-20.0 N" in ln for ln in rows)
+    assert any("not verified" not in ln for ln in rows)
     r = run_cli("strategies", "cutting", "--setting", "vise", "--set", "vegetable=banana",
                 "--quiet", timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
