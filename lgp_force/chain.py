@@ -339,6 +339,18 @@ class FixtureState:
             return "weight:" + "+".join(self.loads)
         return f"surface:{self.support}"
 
+    def names(self, fixture: str) -> bool:
+        """Does a skeleton's fixture argument name what this state says holds the object?
+        (A skeleton naming another one -- the table under a held bottle -- duplicates the
+        skeleton that names the real fixture.)"""
+        if self.held_by is not None:
+            return fixture == self.held_by
+        if self.vise is not None:
+            return fixture == self.vise
+        if self.loads:
+            return fixture in self.loads
+        return fixture == self.support
+
 
 def support_material(scene, support: str) -> str:
     """Material of what an object rests on: a surface region, a place on a movable, or

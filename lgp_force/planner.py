@@ -114,19 +114,6 @@ def fixture_of(problem, skeleton, i: int) -> FixtureState:
     return FixtureState(support, held, vise, tuple(sorted(loads)))
 
 
-def names_fixture(state: FixtureState, fixture: str) -> bool:
-    """Does the skeleton's fixture argument name what ``state`` says holds the object?
-    (A skeleton naming another one -- the table under a held bottle -- duplicates the
-    skeleton that names the real fixture.)"""
-    if state.held_by is not None:
-        return fixture == state.held_by
-    if state.vise is not None:
-        return fixture == state.vise
-    if state.loads:
-        return fixture in state.loads
-    return fixture == state.support
-
-
 @dataclass
 class KeyframeSolution:
     ok: bool
@@ -923,7 +910,7 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                 continue
             t0 = time.perf_counter()
             state = fixture_of(problem, skel, i)
-            if not names_fixture(state, f[1]):
+            if not state.names(f[1]):
                 tree.label_infeasible(tuple(skel[: i + 1]))
                 pruned = True
                 break

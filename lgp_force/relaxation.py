@@ -229,8 +229,7 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     X_WO = const(pin.SE3.Identity())
     X_T2, grip2, N_s = None, None, 0.0
     n_max = SCALE_MAX * (obj.mass + sum(scene.movable(b).mass for b in state.loads)) * \
-        float(np.linalg.norm(GRAVITY_W)) + sum(max(abs(lo), abs(hi)) for lo, hi in
-                                               task.stage.bounds)
+        float(np.linalg.norm(GRAVITY_W)) + task.stage.force_max
     if state.held_by is not None:
         spec = data.grasps[obj.name]
         X_T2 = _pose_offset(ws, "h_hold", obj.frame(spec.frame), spec)

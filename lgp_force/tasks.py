@@ -160,6 +160,12 @@ class WrenchStage:
             raise ValueError(f"stage {self.name!r}: band {self.band!r} is not a parameter")
 
     @property
+    def force_max(self) -> float:
+        """Largest force the stage's parameters can add [N]: sum_i max|F_i| |b_i force|."""
+        return float(sum(max(abs(lo), abs(hi)) * float(np.linalg.norm(b[0:3]))
+                         for b, (lo, hi) in zip(self.basis, self.bounds, strict=True)))
+
+    @property
     def required(self) -> float:
         """Size of the fixed part (|w0|): what the relaxation's scale multiplies."""
         return float(np.linalg.norm(self.w0))

@@ -687,7 +687,9 @@ class KeyframeTranslator:
         st = objects[oname]
         contact = "tool" if mode.kind is ModeKind.TOOL_WRENCH else mode.arg("contact")
         state = fixture_state(objects, oname)
-        _check_fixture(mode.arg("fixture"), state, name)
+        if not state.names(mode.arg("fixture")):  # the planner skips such skeletons
+            raise ValueError(f"{name}: the skeleton names fixture {mode.arg('fixture')!r} "
+                             f"but the object's state says {state.label}")
         rec.contact, rec.fixture = contact, state.label
         obj = P.scene.movable(oname)
         X_WO = st.pose
@@ -815,7 +817,7 @@ class KeyframeTranslator:
                                     rec=rec.chain)
         # -- the fixturing chain
         X_WT2, grip2, N_support = None, None, 0.0
-        n_max = stage_force_max(task.stage) + (obj.mass + sum(
+        n_max = task.stage.force_max + (obj.mass + sum(
             P.scene.movable(b).mass for b in state.loads)) * float(np.linalg.norm(GRAVITY_W))
         if state.held_by is not None:
             X_WT2 = self.tcp(state.held_by, q_cur[state.held_by])
@@ -856,23 +858,6 @@ def fixture_state(objects: dict, oname: str) -> FixtureState:
     loads = tuple(sorted(o for o, s in objects.items()
                          if s.on_object == oname and s.carried_by is None))
     return FixtureState(st.on, st.held_by, st.in_vise, loads)
-
-
-def _check_fixture(fixture: str, state: FixtureState, name: str) -> None:
-    """The skeleton's fixture argument must name what the state says holds the object
-    (the planner skips skeletons that do not: ``planner.names_fixture``)."""
-    named = {"second_arm": state.held_by, "vise": state.vise}.get(state.label)
-    ok = fixture == named if named else (
-        fixture in state.loads if state.loads else fixture == state.support)
-    if not ok:
-        raise ValueError(f"{name}: the skeleton names fixture {fixture!r} but the object's "
-                         f"state says {state.label}")
-
-
-def stage_force_max(stage) -> float:
-    """Largest force a stage's parameters can add [N] (its force rows' bounds)."""
-    return float(sum(max(abs(lo), abs(hi)) * float(np.linalg.norm(b[0:3]))
-                     for b, (lo, hi) in zip(stage.basis, stage.bounds, strict=True)))
 
 
 def load_joint(problem, objects: dict, body: str, host: str, name: str):

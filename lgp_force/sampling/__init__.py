@@ -4,7 +4,7 @@ problems, skeletons, physics, plan format and checker as the LGP planner.
 ``solve(problem, seed=..., options=SamplingOptions(...))``:
 
 * skeletons in the LGP search's order (``skeletons.SkeletonTree``, breadth first), the
-  fixture argument consistent with the object's state (``planner.names_fixture``);
+  fixture argument consistent with the object's state (``chain.FixtureState.names``);
 * adaptive effort (PDDLStream's focused algorithm: optimistic plans first, failed
   bindings retried with new samples and growing effort): in round r every skeleton of
   L <= r + 1 actions gets ``2^(r + 1 - L)`` binding attempts, so short skeletons are
@@ -49,7 +49,7 @@ def _skeletons(problem, max_depth: int, ctx, tried: list, opts: SamplingOptions,
     """Every skeleton up to ``max_depth`` actions in the LGP search's order whose fixture
     arguments name what holds the object (the others duplicate a skeleton that does);
     with ``prune_statics`` also without those the statics relaxation proves infeasible."""
-    from lgp_force.planner import _forceful, _relax, action_str, fixture_of, names_fixture
+    from lgp_force.planner import _forceful, _relax, action_str, fixture_of
     from skeletons import SkeletonTree
 
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=max_depth)
@@ -61,7 +61,7 @@ def _skeletons(problem, max_depth: int, ctx, tried: list, opts: SamplingOptions,
             if f is None:
                 continue
             state = fixture_of(problem, skel, i)
-            if not names_fixture(state, f[1]):
+            if not state.names(f[1]):
                 tree.label_infeasible(tuple(skel[: i + 1]))
                 ok = False
                 break
