@@ -354,11 +354,8 @@ def _solve(problem, contact: str, state: FixtureState, chains, task, tool_grasp=
            lift=False, success: float | None = None) -> RelaxationResult:
     """The relaxation with the terms of ``chains`` (raises ``NotConicError``)."""
     stage = task.stage
-    results = {}
-    modes = ["max_scale"] + (["min_band", "max_band"] if stage.band else [])
-    for mode in modes:
-        results[mode] = _program(problem, contact, state, chains, task, tool_grasp, lift,
-                                 mode, success)
+    results = {"max_scale": _program(problem, contact, state, chains, task, tool_grasp, lift,
+                                     "max_scale", success)}
     res, parts, margins, what, p, ws, lifter = results["max_scale"]
     band_name = stage.band
     if res.status is ConicStatus.INFEASIBLE and band_name and stage.required == 0.0:
@@ -370,7 +367,10 @@ def _solve(problem, contact: str, state: FixtureState, chains, task, tool_grasp=
     binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
     feasible = (not proven) or s_max >= 1.0 + 1e-6
     band = None
-    if proven and feasible and band_name:
+    if proven and feasible and band_name:  # the band only where the action is kept
+        for mode in ("min_band", "max_band"):
+            results[mode] = _program(problem, contact, state, chains, task, tool_grasp, lift,
+                                     mode, success)
         lo_r, hi_r = results["min_band"][0], results["max_band"][0]
         if lo_r.status is ConicStatus.OPTIMAL and hi_r.status is ConicStatus.OPTIMAL:
             band = (float(results["min_band"][1][f"{band_name}_k0"][0]),
