@@ -114,12 +114,12 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
         caps[rname] = names
     # -- objects
     parts: dict[str, list[tuple[str, str]]] = {}
-    moving_obj: set[str] = set()
+    moving_obj: dict[str, None] = {}  # insertion-ordered (a set's order is the hash seed's)
     for oname, X in objects.items():
         names = []
         symbolic = _is_symbolic(X)
         if symbolic:
-            moving_obj.add(oname)
+            moving_obj[oname] = None
             src = f"{tag}/{oname}"
             pose = symbolic_pose_vector(*X)
         for part in scene.movable(oname).parts:

@@ -13,6 +13,7 @@ constraints by family, initial guess; then ``solve`` and ``extract``.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -124,17 +125,55 @@ class NLPWorkspace:
         self.pairs.append((a, b, margin, keyframe))
 
 
-class _Deadline(ca.Callback):
-    """IPOPT iteration callback that stops the solve (``User_Requested_Stop``) once
-    ``time.perf_counter()`` passes ``deadline`` (set before each solve): the planner's time
-    limit is honoured to one iteration, whatever the build took (casadi nlpsol option
-    ``iteration_callback``: a non-zero return stops the solver)."""
+class _Stopper(ca.Callback):
+    """IPOPT iteration callback (casadi nlpsol option ``iteration_callback``: a non-zero
+    return stops the solver with ``User_Requested_Stop``). It stops the solve
+
+    * once ``time.perf_counter()`` passes ``deadline``: the planner's time limit is
+      honoured to one iteration, whatever the build took;
+    * once the iterate is feasible (every constraint and bound within ``FEASIBLE_ABS``, in
+      the residuals' own units, as IPOPT's ``constr_viol_tol``) and has been for
+      ``STALL_WINDOW`` iterations in which the objective improved by less than
+      ``STALL_RTOL * (|f| + 1e-2)``. The objective is a regulariser (smoothness, distance
+      to the seed) or, robustly, the log success probability: a plan is judged by its
+      terms, and the caller re-checks every term at the returned point. Measured on the
+      nut's one-arm keyframes: IPOPT was feasible from iteration 49 on and spent the next
+      150 iterations with the barrier stuck at 6e-4 and the objective rising by 0.2 %;
+    * once it is hopeless: for ``STUCK_WINDOW`` iterations the least constraint violation
+      has not fallen below ``STUCK_FACTOR`` times the least before them, and is still
+      above ``STUCK_ABS``. A restart from another seed is cheaper (measured on the nut's
+      two-arm keyframes: failing restarts crawled from 0.3 to 0.01 in 50 iterations, then
+      diverged, and each cost 200 iterations with the continuation; converging ones are
+      feasible within 10 to 40). Measured too: a window of 20 and a factor of 0.1 stopped
+      the nut's robust (P >= 0.985) keyframes on their way to a plan.
+
+    ``arm(deadline, lbx, ubx, lbg, ubg)`` is called before each solve."""
+
+    STALL_WINDOW = 10
+    STALL_RTOL = 1e-3
+    FEASIBLE_ABS = 1e-7  # IPOPT's constr_viol_tol
+    STUCK_WINDOW = 30
+    STUCK_FACTOR = 0.5
+    STUCK_ABS = 1e-3
 
     def __init__(self, nx: int, ng: int):
         ca.Callback.__init__(self)
         self.nx, self.ng = nx, ng
         self.deadline = np.inf
-        self.construct("deadline", {})
+        self.bounds = (np.full(nx, -np.inf), np.full(nx, np.inf), np.full(ng, -np.inf),
+                       np.full(ng, np.inf))
+        self.history: list[float] = []  # objective at the feasible iterates of this run
+        self.violations: list[float] = []  # constraint violation at every iterate
+        self.stalled = self.stuck = False
+        self.construct("stopper", {})
+
+    def arm(self, deadline, lbx, ubx, lbg, ubg):
+        self.deadline = deadline
+        self.bounds = (np.asarray(lbx, float), np.asarray(ubx, float),
+                       np.asarray(lbg, float), np.asarray(ubg, float))
+        self.history = []
+        self.violations = []
+        self.stalled = self.stuck = False
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -159,9 +198,32 @@ class _Deadline(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg):
-        import time
-
-        return [1.0 if time.perf_counter() > self.deadline else 0.0]
+        if time.perf_counter() > self.deadline:
+            return [1.0]
+        x = np.asarray(arg[0]).ravel()
+        g = np.asarray(arg[2]).ravel()
+        lbx, ubx, lbg, ubg = self.bounds
+        viol = max(float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)),
+                   float(np.max(lbg - g, initial=0.0)), float(np.max(g - ubg, initial=0.0)))
+        self.violations.append(viol if viol == viol else np.inf)
+        if not viol <= self.FEASIBLE_ABS:  # also NaN
+            self.history = []
+            w = self.STUCK_WINDOW
+            v = self.violations
+            if len(v) > 2 * w:
+                recent = min(v[-w:])
+                if recent > self.STUCK_ABS and recent > self.STUCK_FACTOR * min(v[:-w]):
+                    self.stuck = True
+                    return [1.0]
+            return [0.0]
+        f = float(arg[1])
+        self.history.append(f)
+        w = self.STALL_WINDOW
+        if len(self.history) > w and \
+                self.history[-w - 1] - f < self.STALL_RTOL * (abs(f) + 1e-2):
+            self.stalled = True
+            return [1.0]
+        return [0.0]
 
 
 @dataclass(frozen=True)
@@ -194,15 +256,20 @@ class CompiledNLP:
     x_scale: np.ndarray = field(default_factory=lambda: np.zeros(0))  # physical = scale * x
     problem: dict = field(default_factory=dict, repr=False)  # the nlpsol dict (MX)
     options: dict = field(default_factory=dict, repr=False)
+    jac_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # dg/dx pattern
+    jac_cols: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     last: dict = field(default_factory=dict, repr=False)  # x, lam_x, lam_g of the last solve
     _warm: list = field(default_factory=list, repr=False)
 
-    def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None,
-              deadline: float = np.inf):
+    def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None, lbg=None,
+              ubg=None, deadline: float = np.inf):
         """Solve from ``x0``; IPOPT stops at ``deadline`` (``time.perf_counter()`` s)."""
-        self.callbacks[-1].deadline = deadline
-        sol = self.solver(x0=x0, p=p, lbx=self.lbx if lbx is None else lbx,
-                          ubx=self.ubx if ubx is None else ubx, lbg=self.lbg, ubg=self.ubg)
+        lbx = self.lbx if lbx is None else lbx
+        ubx = self.ubx if ubx is None else ubx
+        lbg = self.lbg if lbg is None else lbg
+        ubg = self.ubg if ubg is None else ubg
+        self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg)
+        sol = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = self.solver.stats()
         self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
                      "lam_g": np.array(sol["lam_g"]).ravel()}
@@ -220,11 +287,37 @@ class CompiledNLP:
                          "ipopt.mu_strategy": "monotone", "ipopt.max_iter": WARM_MAX_ITER})
             self._warm.append(ca.nlpsol("warm", "ipopt", self.problem, opts))
         solver = self._warm[0]
-        self.callbacks[-1].deadline = deadline
-        sol = solver(x0=x0, p=p, lbx=self.lbx if lbx is None else lbx,
-                     ubx=self.ubx if ubx is None else ubx, lbg=self.lbg, ubg=self.ubg,
+        lbx = self.lbx if lbx is None else lbx
+        ubx = self.ubx if ubx is None else ubx
+        self.callbacks[-1].arm(deadline, lbx, ubx, self.lbg, self.ubg)
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
                      lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
         return np.array(sol["x"]).ravel(), solver.stats()
+
+    def frozen_bounds(self, x: np.ndarray, p: np.ndarray, frozen: np.ndarray, *,
+                      tol: float = 1e-7) -> dict[str, np.ndarray] | None:
+        """Bounds that fix the variables of the mask ``frozen`` at their values in ``x``,
+        with every constraint row that depends on frozen variables only left unbounded:
+        such a row has a zero Jacobian once the variables are fixed, and kept as an
+        equality (or an active inequality) it makes the constraint Jacobian rank deficient
+        (IPOPT then regularises every step; measured: 100 iterations without converging).
+        Those rows cannot change, so they must already hold at ``x`` to ``tol`` (IPOPT's
+        ``constr_viol_tol``, in the rows' units); ``None`` when one does not (measured: a
+        keyframe accepted at the planner's looser normalised tolerance, frozen, put a
+        cone hull 1e-6 outside the independent checker's)."""
+        free_cols = np.flatnonzero(~frozen)
+        touches = np.zeros(self.lbg.size, dtype=bool)
+        if free_cols.size:
+            touches[np.unique(self.jac_rows[np.isin(self.jac_cols, free_cols)])] = True
+        g = np.array(self.eval_g(x, p)[0]).ravel()
+        if self.eval_d is not None:
+            g = np.concatenate([g, np.array(self.eval_d(x)).ravel()])
+        viol = np.maximum(self.lbg - g, g - self.ubg)
+        if np.any(viol[~touches] > tol):
+            return None
+        return {"lbx": np.where(frozen, x, self.lbx), "ubx": np.where(frozen, x, self.ubx),
+                "lbg": np.where(touches, self.lbg, -np.inf),
+                "ubg": np.where(touches, self.ubg, np.inf)}
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
         return {k: x[s] for k, s in self.x_slices.items()}
@@ -321,7 +414,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         "ipopt.mu_strategy": "adaptive",
         "ipopt.sb": "yes",
     }
-    stopper = _Deadline(x_sx.numel(), int(g_mx.numel()))
+    stopper = _Stopper(x_sx.numel(), int(g_mx.numel()))
     callbacks.append(stopper)  # the last callback (CompiledNLP.solve sets its deadline)
     opts["iteration_callback"] = stopper
     solver = ca.nlpsol("keyframes", "ipopt", nlp, opts)
@@ -329,7 +422,14 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     for name, v in zip(ws.x_names, ws.x, strict=True):
         slices[name] = slice(i, i + v.numel())
         i += v.numel()
+    sp_g = ca.jacobian_sparsity(g_sx, x_sx)
+    rows, cols = (np.array(v, int) for v in sp_g.get_triplet())
+    if dmodel is not None:
+        d_rows, d_cols = (np.array(v, int) for v in cb.jac_sparsity.get_triplet())
+        rows = np.concatenate([rows, d_rows + int(g_sx.numel())])
+        cols = np.concatenate([cols, d_cols])
     return CompiledNLP(
+        jac_rows=rows, jac_cols=cols,
         solver=solver, ws=ws, lbx=np.concatenate(ws.lbx), ubx=np.concatenate(ws.ubx),
         x0=np.concatenate(ws.x0), lbg=np.concatenate(lbg) if lbg else np.zeros(0),
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
@@ -337,6 +437,17 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         x_slices=slices, pairs=list(ws.pairs), problem=nlp, options=opts,
         x_scale=np.concatenate(ws.x_scale) if ws.x_scale else np.zeros(0),
     )
+
+
+def _shape_key(g) -> tuple:
+    """A coal geometry's type and dimensions."""
+    if isinstance(g, coal.Capsule | coal.Cylinder):
+        return (type(g).__name__, g.radius, g.halfLength)
+    if isinstance(g, coal.Sphere):
+        return ("Sphere", g.radius)
+    if isinstance(g, coal.Box):
+        return ("Box", *np.asarray(g.halfSide, float).tolist())
+    raise TypeError(f"no shape key for {type(g).__name__}")
 
 
 def _bounding_radius(obj: CollisionObject) -> float:
@@ -383,6 +494,38 @@ class PairScreen:
         self._R_SG = np.array([g.X_SG.rotation for g in geoms]).reshape(-1, 3, 3)
         self._cg = [g.coal_geometry() for g in geoms]
         self._coal: dict[int, tuple] = {}
+        self._dedupe()
+
+    def _dedupe(self) -> None:
+        """Keep one pair of every set of pairs between the same two bodies: the same shape
+        at the same pose for every x (the arm that holds an object through several
+        keyframes keeps one configuration variable, so its capsules appear under each
+        keyframe's tag; a keyframe's clearance at the approach opening repeats every
+        capsule but the fingers). Duplicate rows make the constraint Jacobian rank
+        deficient where they are active, and IPOPT's multipliers then diverge (measured:
+        dual infeasibility 1e9 to 1e18 on the nut's two-arm keyframes). The kept pair has
+        the largest margin of its set (``d >= m1`` and ``d >= m2`` is ``d >= max``).
+
+        Same pose for every x is tested at one random x (seeded): two different pose
+        expressions agree there with probability zero."""
+        if not self.pairs:
+            return
+        rng = np.random.default_rng(0)
+        x0 = np.concatenate([np.ravel(v) for v in self.ws.x0]) if self.ws.x0 else np.zeros(0)
+        c, R, _ = self._bounds(x0 + rng.uniform(-0.5, 0.5, x0.size))
+        keys = [(_shape_key(g), tuple(np.round(c[i], 9)), tuple(np.round(R[i].ravel(), 9)))
+                for i, g in enumerate(self._cg)]
+        best: dict[tuple, int] = {}
+        for i, (ga, gb) in enumerate(zip(self._ga, self._gb, strict=True)):
+            key = tuple(sorted((keys[ga], keys[gb])))
+            j = best.get(key)
+            if j is None or self.margins[i] > self.margins[j]:
+                best[key] = i
+        keep = np.array(sorted(best.values()), dtype=int)
+        if keep.size == len(self.pairs):
+            return
+        self.pairs = [self.pairs[i] for i in keep]
+        self._ga, self._gb, self.margins = self._ga[keep], self._gb[keep], self.margins[keep]
 
     def _centres(self, x):
         poses = np.array(self._pose(x)).ravel()

@@ -147,7 +147,7 @@ class _Compiled:
     def __init__(self, ws: NLPWorkspace, compile_s: float = 0.0):
         self.ws = ws
         self.screen = PairScreen(ws)
-        self.all_pairs = list(ws.pairs)
+        self.all_pairs = list(self.screen.pairs)  # duplicates removed
         self.compile_s = compile_s  # longest construction seen (or an estimate) [s]
         self._cache: dict = {}
 
@@ -190,20 +190,27 @@ class PhaseResult:
     n_solves: int
 
 
-def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE
-                 ) -> PhaseResult:
+def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE,
+                 frozen: np.ndarray | None = None) -> PhaseResult:
     """One broad-phase solve: the pairs near ``x0``; when the solution brings another pair
     below its margin, the pairs near the solution join and it is solved again from there
-    (at most twice)."""
+    (at most twice). ``frozen`` (a mask over x) fixes those variables at their ``x0``
+    values (``CompiledNLP.frozen_bounds``)."""
     active = frozenset(comp.near(x0, active_distance))
     x, stats, n = x0, {}, 0
     nlp = None
+    bounds = {}
     for _ in range(3):
         built = comp.get(active, deadline)
         if built is None:  # no time left to build the solver
             break
         nlp = built
-        x, stats = nlp.solve(x, p, deadline=deadline)
+        if frozen is not None:
+            bounds = nlp.frozen_bounds(x0, p, frozen)
+            if bounds is None:  # phase 1 holds only to the planner's tolerance: no freeze
+                return PhaseResult(x0, {"return_status": "not frozen", "iter_count": 0}, nlp,
+                                   False, "a frozen row does not hold", [], len(active), n)
+        x, stats = nlp.solve(x, p, deadline=deadline, **bounds)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())
         if not bad or bad <= active or time.perf_counter() > deadline:
@@ -217,8 +224,8 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
         # out of iterations but nearly feasible: go on from there once (measured on the
         # nut's one-arm skeleton: restarts ended with residuals of 2e-4 at 100 iterations)
         worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
-        if worst > -CONTINUE_MARGIN:
-            x, stats = nlp.solve(x, p, deadline=deadline)
+        if -CONTINUE_MARGIN < worst < -FEAS_TOL:  # a feasible iterate is a plan already
+            x, stats = nlp.solve(x, p, deadline=deadline, **bounds)
             n += 1
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
@@ -258,14 +265,17 @@ def _seed_x0(ctx, ws, records, rng, slices):
     return x0
 
 
-def _seed_approach(ctx, ws1, x1, ws2, records2) -> np.ndarray:
+def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]:
     """Phase-2 start: the phase-1 solution (by variable name), and every approach / retreat
-    pose by IK ``STANDOFF`` back from the solved keyframe TCP along its approach axis."""
+    pose by IK ``STANDOFF`` back from the solved keyframe TCP along its approach axis.
+    Returns the start and the mask of the variables phase 1 solved."""
     s1, s2 = _x_slices(ws1), _x_slices(ws2)
     x0 = np.concatenate(ws2.x0)
+    frozen = np.zeros(x0.size, dtype=bool)
     for name, sl in s2.items():
         if name in s1:
             x0[sl] = x1[s1[name]]
+            frozen[sl] = True
     for rec in records2:
         for aux in rec.aux:
             if f"q_{aux.robot}_k{rec.index}_{aux.role}" not in s2:
@@ -278,7 +288,7 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> np.ndarray:
             axis = X.rotation[:, 2] if aux.seed_axis is None else aux.seed_axis
             qa, _ = best_ik(rm, pin.SE3(X.rotation, X.translation - STANDOFF * axis), [q])
             x0[s2[f"q_{aux.robot}_k{rec.index}_{aux.role}"]] = qa
-    return x0
+    return x0, frozen
 
 
 def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
@@ -321,10 +331,16 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
                 # the full NLP is about three times phase 1's size to build
                 comp2 = _Compiled(ws2, compile_s=3.0 * comp1.compile_s)
                 p2 = mu_values(ctx.problem, ws2)
-            x0 = _seed_approach(ctx, ws1, res.x, ws2, records2)
-            res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
-            phase, comp, p, records = 2, comp2, p2, records2
+            x0, frozen = _seed_approach(ctx, ws1, res.x, ws2, records2)
+            # first with the keyframes frozen at phase 1's solution: only the approach and
+            # retreat poses move (measured on the nut's one-arm skeleton: the joint phase 2
+            # took 100 iterations, 1.0 s); the joint NLP when that fails
+            res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen)
             nlps += res.n_solves
+            if not res.ok and time.perf_counter() < deadline:
+                res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
+                nlps += res.n_solves
+            phase, comp, p, records = 2, comp2, p2, records2
         t2 = time.perf_counter()
         build_s += t1 - t0
         solve_s += t2 - t1

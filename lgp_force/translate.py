@@ -141,12 +141,6 @@ class _KeyframeContacts:
     touching: set = field(default_factory=set)
     aux: list = field(default_factory=list)
     released: list = field(default_factory=list)
-    #: phase 1 (no approach poses): the fingers stay as open as on the approach, which is
-    #: phase 2's clearance at the contact pose with the approach's opening
-    open_grasps: bool = False
-
-    def width(self, width: float) -> float:
-        return MAX_OPENING_M if self.open_grasps else width
 
 
 @dataclass
@@ -402,7 +396,12 @@ class KeyframeTranslator:
                             rm.q_home)
                 ws.add_cost(f"{name}/{other}_idle_displacement", qv - q_cur[other], 0.05)
                 q_cur[other] = qv
-            kf = _KeyframeContacts(open_grasps=not approach)
+            # the keyframe's clearance is the same in both phases, with the fingers at their
+            # grasp width (measured: with phase 1's fingers open, a closed finger went
+            # 1.1 cm into the spanner's rack in phase 2, and phase 2's restarts spent 15 s
+            # moving the keyframe); phase 2 adds the keyframe at the approach's opening
+            # (``_aux_from_spec``)
+            kf = _KeyframeContacts()
             # without approach poses (phase 1), a hand that let go stays where it let go
             # until it moves again: it still touches what it released
             for r, (o, part) in list(lingering.items()):
@@ -475,10 +474,10 @@ class KeyframeTranslator:
 
     def _aux_from_spec(self, ws, k, name, rec, spec, q_cur, opening, objects, closed, *,
                        with_pose: bool):
-        """The keyframe pose with the approach / retreat segment's gripper opening (e.g.
-        the fingers still open on arrival) must be clear; with ``with_pose`` also build the
-        approach (pre) or retreat (post) pose itself and its clearance and payload terms. A
-        post pose becomes the arm's configuration for the following keyframes."""
+        """With ``with_pose`` (phase 2): the keyframe pose with the approach / retreat
+        segment's gripper opening (e.g. the fingers still open on arrival) must be clear,
+        and the approach (pre) or retreat (post) pose itself with its clearance and payload
+        terms. A post pose becomes the arm's configuration for the following keyframes."""
         robot = spec.robot
         op = dict(opening)
         op[robot] = spec.opening
@@ -499,12 +498,12 @@ class KeyframeTranslator:
             return objs, self._rules(objs, contacts, touching=touching,
                                      closed=frozenset(closed))
 
+        if not with_pose:
+            return
         if spec.opening != rec.opening[robot]:
             objs, rules = states(None)
             self.clearance(ws, f"k{k}.{robot}.{spec.role}.at", k, rec.q, op, objs, rules,
                            margin=COLLISION_MARGIN)
-        if not with_pose:
-            return
         qa = self.aux_pose(ws, k, name, rec, robot=robot, role=spec.role, q_k=rec.q[robot],
                            axis_W=spec.axis_W, opening=spec.opening, touch=spec.touch,
                            carried=spec.carried, seed_axis=spec.seed_axis)
@@ -539,7 +538,7 @@ class KeyframeTranslator:
         rec.geometry.append(_grasp_geometry(robot, oname, spec))
         kf.contacts.add((robot, oname))
         kf.exempt.add((robot, spec.part))
-        opening[robot] = kf.width(spec.width)
+        opening[robot] = spec.width
         kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
         if kindm in (ModeKind.GRASP, ModeKind.GRASP_AS):
             st.carried_by = robot
@@ -723,7 +722,7 @@ class KeyframeTranslator:
             rec.seeds[robot] = [self.seed_tcp(spec, num_pose[oname], robot, rng)]
             rec.geometry.append(_grasp_geometry(robot, oname, spec))
             kf.exempt.add((robot, spec.part))
-            opening[robot] = kf.width(spec.width)
+            opening[robot] = spec.width
             kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
             kf.aux.append(_AuxSpec(robot, "post", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
             kf.released.append((robot, oname, spec.part))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -28,7 +29,9 @@ def tcp(plan_json: dict, robot: str, q) -> pin.SE3:
     return data.oMf[arm.frame_id(arm.ee_frame)]
 
 
-def run_cli(*args, timeout: float = 300):
-    """``python -m lgp_force.cli ARGS`` in a subprocess (exit code, stdout, stderr)."""
+def run_cli(*args, timeout: float = 300, env: dict | None = None):
+    """``python -m lgp_force.cli ARGS`` in a subprocess (exit code, stdout, stderr); ``env``
+    adds to the environment."""
     return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)
+                          text=True, timeout=timeout,
+                          env=None if env is None else {**os.environ, **env})

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import domains.nut as nut
@@ -86,6 +87,24 @@ def test_one_arm_carries_a_weight_onto_the_beam(one_arm):
     assert sum(hull[0]["params"]["normal_forces"]) == pytest.approx(total, rel=1e-6)
     assert any(ln["model"] == "support" and ln["between"] == [weight, "beam"] for ln in links)
     assert_executable(plan)
+
+
+def test_one_arm_plan_is_the_same_whatever_the_hash_seed(one_arm, tmp_path):
+    """Determinism for a seed: the same plan from a process with another string-hash seed
+    (an iteration over a set of names once reordered the collision pairs, and with them
+    IPOPT's path to a different plan)."""
+    out = tmp_path / "plan.json"
+    again = []
+    for h in ("1", "2"):
+        res = run_cli("solve", "nut", "--setting", "fixturing", "--quiet", "--without",
+                      "second_arm", "--json", str(out), env={"PYTHONHASHSEED": h})
+        assert res.returncode == 0, res.stdout + res.stderr
+        again.append(json.loads(out.read_text()))
+    for plan in (one_arm[1], *again[1:]):
+        a, b = again[0], plan
+        assert [x["args"] for x in a["actions"]] == [x["args"] for x in b["actions"]]
+        for ma, mb in zip(a["motions"], b["motions"], strict=True):
+            np.testing.assert_allclose(ma["q"], mb["q"], atol=1e-9)
 
 
 def test_a_weight_too_light_fails_naming_the_beams_friction():
