@@ -21,7 +21,12 @@ import casadi as ca
 import coal
 import numpy as np
 
-from lgp_force.collision import CollisionObject, DecisionDistanceCallback, DistanceModel
+from lgp_force.collision import (
+    CollisionObject,
+    DecisionDistanceCallback,
+    DistanceModel,
+    _DistanceJacobianX,
+)
 
 #: a warm-started re-solve (e.g. a push band's end) converges in a few iterations or not at
 #: all near the previous solution: past this many it counts as not verified
@@ -359,6 +364,29 @@ def _hess_lag(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, npairs: int) -> ca.Funct
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
+def _first_derivatives(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, callbacks
+                       ) -> dict:
+    """nlpsol's ``grad_f`` ``(x, p) -> (f, grad_f_x)`` and ``jac_g`` ``(x, p) -> (g,
+    jac_g_x)`` options: the smooth rows' SX Jacobian (built once per workspace, cached like
+    the Hessian) stacked on the distance Callback's chain-rule Jacobian."""
+    key = ("jac", x_sx.numel(), g_sx.numel())
+    if ws.cache.get("jac_key") != key:
+        jac = ca.Function("jac_smooth", [x_sx, p_sx], [ca.jacobian(g_sx, x_sx)], ["x", "p"],
+                          ["jac"])
+        grad = ca.Function("nlp_grad_f", [x_sx, p_sx], [f_sx, ca.gradient(f_sx, x_sx)],
+                           ["x", "p"], ["f", "grad_f_x"])
+        ws.cache.update(jac_key=key, jac=(jac, grad))
+    jac, grad = ws.cache["jac"]
+    J = jac(X, P)
+    if callbacks:
+        cb = callbacks[0]
+        jd = _DistanceJacobianX("jac_distances", cb)
+        callbacks.append(jd)
+        J = ca.vertcat(J, jd(X, ca.MX(cb.model.npairs, 1)))
+    return {"grad_f": grad,
+            "jac_g": ca.Function("nlp_jac_g", [X, P], [g_mx, J], ["x", "p"], ["g", "jac_g_x"])}
+
+
 def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
     """Fixed section order: variables, objective, constraints, (initial guess), solver."""
     x_sx = ca.vertcat(*ws.x)
@@ -404,6 +432,10 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         # MX derivative of the embedded SX call); the distances' curvature is zero, as
         # their Callback declares (DESIGN section 5)
         "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_sx, len(ws.pairs)),
+        # the constraint Jacobian and the objective gradient likewise, from SX (measured on
+        # the nut's phase 2, 130 variables: nlpsol built its own in 0.47 s, the SX Jacobian
+        # takes 0.07 s and is reused by every recompile of the workspace)
+        **_first_derivatives(ws, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, callbacks),
         "ipopt.print_level": options.print_level,
         "print_time": False,
         "ipopt.max_iter": options.max_iter,
