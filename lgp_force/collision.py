@@ -625,12 +625,12 @@ class DecisionDistanceCallback(ca.Callback):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        cb = _DistanceJacobianX(name, self)
+        cb = DistanceJacobianX(name, self)
         self._keep.append(cb)
         return cb
 
 
-class _DistanceJacobianX(_ZeroJacobian, ca.Callback):
+class DistanceJacobianX(_ZeroJacobian, ca.Callback):
     """``(x, out_d) -> dd/dx``; its own Jacobian is structurally zero."""
 
     def __init__(self, name: str, parent: DecisionDistanceCallback):

@@ -24,8 +24,8 @@ import numpy as np
 from lgp_force.collision import (
     CollisionObject,
     DecisionDistanceCallback,
+    DistanceJacobianX,
     DistanceModel,
-    _DistanceJacobianX,
 )
 
 #: a warm-started re-solve (e.g. a push band's end) converges in a few iterations or not at
@@ -180,6 +180,15 @@ class _Stopper(ca.Callback):
         self.violations = []
         self.stalled = self.stuck = False
 
+    def named(self, stats: dict) -> dict:
+        """IPOPT's stats with ``return_status`` saying why this callback stopped the solve
+        (``Feasible_Stalled`` / ``Infeasible_Stuck``; the deadline stays
+        ``User_Requested_Stop``)."""
+        if stats.get("return_status") == "User_Requested_Stop" and (self.stalled or self.stuck):
+            stats = dict(stats, return_status="Feasible_Stalled" if self.stalled
+                         else "Infeasible_Stuck")
+        return stats
+
     def get_n_in(self):
         return ca.nlpsol_n_out()
 
@@ -275,7 +284,7 @@ class CompiledNLP:
         ubg = self.ubg if ubg is None else ubg
         self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg)
         sol = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        stats = self.solver.stats()
+        stats = self.callbacks[-1].named(self.solver.stats())
         self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
                      "lam_g": np.array(sol["lam_g"]).ravel()}
         return np.array(sol["x"]).ravel(), stats
@@ -297,7 +306,7 @@ class CompiledNLP:
         self.callbacks[-1].arm(deadline, lbx, ubx, self.lbg, self.ubg)
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
                      lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
-        return np.array(sol["x"]).ravel(), solver.stats()
+        return np.array(sol["x"]).ravel(), self.callbacks[-1].named(solver.stats())
 
     def frozen_bounds(self, x: np.ndarray, p: np.ndarray, frozen: np.ndarray, *,
                       tol: float = 1e-7) -> dict[str, np.ndarray] | None:
@@ -380,7 +389,7 @@ def _first_derivatives(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, cal
     J = jac(X, P)
     if callbacks:
         cb = callbacks[0]
-        jd = _DistanceJacobianX("jac_distances", cb)
+        jd = DistanceJacobianX("jac_distances", cb)
         callbacks.append(jd)
         J = ca.vertcat(J, jd(X, ca.MX(cb.model.npairs, 1)))
     return {"grad_f": grad,
