@@ -1,0 +1,124 @@
+"""The keyframe solver's mechanics (``lgp_force.nlp``): when IPOPT is stopped early, which
+rows a frozen solve leaves unbounded, and which distance pairs count as duplicates."""
+
+from __future__ import annotations
+
+import casadi as ca
+import coal
+import numpy as np
+import pinocchio as pin
+
+from lgp_force.collision import CollisionObject, symbolic_pose_vector
+from lgp_force.nlp import NLPWorkspace, PairScreen, _Stopper, compile_nlp
+
+
+def _iterate(stopper: _Stopper, x, f, g) -> bool:
+    """Feed one IPOPT iterate to the callback; True: it asks IPOPT to stop."""
+    z = ca.DM.zeros(0, 1)
+    return stopper.eval([ca.DM(x), ca.DM(f), ca.DM(g), ca.DM(x) * 0, ca.DM(g) * 0, z])[0] == 1
+
+
+def _stopper() -> _Stopper:
+    s = _Stopper(1, 1)
+    s.arm(np.inf, np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([np.inf]))
+    return s
+
+
+def test_a_feasible_iterate_whose_objective_stalls_stops_after_the_window():
+    s = _stopper()
+    w = _Stopper.STALL_WINDOW
+    stops = [_iterate(s, [0.0], 1.0 - 1e-5 * i, [0.5]) for i in range(w + 1)]
+    assert stops == [False] * w + [True] and s.stalled and not s.stuck
+    assert s.named({"return_status": "User_Requested_Stop"})["return_status"] == \
+        "Feasible_Stalled"
+
+
+def test_a_feasible_iterate_still_improving_goes_on():
+    s = _stopper()
+    # 1 % per iteration: far above STALL_RTOL over the window
+    assert not any(_iterate(s, [0.0], 0.99 ** i, [0.5]) for i in range(100))
+
+
+def test_an_infeasible_run_that_does_not_halve_its_violation_is_stopped():
+    s = _stopper()
+    w = _Stopper.STUCK_WINDOW
+    # g = -0.1 < lbg = 0, improving 1 % per iteration: 0.74x over a window, not 0.5x
+    stops = [_iterate(s, [0.0], 1.0, [-0.1 * 0.99 ** i]) for i in range(2 * w + 1)]
+    assert stops == [False] * (2 * w) + [True] and s.stuck
+    assert s.named({"return_status": "User_Requested_Stop"})["return_status"] == \
+        "Infeasible_Stuck"
+
+
+def test_an_infeasible_run_converging_fast_enough_goes_on():
+    s = _stopper()
+    # halves every 10 iterations: 0.125x per window
+    assert not any(_iterate(s, [0.0], 1.0, [-0.1 * 0.5 ** (i / 10)]) for i in range(150))
+
+
+def test_the_deadline_stops_at_once_and_stays_user_requested():
+    s = _stopper()
+    s.arm(0.0, np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([np.inf]))
+    assert _iterate(s, [0.0], 1.0, [0.5])
+    assert s.named({"return_status": "User_Requested_Stop"})["return_status"] == \
+        "User_Requested_Stop"
+
+
+def _three_rows():
+    """a (2 variables), b (1): row 0 ``a0 + a1 = 1`` and row 2 ``a1 >= 0.2`` depend on a
+    only, row 1 ``b = a0`` on both."""
+    ws = NLPWorkspace()
+    a = ws.var("a", 2, -1.0, 1.0, 0.0)
+    b = ws.var("b", 1, -1.0, 1.0, 0.0)
+    ws.eq("sum", a[0] + a[1] - 1.0, 0)
+    ws.eq("copy", b - a[0], 0)
+    ws.ineq("floor", a[1] - 0.2, 0)
+    ws.add_cost("small_b", b, 1.0)
+    return compile_nlp(ws)
+
+
+def test_frozen_bounds_leave_the_rows_of_frozen_variables_unbounded():
+    nlp = _three_rows()
+    frozen = np.array([True, True, False])
+    x = np.array([0.6, 0.4, 0.0])
+    bounds = nlp.frozen_bounds(x, np.zeros(0), frozen)
+    np.testing.assert_array_equal(bounds["lbx"][:2], x[:2])
+    np.testing.assert_array_equal(bounds["ubx"][:2], x[:2])
+    assert bounds["lbx"][2] == -1.0 and bounds["ubx"][2] == 1.0
+    np.testing.assert_array_equal(bounds["lbg"], [-np.inf, 0.0, -np.inf])
+    np.testing.assert_array_equal(bounds["ubg"], [np.inf, 0.0, np.inf])
+    sol, _ = nlp.solve(x, np.zeros(0), **bounds)
+    np.testing.assert_allclose(sol, [0.6, 0.4, 0.6], atol=1e-7)
+    assert min(float(np.min(m)) for _, m in nlp.term_margins(sol, np.zeros(0))) > -1e-7
+
+
+def test_frozen_bounds_refuse_a_frozen_row_that_does_not_hold():
+    nlp = _three_rows()
+    frozen = np.array([True, True, False])
+    # a0 + a1 = 1.1: the sum row, which no free variable can repair, is off by 0.1
+    assert nlp.frozen_bounds(np.array([0.7, 0.4, 0.0]), np.zeros(0), frozen) is None
+    # within IPOPT's constr_viol_tol it is accepted
+    assert nlp.frozen_bounds(np.array([0.6 + 5e-8, 0.4, 0.0]), np.zeros(0), frozen) is not None
+
+
+def test_pair_screen_keeps_one_pair_per_body_pair_with_the_largest_margin():
+    ws = NLPWorkspace()
+    q = ws.var("q", 3, -1.0, 1.0, 0.0)
+    pose = symbolic_pose_vector(q, ca.SX.eye(3))
+    ball = coal.Sphere(0.05)
+    # the same sphere on the same source under two keyframes' tags, and one offset
+    ws.add_geometry(CollisionObject("k0/ball", ball, "k0/src", pin.SE3.Identity()), pose)
+    ws.add_geometry(CollisionObject("k1/ball", ball, "k1/src", pin.SE3.Identity()), pose)
+    ws.add_geometry(CollisionObject("k1/ball_offset", ball, "k1/src",
+                                    pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.1]))), pose)
+    ws.add_geometry(CollisionObject("world/wall", coal.Box(0.1, 1.0, 1.0), None,
+                                    pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.0]))), None)
+    ws.distance("k0/ball", "world/wall", 0.01, 0)
+    ws.distance("k1/ball", "world/wall", 0.02, 1)
+    ws.distance("world/wall", "k1/ball_offset", 0.01, 1)
+    screen = PairScreen(ws)
+    assert screen.pairs == [("k1/ball", "world/wall", 0.02, 1),
+                            ("world/wall", "k1/ball_offset", 0.01, 1)]
+    np.testing.assert_array_equal(screen.margins, [0.02, 0.01])
+    # the kept pairs' distances are the coal distances of those bodies
+    d = screen.distances(np.array([0.5, 0.0, 0.0]), 10.0)
+    np.testing.assert_allclose(d, [0.5 - 0.05 - 0.05] * 2, atol=1e-6)
