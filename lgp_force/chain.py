@@ -248,7 +248,8 @@ def hold(ws, k, joint: Joint, w_W, p_W, rec: ChainRecord, chain: str) -> ca.SX:
     ``between[0]`` to ``between[1]``: its model's terms are added and the link recorded.
     Returns the wrench in the joint frame."""
     w_J = in_frame(move_wrench(w_W, p_W, joint.X_W[0]), joint.X_W)
-    params = joint.model.add(ws, k, joint.label, w_J)
+    with ws.statics():
+        params = joint.model.add(ws, k, joint.label, w_J)
     rec.links.append(ChainLink(chain, joint.model.name, joint.between, joint.X_W, w_J, params))
     rec.what[joint.label] = joint.what
     rec.chain_of[joint.label] = chain

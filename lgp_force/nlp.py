@@ -14,6 +14,7 @@ constraints by family, initial guess; then ``solve`` and ``extract``.
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -45,6 +46,7 @@ class TermInfo:
     kind: TermKind
     size: int
     keyframe: int
+    statics: bool = False  # a wrench-stability or torque term (``NLPWorkspace.statics``)
 
 
 @dataclass
@@ -71,6 +73,7 @@ class NLPWorkspace:
     source_exprs: dict[str, ca.SX] = field(default_factory=dict)
     pairs: list[tuple[str, str, float, int]] = field(default_factory=list)  # a, b, margin, k
     cache: dict = field(default_factory=dict, repr=False)  # derived SX (the Lagrangian Hessian)
+    _statics: int = field(default=0, repr=False)  # depth of ``with ws.statics()``
 
     # ------------------------------------------------------------- variables
     def var(self, name: str, n: int, lo, hi, x0, *, scale: float = 1.0, role: str = ""
@@ -99,6 +102,16 @@ class NLPWorkspace:
         return s
 
     # ------------------------------------------------------------ constraints
+    @contextmanager
+    def statics(self):
+        """Terms added inside are statics (contact models, joint torques, the chance
+        constraint): ``CompiledNLP.kinematic_bounds`` can leave them out of a solve."""
+        self._statics += 1
+        try:
+            yield
+        finally:
+            self._statics -= 1
+
     def eq(self, name: str, expr, keyframe: int, scale=1.0):
         expr = ca.SX(expr)
         self._add(name, TermKind.EQ, expr, scale, keyframe)
@@ -111,7 +124,7 @@ class NLPWorkspace:
         expr = ca.vec(expr)
         self.g.append(expr)
         self.g_scale.append(ca.vec(ca.SX(scale)) * ca.SX.ones(expr.numel()))
-        self.terms.append(TermInfo(name, kind, expr.numel(), keyframe))
+        self.terms.append(TermInfo(name, kind, expr.numel(), keyframe, self._statics > 0))
 
     def add_cost(self, name: str, expr, weight: float):
         """Least-squares cost ``weight * ||expr||^2``."""
@@ -307,6 +320,17 @@ class CompiledNLP:
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
                      lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
         return np.array(sol["x"]).ravel(), self.callbacks[-1].named(solver.stats())
+
+    def kinematic_bounds(self) -> dict[str, np.ndarray]:
+        """Constraint bounds with every statics row (``TermInfo.statics``) unbounded: the
+        kinematic, geometric and clearance terms alone."""
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        i = 0
+        for t in self.ws.terms:
+            if t.statics:
+                lbg[i:i + t.size], ubg[i:i + t.size] = -np.inf, np.inf
+            i += t.size
+        return {"lbg": lbg, "ubg": ubg}
 
     def frozen_bounds(self, x: np.ndarray, p: np.ndarray, frozen: np.ndarray, *,
                       tol: float = 1e-7) -> dict[str, np.ndarray] | None:

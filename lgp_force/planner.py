@@ -243,6 +243,19 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
     return PhaseResult(x, stats, nlp, ok, reason, margins, len(active), n)
 
 
+def _kinematic_start(comp: _Compiled, x0, p, deadline) -> np.ndarray:
+    """Phase 1's start: its NLP solved from the IK seed with the statics rows unbounded
+    (``CompiledNLP.kinematic_bounds``: grasps, placements, contacts and clearances alone).
+    Measured over 10 seeds each: phase 1 from the IK seed failed 12 restarts of the robust
+    bottle (P 0.9) and about one per nut plan, diverging where a contact model's terms
+    pulled the arms; from this start, 1 and 0."""
+    nlp = comp.get(frozenset(comp.near(x0, KF_ACTIVE_DISTANCE)), deadline)
+    if nlp is None:
+        return x0
+    x, _ = nlp.solve(x0, p, deadline=deadline, **nlp.kinematic_bounds())
+    return x if np.all(np.isfinite(x)) else x0
+
+
 def _seed_x0(ctx, ws, records, rng, slices):
     """Initial guess: numeric IK (damped least squares) for every keyframe's TCP target."""
     x0 = np.concatenate(ws.x0)
@@ -321,6 +334,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
             p1 = mu_values(ctx.problem, ws1)
         x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
         t1 = time.perf_counter()
+        x0 = _kinematic_start(comp1, x0, p1, deadline)
+        nlps += 1
         res = _solve_phase(comp1, x0, p1, deadline)
         phase, comp, p, records = 1, comp1, p1, records_r
         nlps += res.n_solves

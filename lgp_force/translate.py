@@ -212,7 +212,8 @@ class KeyframeTranslator:
             # a light pull on log P so the needed frictions are the plan's real needs
             # (without it they sit anywhere the threshold allows: measured, the
             # Monte-Carlo estimate then exceeded the reported probability, 0.988 vs 0.952)
-            ws.ineq("chance/success", log_p - np.log(self.chance.min_success) - 1e-7, k)
+            with ws.statics():
+                ws.ineq("chance/success", log_p - np.log(self.chance.min_success) - 1e-7, k)
             ws.add_objective("chance/log_success", -log_p, MIN_SUCCESS_PULL)
         else:
             ws.add_objective("chance/log_success", -log_p, self.chance.weight)
@@ -301,8 +302,9 @@ class KeyframeTranslator:
         J = kin.jacobian(self.robots[robot].ee_frame)(q)
         m = mech.joint_torque_margins(g, J, w_ee_W, ca.DM(self.robots[robot].tau_max))
         tm = ca.DM(self.robots[robot].tau_max)
-        ws.ineq(f"{name}/{robot}_torque_upper", m["tau_upper"], k, scale=tm)
-        ws.ineq(f"{name}/{robot}_torque_lower", m["tau_lower"], k, scale=tm)
+        with ws.statics():
+            ws.ineq(f"{name}/{robot}_torque_upper", m["tau_upper"], k, scale=tm)
+            ws.ineq(f"{name}/{robot}_torque_lower", m["tau_lower"], k, scale=tm)
         return mech.joint_torques(g, J, w_ee_W)
 
     # -- approach and retreat -------------------------------------------------------
@@ -658,7 +660,8 @@ class KeyframeTranslator:
             chain.hold(ws, k, joint, w_T_W, X_WT[0], rec.chain, "payload")
             rec.chain.bodies.append(Body(oname, obj.mass, p_com))
         else:
-            joint.model.add(ws, k, joint.label, in_frame(w_T_W, X_WT))
+            with ws.statics():
+                joint.model.add(ws, k, joint.label, in_frame(w_T_W, X_WT))
         tau = self.torque_terms(ws, k, name, robot, q, w_T_W)
         if not record:
             return
