@@ -122,3 +122,20 @@ def test_pair_screen_keeps_one_pair_per_body_pair_with_the_largest_margin():
     # the kept pairs' distances are the coal distances of those bodies
     d = screen.distances(np.array([0.5, 0.0, 0.0]), 10.0)
     np.testing.assert_allclose(d, [0.5 - 0.05 - 0.05] * 2, atol=1e-6)
+
+
+def test_kinematic_bounds_free_exactly_the_statics_rows():
+    ws = NLPWorkspace()
+    q = ws.var("q", 2, -1.0, 1.0, 0.0)
+    ws.eq("reach", q[0] - 0.5, 0)
+    with ws.statics():
+        ws.ineq("torque", ca.vertcat(0.1 - q[1], q[1] + 0.1), 0)
+        with ws.statics():
+            ws.ineq("nested", q[0] + q[1], 0)
+    ws.ineq("clear", q[1] + 0.9, 0)
+    assert [t.statics for t in ws.terms] == [False, True, True, False]
+    nlp = compile_nlp(ws)
+    b = nlp.kinematic_bounds()
+    np.testing.assert_array_equal(b["lbg"], [0.0, -np.inf, -np.inf, -np.inf, 0.0])
+    np.testing.assert_array_equal(b["ubg"], [0.0, np.inf, np.inf, np.inf, np.inf])
+    np.testing.assert_array_equal(nlp.lbg, [0.0, 0.0, 0.0, 0.0, 0.0])  # the NLP's own
