@@ -244,11 +244,14 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
 
 
 def _kinematic_start(comp: _Compiled, x0, p, deadline) -> np.ndarray:
-    """Phase 1's start: its NLP solved from the IK seed with the statics rows unbounded
-    (``CompiledNLP.kinematic_bounds``: grasps, placements, contacts and clearances alone).
-    Measured over 10 seeds each: phase 1 from the IK seed failed 12 restarts of the robust
-    bottle (P 0.9) and about one per nut plan, diverging where a contact model's terms
-    pulled the arms; from this start, 1 and 0."""
+    """A phase-1 start: its NLP solved from the IK seed with the statics rows unbounded
+    (``CompiledNLP.kinematic_bounds``: grasps, placements, contacts and clearances alone),
+    so the arms reach a kinematically feasible start before a contact model's terms pull
+    them. Measured over 10 seeds each: as every restart's start it cut the failed phase-1
+    restarts of the robust bottle (P 0.9) from 12 to 1, but made every restart of one
+    bottle-vise seed fail, and slowed the cutting plans (median 5.8 -> 6.3 s, two arms 3.9
+    -> 6.0 s); as one more restart after the IK starts failed it changes nothing the IK
+    starts solve and saves the skeletons they do not (nut: two-arm max 10.3 -> 5.9 s)."""
     nlp = comp.get(frozenset(comp.near(x0, KF_ACTIVE_DISTANCE)), deadline)
     if nlp is None:
         return x0
@@ -307,7 +310,8 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
 def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
                     deadline: float = np.inf) -> KeyframeSolution:
     """Solve the keyframe NLP of ``skeleton``, in two phases from up to ``restarts`` seeded
-    IK starts: (1) the keyframes alone; (2) from its solution, the whole NLP with the
+    IK starts, then once more from restart 0's IK seed solved kinematically first
+    (``_kinematic_start``): (1) the keyframes alone; (2) from its solution, the whole NLP with the
     approach / retreat poses (seeded by IK along each contact's approach axis). Phase 2 is
     the plan's NLP; phase 1 only gives it a start close to feasible (measured: the joint
     NLP solved from IK seeds alone failed on about half the vise restarts).
@@ -320,10 +324,10 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
     nlps = 0
     translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin, chance=ctx.chance)
     comp1 = comp2 = None
-    for r in range(restarts):
+    for r in range(restarts + 1):
         if time.perf_counter() >= deadline:
             break
-        rng = np.random.default_rng([seed, r])
+        rng = np.random.default_rng([seed, r % restarts])
         t0 = time.perf_counter()
         # the NLP's structure does not depend on the restart: build it once; later
         # restarts walk the skeleton again only for their (random) IK seed targets
@@ -334,8 +338,9 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
             p1 = mu_values(ctx.problem, ws1)
         x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
         t1 = time.perf_counter()
-        x0 = _kinematic_start(comp1, x0, p1, deadline)
-        nlps += 1
+        if r == restarts:  # every IK start failed: restart 0's seed, solved kinematically first
+            x0 = _kinematic_start(comp1, x0, p1, deadline)
+            nlps += 1
         res = _solve_phase(comp1, x0, p1, deadline)
         phase, comp, p, records = 1, comp1, p1, records_r
         nlps += res.n_solves
