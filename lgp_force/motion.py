@@ -97,6 +97,18 @@ class MotionSpec:
     def line(self) -> bool:
         return self.phase in ("approach", "retreat")
 
+    def rules(self) -> ClearanceRules:
+        """The clearance rules along this motion: the carried object and the objects other
+        arms hold ride with their hands; the hands may touch what they carry, hold or
+        approach."""
+        return ClearanceRules(
+            carried={**({self.carried: self.robot} if self.carried else {}), **self.held},
+            touch=frozenset({(self.robot, self.touch)} if self.touch else set()) | frozenset(
+                (r, o) for o, r in self.held.items()) | frozenset(
+                {(self.robot, self.carried)} if self.carried else set()),
+            resting=self.resting, exempt_parts=self.exempt_parts,
+            touching_objects=self.touching, closed_vises=self.closed_vises)
+
 
 @dataclass(frozen=True)
 class MotionResult:
@@ -186,13 +198,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
             qs.append(ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
                              q0))
         path = [ca.DM(spec.q_start), *qs, ca.DM(spec.q_end)]
-        rules = ClearanceRules(
-            carried={**({spec.carried: spec.robot} if spec.carried else {}), **spec.held},
-            touch=frozenset({(spec.robot, spec.touch)} if spec.touch else set()) | frozenset(
-                (r, o) for o, r in spec.held.items()) | frozenset(
-                {(spec.robot, spec.carried)} if spec.carried else set()),
-            resting=spec.resting, exempt_parts=spec.exempt_parts,
-            touching_objects=spec.touching, closed_vises=spec.closed_vises)
+        rules = spec.rules()
         others = {r: ArmConfig(q, op, False) for r, (q, op) in spec.others.items()}
         bodies_static = {o: X for o, X in spec.bodies.items() if o != spec.carried}
 

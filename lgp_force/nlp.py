@@ -487,12 +487,8 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     for name, v in zip(ws.x_names, ws.x, strict=True):
         slices[name] = slice(i, i + v.numel())
         i += v.numel()
-    sp_g = ca.jacobian_sparsity(g_sx, x_sx)
-    rows, cols = (np.array(v, int) for v in sp_g.get_triplet())
-    if dmodel is not None:
-        d_rows, d_cols = (np.array(v, int) for v in cb.jac_sparsity.get_triplet())
-        rows = np.concatenate([rows, d_rows + int(g_sx.numel())])
-        cols = np.concatenate([cols, d_cols])
+    # the pattern of dg/dx, smooth rows and distances: the jac_g Function's own output
+    rows, cols = (np.array(v, int) for v in opts["jac_g"].sparsity_out(1).get_triplet())
     return CompiledNLP(
         jac_rows=rows, jac_cols=cols,
         solver=solver, ws=ws, lbx=np.concatenate(ws.lbx), ubx=np.concatenate(ws.ubx),

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
+from lgp_force.clearance import ArmConfig, add_clearance
 from lgp_force.frames import compose, const
 from lgp_force.ik import solve_ik
 from lgp_force.motion import MOTION_MARGIN, MotionSpec, _payload_terms
@@ -67,17 +67,6 @@ def _ompl():
     return ob, og, ou
 
 
-def motion_rules(spec: MotionSpec) -> ClearanceRules:
-    """The clearance rules of one motion (as ``motion.solve_motions`` builds them)."""
-    return ClearanceRules(
-        carried={**({spec.carried: spec.robot} if spec.carried else {}), **spec.held},
-        touch=frozenset({(spec.robot, spec.touch)} if spec.touch else set()) | frozenset(
-            (r, o) for o, r in spec.held.items()) | frozenset(
-            {(spec.robot, spec.carried)} if spec.carried else set()),
-        resting=spec.resting, exempt_parts=spec.exempt_parts,
-        touching_objects=spec.touching, closed_vises=spec.closed_vises)
-
-
 class MotionValidity:
     """Validity of one configuration of a motion's moving arm (module docstring)."""
 
@@ -93,7 +82,7 @@ class MotionValidity:
         others = {r: ArmConfig(q, op, False) for r, (q, op) in spec.others.items()}
         add_clearance(ws, "m", 0, problem=problem, robots=robots, kin=kin,
                       arms={spec.robot: ArmConfig(qv, spec.opening, True), **others},
-                      objects=objects, rules=motion_rules(spec), margin=MOTION_MARGIN,
+                      objects=objects, rules=spec.rules(), margin=MOTION_MARGIN,
                       touch_margin=TOUCH_MARGIN if spec.line else 0.0)
         if spec.payload is not None:
             _payload_terms(ws, 0, 0, rm, kin[spec.robot], qv, spec.payload)
