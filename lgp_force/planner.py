@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, replace
+from enum import Enum
 
 import casadi as ca
 import numpy as np
@@ -136,6 +137,12 @@ KF_ACTIVE_DISTANCE = 0.30
 KF_ACTIVE_DISTANCE_WARM = 0.10
 #: a solve out of iterations whose worst normalised margin is above -this continues once
 CONTINUE_MARGIN = 0.05
+#: keyframe restarts from IK starts per skeleton (then one kinematic start), and in the
+#: search's second pass over the skeletons whose keyframes all failed
+RESTARTS = 4
+SECOND_PASS_RESTARTS = 8
+#: draws of a restart's random seed choices to find a start unlike the earlier ones
+START_DRAWS = 8
 
 
 class _Compiled:
@@ -307,8 +314,8 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
     return x0, frozen
 
 
-def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
-                    deadline: float = np.inf) -> KeyframeSolution:
+def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTARTS,
+                    deadline: float = np.inf, first: int = 0) -> KeyframeSolution:
     """Solve the keyframe NLP of ``skeleton``, in two phases from up to ``restarts`` seeded
     IK starts, then once more from restart 0's IK seed solved kinematically first
     (``_kinematic_start``): (1) the keyframes alone; (2) from its solution, the whole NLP with the
@@ -318,27 +325,44 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = 4,
 
     Broad phase: only the distance pairs closer than ``KF_ACTIVE_DISTANCE`` at the start
     enter the NLP (``_solve_phase``). Every solve gets the time left until ``deadline``
-    (``time.perf_counter()`` seconds) as IPOPT's ``max_wall_time``."""
+    (``time.perf_counter()`` seconds) as IPOPT's ``max_wall_time``.
+
+    ``first``: the index of the first restart (its random stream ``[seed, r]``); a later
+    round (``first > 0``, the search's second pass) has no kinematic start."""
     build_s = solve_s = 0.0
     last = None
     nlps = 0
     translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin, chance=ctx.chance)
     comp1 = comp2 = None
-    for r in range(restarts + 1):
+    starts: list[np.ndarray] = []  # the IK starts solved so far
+    kinematic = first == 0
+    for r in range(first, first + restarts + kinematic):
         if time.perf_counter() >= deadline:
             break
-        rng = np.random.default_rng([seed, r % restarts])
+        kin_start = kinematic and r == first + restarts
         t0 = time.perf_counter()
-        # the NLP's structure does not depend on the restart: build it once; later
-        # restarts walk the skeleton again only for their (random) IK seed targets
-        ws_r = NLPWorkspace()
-        records_r = translator.build(skeleton, ws_r, rng, approach=False)
-        if comp1 is None:
-            comp1, ws1 = _Compiled(ws_r), ws_r
-            p1 = mu_values(ctx.problem, ws1)
-        x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
+        # the seed targets' discrete choices (which side, which way round) are drawn at
+        # random: a start equal to an earlier one is drawn again (the solve is
+        # deterministic, it would only repeat; measured on the two-arm cutting skeleton:
+        # restarts 0-2 had the same start and spent 5 s on the same failure)
+        for draw in range(1 if kin_start else START_DRAWS):
+            rng = np.random.default_rng([seed, 0 if kin_start else r] + ([draw] if draw else []))
+            # the NLP's structure does not depend on the restart: build it once; later
+            # restarts walk the skeleton again only for their (random) IK seed targets
+            ws_r = NLPWorkspace()
+            records_r = translator.build(skeleton, ws_r, rng, approach=False)
+            if comp1 is None:
+                comp1, ws1 = _Compiled(ws_r), ws_r
+                p1 = mu_values(ctx.problem, ws1)
+            x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
+            if kin_start or not any(np.allclose(x0, s, rtol=0.0, atol=1e-9) for s in starts):
+                break
+        else:
+            _say(ctx, f"    restart {r}: every start drawn equals an earlier one; skipped")
+            continue
+        starts.append(x0)
         t1 = time.perf_counter()
-        if r == restarts:  # every IK start failed: restart 0's seed, solved kinematically first
+        if kin_start:  # every IK start failed: restart 0's seed, solved kinematically first
             x0 = _kinematic_start(comp1, x0, p1, deadline)
             nlps += 1
         res = _solve_phase(comp1, x0, p1, deadline)
@@ -918,6 +942,15 @@ def robust_json(ctx: Context, kf: KeyframeSolution) -> dict | None:
             "p_success": float(np.prod([q["p"] for q in pairs])) if pairs else 1.0}
 
 
+class _Outcome(Enum):
+    """What one skeleton's attempt (``_search``) came to."""
+
+    SOLVED = "solved"
+    NLP_FAILED = "keyframe NLP failed"  # every restart: a local failure, worth a second pass
+    FAILED = "failed"  # motions or their check
+    TIMEOUT = "timeout"
+
+
 def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             motions=True, chance=None):
     t_start = time.perf_counter()
@@ -928,6 +961,57 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
     timing = {"search_s": 0.0, "nlp_build_s": 0.0, "nlp_solve_s": 0.0, "skeletons_tried": 0,
               "nlps_solved": 0}
     status = Status.INFEASIBLE
+    retry = []  # (skeleton, strategy, band) whose keyframe NLP failed every restart
+
+    def attempt(skel, strat, band, first: int) -> _Outcome:
+        """Keyframes (restarts ``first`` on), motions, bands and the plan of one skeleton."""
+        deadline = t_start + time_limit_s
+        kf = solve_keyframes(ctx, skel, seed=seed, deadline=deadline, first=first,
+                             restarts=RESTARTS if first == 0 else SECOND_PASS_RESTARTS)
+        if kf is None:
+            return _Outcome.TIMEOUT
+        timing["nlp_build_s"] += kf.build_s
+        timing["nlp_solve_s"] += kf.solve_s
+        timing["nlps_solved"] += kf.nlps
+        if not kf.ok and time.perf_counter() >= deadline:
+            return _Outcome.TIMEOUT
+        if not kf.ok:
+            if first == 0:
+                tree.label_infeasible(tuple(skel))
+                tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
+            return _Outcome.NLP_FAILED
+        # a second pass's plan replaces the first pass's failure
+        tried[:] = [t for t in tried if t.strategy != strat]
+        values = record_values(kf)
+        motions_json = []
+        if motions and deadline - time.perf_counter() < kf.compile_s:
+            return _Outcome.TIMEOUT  # the motion NLP (larger) could not even be built
+        if motions:
+            specs = motion_specs(ctx, skel, kf, values)
+            mres, motions_json, report = _motions_checked(ctx, skel, kf, specs, values, band,
+                                                          timing, deadline)
+            if mres is None and (time.perf_counter() >= deadline or report == TIME_LIMIT):
+                return _Outcome.TIMEOUT
+            if mres is None:
+                tried.append(Tried(strat, Status.INFEASIBLE, report))
+                tree.label_infeasible(tuple(skel))
+                return _Outcome.FAILED
+        tried.append(Tried(strat, Status.SOLVED, ""))
+        t0 = time.perf_counter()
+        statics = {i: band.get(i) for i, a in enumerate(skel) if _forceful(a)}
+        # the bands are verified only while time is left (else reported as not verified)
+        full_band = verify_bands(ctx, kf, statics, deadline=deadline) \
+            if time.perf_counter() < deadline else {}
+        timing["nlp_solve_s"] += time.perf_counter() - t0
+        timing["nlps_solved"] += 2 * len(full_band)
+        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
+        if ctx.chance is not None:
+            data["robust"] = robust_json(ctx, kf)
+        if motions:
+            data["check"] = _check_json(report)
+        found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
+        return _Outcome.SOLVED
+
     for skel in tree.iter_skeletons():
         elapsed = time.perf_counter() - t_start
         if elapsed > time_limit_s:
@@ -962,53 +1046,31 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             band[i] = list(rel.band) if rel.band else None
         if pruned:
             continue
-        kf = solve_keyframes(ctx, skel, seed=seed, deadline=t_start + time_limit_s)
-        if kf is None:
+        outcome = attempt(skel, strat, band, 0)
+        if outcome is _Outcome.TIMEOUT:
             status = Status.TIMEOUT
             break
-        timing["nlp_build_s"] += kf.build_s
-        timing["nlp_solve_s"] += kf.solve_s
-        timing["nlps_solved"] += kf.nlps
-        deadline = t_start + time_limit_s
-        if not kf.ok and time.perf_counter() >= deadline:
-            status = Status.TIMEOUT
+        if outcome is _Outcome.NLP_FAILED:
+            retry.append((skel, strat, band))
+        if outcome is _Outcome.SOLVED and (not collect or len(found) >= limit):
             break
-        if not kf.ok:
-            tree.label_infeasible(tuple(skel))
-            tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
-            continue
-        values = record_values(kf)
-        motions_json = []
-        if motions and deadline - time.perf_counter() < kf.compile_s:
-            status = Status.TIMEOUT  # the motion NLP (larger) could not even be built
-            break
-        if motions:
-            specs = motion_specs(ctx, skel, kf, values)
-            mres, motions_json, report = _motions_checked(ctx, skel, kf, specs, values, band,
-                                                          timing, deadline)
-            if mres is None and (time.perf_counter() >= deadline or report == TIME_LIMIT):
+    else:
+        # nothing found: a second pass, while time is left. The skeletons whose keyframe NLP
+        # failed (a local failure, not a certificate) get more restarts, shortest first
+        # (measured on the two-arm cutting board, seed 9: every one of the first four
+        # restarts failed, restart 7 solved)
+        for skel, strat, band in retry if not found else ():
+            if found:
+                break
+            elapsed = time.perf_counter() - t_start
+            if elapsed > time_limit_s:
                 status = Status.TIMEOUT
                 break
-            if mres is None:
-                tried.append(Tried(strat, Status.INFEASIBLE, report))
-                tree.label_infeasible(tuple(skel))
-                continue
-        tried.append(Tried(strat, Status.SOLVED, ""))
-        t0 = time.perf_counter()
-        statics = {i: band.get(i) for i, a in enumerate(skel) if _forceful(a)}
-        # the bands are verified only while time is left (else reported as not verified)
-        full_band = verify_bands(ctx, kf, statics, deadline=deadline) \
-            if time.perf_counter() < deadline else {}
-        timing["nlp_solve_s"] += time.perf_counter() - t0
-        timing["nlps_solved"] += 2 * len(full_band)
-        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
-        if ctx.chance is not None:
-            data["robust"] = robust_json(ctx, kf)
-        if motions:
-            data["check"] = _check_json(report)
-        found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
-        if not collect or len(found) >= limit:
-            break
+            _say(ctx, f"[{elapsed:6.2f} s] second pass: {' ; '.join(strat)}")
+            outcome = attempt(skel, strat, band, RESTARTS)
+            if outcome is _Outcome.TIMEOUT:
+                status = Status.TIMEOUT
+                break
     timing["total_s"] = time.perf_counter() - t_start
     timing["search_s"] = timing["total_s"] - timing["nlp_build_s"] - timing["nlp_solve_s"]
     return found, tried, timing, status

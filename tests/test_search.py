@@ -1,0 +1,72 @@
+"""The search's restarts (``lgp_force.planner``): each restart starts somewhere new, and a
+skeleton whose keyframes failed every first-pass restart gets a second pass when nothing
+else was found."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+import domains.bottle as bottle
+import domains.cutting as cutting
+import lgp_force.planner as planner
+from lgp_force.plan import Status
+from skeletons import SkeletonTree
+from tests.checking import assert_executable
+
+
+def test_restarts_start_from_distinct_seeds(monkeypatch):
+    """Two-arm cutting, seed 8: the skeleton's random seed choices (which side of the
+    handle, which way round) drew the same start for restarts 0-2 before starts were made
+    distinct. Every phase-1 solve is replaced by a failure, so all restarts run."""
+    problem = cutting.problem("board-two-arm", seed=8)
+    wanted = ("hold(left, cucumber, board)", "pick_knife(right, knife, side)",
+              "press(right, knife, cucumber, left)", "slice(right, knife, cucumber, left)")
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
+    skel = next(s for s in tree.iter_skeletons()
+                if tuple(planner.action_str(a) for a in s) == wanted)
+    starts = []
+
+    def failing_phase(comp, x0, p, deadline, *args, **kwargs):
+        starts.append(np.array(x0, copy=True))
+        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, None,
+                                   False, "failed by the test", [], 0, 0)
+
+    monkeypatch.setattr(planner, "_solve_phase", failing_phase)
+    monkeypatch.setattr(planner._Compiled, "get", lambda self, active, deadline: None)
+    ctx = planner._context(problem, False)
+    kf = planner.solve_keyframes(ctx, skel, seed=8)
+    assert not kf.ok
+    ik = starts[:planner.RESTARTS]  # the last one is the kinematic start (restart 0's seed)
+    assert len(ik) == planner.RESTARTS
+    for i in range(len(ik)):
+        for j in range(i):
+            assert np.max(np.abs(ik[i] - ik[j])) > 1e-6, (i, j)
+
+
+def test_a_second_pass_solves_a_skeleton_whose_first_restarts_failed(monkeypatch):
+    """Every first-pass keyframe solve is made to fail: nothing is found in the tree, so the
+    second pass retries the failed skeletons with restarts 4 on, shortest first, and the
+    plan it finds replaces the first pass's failure in ``tried``."""
+    calls = []
+    orig = planner.solve_keyframes
+
+    def first_pass_fails(ctx, skel, **kw):
+        calls.append((tuple(planner.action_str(a) for a in skel), kw.get("first", 0)))
+        kf = orig(ctx, skel, **kw)
+        return replace(kf, ok=False, reason="failed by the test") if kw.get("first", 0) == 0 \
+            else kf
+
+    monkeypatch.setattr(planner, "solve_keyframes", first_pass_fails)
+    plan = planner.solve(bottle.problem("fixturing", seed=0), seed=0, max_depth=2)
+    assert plan.status is Status.SOLVED
+    firsts = [s for s, f in calls if f == 0]
+    seconds = [(s, f) for s, f in calls if f > 0]
+    assert seconds and all(f == planner.RESTARTS for _, f in seconds)
+    assert seconds[-1][0] == plan.strategy
+    # the second pass visits the failed skeletons in the first pass's order
+    assert [s for s, _ in seconds] == firsts[:len(seconds)]
+    assert not any(t.strategy == plan.strategy and t.status is Status.INFEASIBLE
+                   for t in plan.tried)
+    assert_executable(plan)
