@@ -149,14 +149,19 @@ class _Stopper(ca.Callback):
 
     * once ``time.perf_counter()`` passes ``deadline``: the planner's time limit is
       honoured to one iteration, whatever the build took;
-    * once the iterate is feasible (every constraint and bound within ``FEASIBLE_ABS``, in
-      the residuals' own units, as IPOPT's ``constr_viol_tol``) and has been for
-      ``STALL_WINDOW`` iterations in which the objective improved by less than
-      ``STALL_RTOL * (|f| + 1e-2)``. The objective is a regulariser (smoothness, distance
-      to the seed) or, robustly, the log success probability: a plan is judged by its
-      terms, and the caller re-checks every term at the returned point. Measured on the
-      nut's one-arm keyframes: IPOPT was feasible from iteration 49 on and spent the next
-      150 iterations with the barrier stuck at 6e-4 and the objective rising by 0.2 %;
+    * once the best feasible objective (over the iterates with every constraint and bound
+      within ``FEASIBLE_ABS``, in the residuals' own units, as IPOPT's
+      ``constr_viol_tol``) has improved by less than ``STALL_RTOL * (|f| + 1e-2)`` in the
+      last ``STALL_WINDOW`` iterations, feasible or not. The objective is a regulariser
+      (smoothness, distance to the seed) or, robustly, the log success probability: a
+      plan is judged by its terms, and the caller re-checks every term at the returned
+      point. Measured on the nut's one-arm keyframes: IPOPT was feasible from iteration
+      49 on and spent the next 150 iterations with the barrier stuck at 6e-4 and the
+      objective rising by 0.2 %; on its phase 2, it stepped out of the feasible set every
+      few iterations for 70 iterations while the objective changed by 3 % (a window
+      that restarted at every infeasible iterate never closed). ``returned_x`` gives the
+      best feasible iterate when the objective stalled or IPOPT's last iterate is
+      infeasible;
     * once it is hopeless: for ``STUCK_WINDOW`` iterations the least constraint violation
       has not fallen below ``STUCK_FACTOR`` times the least before them, and is still
       above ``STUCK_ABS``. A restart from another seed is cheaper (measured on the nut's
@@ -180,8 +185,9 @@ class _Stopper(ca.Callback):
         self.deadline = np.inf
         self.bounds = (np.full(nx, -np.inf), np.full(nx, np.inf), np.full(ng, -np.inf),
                        np.full(ng, np.inf))
-        self.history: list[float] = []  # objective at the feasible iterates of this run
+        self.history: list[float] = []  # best feasible objective so far, at every iterate
         self.violations: list[float] = []  # constraint violation at every iterate
+        self.best_f, self.best_x = np.inf, None  # the best feasible iterate
         self.stalled = self.stuck = False
         self.construct("stopper", {})
 
@@ -191,6 +197,7 @@ class _Stopper(ca.Callback):
                        np.asarray(lbg, float), np.asarray(ubg, float))
         self.history = []
         self.violations = []
+        self.best_f, self.best_x = np.inf, None
         self.stalled = self.stuck = False
 
     def named(self, stats: dict) -> dict:
@@ -233,8 +240,17 @@ class _Stopper(ca.Callback):
         viol = max(float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)),
                    float(np.max(lbg - g, initial=0.0)), float(np.max(g - ubg, initial=0.0)))
         self.violations.append(viol if viol == viol else np.inf)
+        f = float(arg[1])
+        if viol <= self.FEASIBLE_ABS and f == f and f < self.best_f:
+            self.best_f, self.best_x = f, x.copy()
+        self.history.append(self.best_f)
+        w = self.STALL_WINDOW
+        h = self.history
+        if len(h) > w and h[-w - 1] < np.inf and \
+                h[-w - 1] - h[-1] < self.STALL_RTOL * (abs(h[-1]) + 1e-2):
+            self.stalled = True
+            return [1.0]
         if not viol <= self.FEASIBLE_ABS:  # also NaN
-            self.history = []
             w = self.STUCK_WINDOW
             v = self.violations
             if len(v) > 2 * w:
@@ -242,15 +258,15 @@ class _Stopper(ca.Callback):
                 if recent > self.STUCK_ABS and recent > self.STUCK_FACTOR * min(v[:-w]):
                     self.stuck = True
                     return [1.0]
-            return [0.0]
-        f = float(arg[1])
-        self.history.append(f)
-        w = self.STALL_WINDOW
-        if len(self.history) > w and \
-                self.history[-w - 1] - f < self.STALL_RTOL * (abs(f) + 1e-2):
-            self.stalled = True
-            return [1.0]
         return [0.0]
+
+    def returned_x(self, x: np.ndarray) -> np.ndarray:
+        """The point a solve returns: the best feasible iterate when the objective stalled
+        or the last iterate is infeasible (IPOPT returns its last), else IPOPT's ``x``."""
+        if self.best_x is not None and (self.stalled or not self.violations or
+                                        not self.violations[-1] <= self.FEASIBLE_ABS):
+            return self.best_x
+        return x
 
 
 @dataclass(frozen=True)
@@ -300,7 +316,7 @@ class CompiledNLP:
         stats = self.callbacks[-1].named(self.solver.stats())
         self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
                      "lam_g": np.array(sol["lam_g"]).ravel()}
-        return np.array(sol["x"]).ravel(), stats
+        return self.callbacks[-1].returned_x(np.array(sol["x"]).ravel()), stats
 
     def solve_warm(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None,
                    deadline: float = np.inf):
@@ -319,7 +335,8 @@ class CompiledNLP:
         self.callbacks[-1].arm(deadline, lbx, ubx, self.lbg, self.ubg)
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
                      lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
-        return np.array(sol["x"]).ravel(), self.callbacks[-1].named(solver.stats())
+        return (self.callbacks[-1].returned_x(np.array(sol["x"]).ravel()),
+                self.callbacks[-1].named(solver.stats()))
 
     def kinematic_bounds(self) -> dict[str, np.ndarray]:
         """Constraint bounds with every statics row (``TermInfo.statics``) unbounded: the

@@ -299,18 +299,28 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
         if name in s1:
             x0[sl] = x1[s1[name]]
             frozen[sl] = True
-    for rec in records2:
-        for aux in rec.aux:
-            if f"q_{aux.robot}_k{rec.index}_{aux.role}" not in s2:
-                continue  # an earlier keyframe's configuration (a continued contact)
-            rm = ctx.robots[aux.robot]
-            q = x0[s2[f"q_{aux.robot}_k{rec.index}"]]
-            data = rm.model.createData()
-            pin.framesForwardKinematics(rm.model, data, q)
-            X = data.oMf[rm.frame_id(rm.ee_frame)]
-            axis = X.rotation[:, 2] if aux.seed_axis is None else aux.seed_axis
-            qa, _ = best_ik(rm, pin.SE3(X.rotation, X.translation - STANDOFF * axis), [q])
-            x0[s2[f"q_{aux.robot}_k{rec.index}_{aux.role}"]] = qa
+    seeded = [(rec, aux) for rec in records2 for aux in rec.aux
+              # not an earlier keyframe's configuration (a continued contact)
+              if f"q_{aux.robot}_k{rec.index}_{aux.role}" in s2]
+    if not seeded:
+        return x0, frozen
+    # each line's own direction at phase 1's solution (it depends on the keyframe, e.g. a
+    # tool's approach axis at the solved contact; measured on the nut: seeded along the
+    # axis of the IK target instead, the spanner's lines started 0.09 m off and phase 2
+    # took 100 iterations)
+    x_sx = ca.vertcat(*ws2.x)
+    p_sx = ca.vertcat(*ws2.p) if ws2.p else ca.SX(0, 1)
+    axes = ca.Function("aux_axes", [x_sx, p_sx],
+                       [ca.horzcat(*(ca.SX(aux.axis_W) for _, aux in seeded))])
+    axes_W = np.array(axes(x0, mu_values(ctx.problem, ws2))).reshape(3, -1, order="F")
+    for j, (rec, aux) in enumerate(seeded):
+        rm = ctx.robots[aux.robot]
+        q = x0[s2[f"q_{aux.robot}_k{rec.index}"]]
+        data = rm.model.createData()
+        pin.framesForwardKinematics(rm.model, data, q)
+        X = data.oMf[rm.frame_id(rm.ee_frame)]
+        qa, _ = best_ik(rm, pin.SE3(X.rotation, X.translation - STANDOFF * axes_W[:, j]), [q])
+        x0[s2[f"q_{aux.robot}_k{rec.index}_{aux.role}"]] = qa
     return x0, frozen
 
 

@@ -115,7 +115,7 @@ class AuxPose:
     opening: float
     touch: str | None  # object the hand shapes may touch on that segment
     carried: str | None  # object riding on the hand on that segment
-    seed_axis: np.ndarray | None = None  # world approach direction for the IK seed; None: z_T
+    axis_W: object = None  # the approach direction of its line (SX or DM, unit, world)
 
 
 @dataclass(frozen=True)
@@ -128,7 +128,6 @@ class _AuxSpec:
     carried: str | None
     X_TO: Pose | None = None
     touching: tuple = ()
-    seed_axis: np.ndarray | None = None  # numeric approach direction for seeding (None: z_T)
 
 
 @dataclass
@@ -309,7 +308,7 @@ class KeyframeTranslator:
 
     # -- approach and retreat -------------------------------------------------------
     def aux_pose(self, ws, k, name, rec, *, robot, role, q_k, axis_W, opening, touch,
-                 carried, seed_axis=None) -> ca.SX:
+                 carried) -> ca.SX:
         """A configuration with the TCP ``s`` (>= ``STANDOFF``) back along the contact's
         approach direction ``axis_W`` (unit, world; the TCP moves along +axis to make the
         contact) and the keyframe's orientation: ``p_T(q_a) = p_T(q_k) - s axis_W``,
@@ -328,7 +327,7 @@ class KeyframeTranslator:
         ws.ineq(f"{name}/{robot}_{role}_orientation_sign", ca.trace(E) - 2.0, k)
         ws.add_cost(f"{name}/{robot}_{role}_standoff", (s - STANDOFF) / STANDOFF, 0.01)
         ws.add_cost(f"{name}/{robot}_{role}_displacement", qa - q_k, 0.05)
-        rec.aux.append(AuxPose(robot, role, qa, opening, touch, carried, seed_axis))
+        rec.aux.append(AuxPose(robot, role, qa, opening, touch, carried, axis_W))
         return qa
 
     # -- collisions ----------------------------------------------------------------
@@ -508,7 +507,7 @@ class KeyframeTranslator:
                            margin=COLLISION_MARGIN)
         qa = self.aux_pose(ws, k, name, rec, robot=robot, role=spec.role, q_k=rec.q[robot],
                            axis_W=spec.axis_W, opening=spec.opening, touch=spec.touch,
-                           carried=spec.carried, seed_axis=spec.seed_axis)
+                           carried=spec.carried)
         q_aux = dict(q_cur)
         q_aux[robot] = qa
         objs, rules = states(qa)
@@ -550,8 +549,7 @@ class KeyframeTranslator:
             num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
             self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, st.pose, rec,
                                spec=st.grasp)
-            kf.aux.append(_AuxSpec(robot, "post", ca.DM(DOWN), opening[robot], None, oname,
-                                   seed_axis=DOWN))
+            kf.aux.append(_AuxSpec(robot, "post", ca.DM(DOWN), opening[robot], None, oname))
         else:
             st.held_by = robot
             w0 = ca.DM.zeros(6)
@@ -623,7 +621,7 @@ class KeyframeTranslator:
         num_pose[oname] = target
         # lowered onto the support: the pre-place pose is above it, object in hand
         kf.aux.append(_AuxSpec(robot, "pre", ca.DM(DOWN), opening[robot], None, oname,
-                               X_TO=st.X_TO, seed_axis=DOWN,
+                               X_TO=st.X_TO,
                                touching=((oname, on_object),) if on_object else ()))
         st.pose = X_WO
         st.rests_on = frozenset(support_bodies)
@@ -789,15 +787,14 @@ class KeyframeTranslator:
             # continued contact was made by the stroke (from the earlier keyframe's q), one
             # kept for the next action is not broken here
             axis = X_WC[1] @ ca.DM(tool.approach_J)
-            seed_axis = X_J_target.rotation @ np.asarray(tool.approach_J, float)
             roles = (("pre",) if prev is None else ()) + (("post",) if task.retreat else ())
             for role in roles:
                 kf.aux.append(_AuxSpec(robot, role, axis, opening[robot], None,
                                        tool.name, X_TO=tst.X_TO,
-                                       touching=((tool.name, oname),), seed_axis=seed_axis))
+                                       touching=((tool.name, oname),)))
             if prev is not None:
                 rec.aux.append(AuxPose(robot, "pre", prev[2], opening[robot], None, tool.name,
-                                       seed_axis))
+                                       axis))
             st.last_task = (X_WF, X_WC, q_cur[robot])
         if grip is not None:
             ws.add_cost(f"{name}/grip_{robot}", (grip - gr.grip_max) / gr.grip_max, 0.01)

@@ -39,6 +39,31 @@ def test_a_feasible_iterate_still_improving_goes_on():
     assert not any(_iterate(s, [0.0], 0.99 ** i, [0.5]) for i in range(100))
 
 
+def test_infeasible_iterates_between_feasible_ones_do_not_restart_the_stall_window():
+    """IPOPT often steps out of the feasible set and back (measured on the nut's phase 2:
+    the violation rose above 1e-7 every few iterations for 70 iterations while the
+    objective changed 3 %). The window counts the best feasible objective, so it stops;
+    the point returned is that best feasible iterate, not IPOPT's last (infeasible) one."""
+    s = _stopper()
+    w = _Stopper.STALL_WINDOW
+    stops = []
+    for i in range(w + 1):
+        g = 0.5 if i % 2 == 0 else -1e-3  # every odd iterate violates g >= 0
+        stops.append(_iterate(s, [0.01 * i], 1.0 - 1e-6 * i, [g]))
+    assert stops == [False] * w + [True] and s.stalled
+    best = s.returned_x(np.array([123.0]))
+    assert best == [0.01 * w] and s.best_f == 1.0 - 1e-6 * w
+
+
+def test_the_last_iterate_is_returned_when_it_is_feasible_and_not_stalled():
+    s = _stopper()
+    _iterate(s, [0.2], 1.0, [0.5])
+    _iterate(s, [0.3], 0.5, [0.5])
+    assert s.returned_x(np.array([0.3])) == [0.3]
+    _iterate(s, [0.4], 0.1, [-1.0])  # infeasible last iterate: the best feasible one
+    assert s.returned_x(np.array([0.4])) == [0.3]
+
+
 def test_an_infeasible_run_that_does_not_halve_its_violation_is_stopped():
     s = _stopper()
     w = _Stopper.STUCK_WINDOW
