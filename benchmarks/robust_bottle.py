@@ -6,7 +6,9 @@
 The bottle's ``robust`` setting (one arm, no vise; table, blue and red mat with uncertain
 friction, ``domains/bottle/problems.py``), a random bottle pose per seed. For the nominal
 planner and each threshold P (``--min-success``): the fixture chosen, the planning time
-(robust / nominal, same run), the analytic success probability and the Monte-Carlo one
+(robust / nominal, same run; and robust / the nominal plan of the robust plan's own
+strategy: the same scene with the surfaces it passed over made nominally too slippery),
+the analytic success probability and the Monte-Carlo one
 (``lgp_force.montecarlo``, 10^4 samples, from the plan JSON). Writes ``<out>.json``,
 ``<out>.md`` and ``<out>.png`` (stacked bars of the chosen surface, times, probabilities).
 One Dask task per (seed, threshold) (``lgp_force.sweep``: a LocalCluster of
@@ -51,6 +53,18 @@ def run_case(case: dict) -> dict:
         mc = monte_carlo(d, n=10_000, seed=seed)
         row["p_mc"], row["p_mc_se"] = mc.fraction, mc.standard_error
         row["p_analytic"] = d["robust"]["p_success"] if "robust" in d else None
+        if P is not None:
+            # the nominal planner on the same scene with each surface this plan passed over
+            # nominally too slippery (mu 0.1: pruned by the relaxation's certificate, as the
+            # robust search pruned it), so it plans the same strategy: the robust plan's
+            # cost over the nominal one of its own strategy
+            rejected = SURFACES[:SURFACES.index(row["surface"])]
+            same = bottle.problem("robust", seed=seed, overrides={
+                f"friction.bottle.{s}": 0.1 for s in rejected})
+            t = time.perf_counter()
+            ref = lgp_force.solve(same, seed=seed)
+            row["same_strategy_s"] = time.perf_counter() - t
+            row["same_strategy"] = ref.solved and ref.strategy == plan.strategy
     return row
 
 
@@ -78,8 +92,9 @@ def main():
     machine += f"; {info.workers} Dask workers x {info.threads_per_worker} thread"
     lines = [f"machine: {machine}", "",
              "| threshold | table | blue mat | red mat | unsolved | median time [s] | "
-             "time / nominal | P analytic (median) | P Monte-Carlo (median) | pass check |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "time / nominal | time / nominal, same strategy | P analytic (median) | "
+             "P Monte-Carlo (median) | pass check |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     nominal = {r["seed"]: r["time_s"] for r in rows if r["threshold"] is None}
     summary = []
     for P in THRESHOLDS:
@@ -89,13 +104,17 @@ def main():
         pa = [r["p_analytic"] for r in rs if r.get("p_analytic") is not None]
         pm = [r["p_mc"] for r in rs if "p_mc" in r]
         ok = sum(r.get("check_ok", False) for r in rs)
+        same = [r["time_s"] / r["same_strategy_s"] for r in rs if r.get("same_strategy")]
+        same_ratio = statistics.median(same) if same else 1.0
         summary.append({"threshold": P, "counts": {s: c[s] for s in SURFACES},
                         "median_s": statistics.median(r["time_s"] for r in rs),
-                        "ratio": ratio})
+                        "ratio": ratio, "ratio_same_strategy": same_ratio,
+                        "same_strategy_runs": len(same) if P is not None else len(rs)})
         lines.append(
             f"| {'nominal' if P is None else P} | {c['table']} | {c['blue_mat']} | "
             f"{c['red_mat']} | {c[None]} | {statistics.median(r['time_s'] for r in rs):.2f} | "
-            f"{ratio:.2f} | {statistics.median(pa) if pa else float('nan'):.4f} | "
+            f"{ratio:.2f} | {same_ratio:.2f} ({len(same) if P is not None else len(rs)}) | "
+            f"{statistics.median(pa) if pa else float('nan'):.4f} | "
             f"{statistics.median(pm) if pm else float('nan'):.4f} | {ok}/{len(rs)} |")
     text = "\n".join(lines)
     print(text)

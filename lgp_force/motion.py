@@ -28,7 +28,7 @@ only if the solution brings them close (``PairScreen``).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -37,8 +37,9 @@ import pinocchio as pin
 from lgp_force import mechanics as mech
 from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
 from lgp_force.frames import compose, const, in_frame, move_wrench
+from lgp_force.ik import solve_ik
 from lgp_force.kinematics import GRAVITY_W
-from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
+from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, TermKind, compile_nlp
 
 MOTION_MARGIN = 0.005  # [m]
 #: largest joint step of one segment [rad]; with midpoint checks: shapes checked every 0.1
@@ -170,24 +171,25 @@ def _tcp(rm, q) -> pin.SE3:
     return data.oMf[rm.frame_id(rm.ee_frame)]
 
 
-def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
-                  split: dict[int, int] | None = None,
-                  options: SolveOptions = MOTION_OPTIONS,
-                  deadline: float = np.inf) -> MotionResult:
-    """Solve every motion of a plan in one NLP (see the module docstring). ``split``: motion
-    index -> how many times its segments were doubled by repair. Building stops when
-    ``deadline`` (``time.perf_counter()`` seconds) passes; IPOPT gets ``options``'s
-    ``max_wall_time``."""
-    t0 = time.perf_counter()
-    if not specs:
-        return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
-    split = split or {}
+def _slice(ws: NLPWorkspace, name: str) -> slice:
+    i = 0
+    for n, v in zip(ws.x_names, ws.x, strict=True):
+        if n == name:
+            return slice(i, i + v.numel())
+        i += v.numel()
+    raise KeyError(name)
+
+
+def _build_motions(problem, robots, kin, specs: list[MotionSpec], indices, split: dict,
+                   deadline: float) -> tuple[NLPWorkspace, dict[int, list]] | None:
+    """The terms of the motions ``indices`` (their tags and keyframe fields keep the motion
+    index) in a new workspace; None when ``deadline`` passes."""
     ws = NLPWorkspace()
-    waypoints = []
-    for m_i, spec in enumerate(specs):
+    waypoints = {}
+    for m_i in indices:
+        spec = specs[m_i]
         if time.perf_counter() > deadline:
-            return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
-                                TIME_LIMIT_REASON)
+            return None
         rm = robots[spec.robot]
         n = segment_count(spec, split.get(m_i, 0))
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
@@ -195,6 +197,10 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         for t in range(1, n):
             s = t / n
             q0 = (1 - s) * spec.q_start + s * spec.q_end
+            if spec.line:  # on the TCP line already (IK from the joint interpolation)
+                q_ik, err = solve_ik(rm, pin.SE3(X_b.rotation, (1 - s) * X_a.translation +
+                                                 s * X_b.translation), q0, tol=1e-12, iters=50)
+                q0 = q_ik if err < 1e-10 else q0
             qs.append(ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
                              q0))
         path = [ca.DM(spec.q_start), *qs, ca.DM(spec.q_end)]
@@ -214,8 +220,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
 
         for t, qv in enumerate(qs, start=1):
             if time.perf_counter() > deadline:
-                return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
-                                    TIME_LIMIT_REASON)
+                return None
             place(f"m{m_i}/t{t}", qv)
             if spec.line:
                 _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
@@ -227,11 +232,86 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
             ws.ineq(f"m{m_i}/s{t}/step", ca.vertcat(MAX_STEP - step, MAX_STEP + step), m_i,
                     scale=MAX_STEP)
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
-        waypoints.append(qs)
-    if time.perf_counter() > deadline:
-        return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
-                            TIME_LIMIT_REASON)
+        waypoints[m_i] = qs
+    return ws, waypoints
+
+
+def _settled(ws: NLPWorkspace, screen: PairScreen, x0: np.ndarray) -> set[int]:
+    """The motions whose warm start (the straight joint line between their ends) already
+    satisfies every one of their terms: each inequality >= 0, each equality within 1e-9,
+    every distance pair (active or not) at its margin, the waypoints within the joint
+    bounds. Such a motion is its own solution: with its ends fixed, the straight joint line
+    minimises the sum of squared steps exactly, so the NLP would only return it."""
+    x_sx = ca.vertcat(*ws.x)
+    g = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
+    scale = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
+    gv, sv = (np.array(v).ravel() for v in ca.Function("motion_terms", [x_sx], [g, scale])(x0))
+    bad: set[int] = {k for _, _, _, k in screen.violated(x0, tol=0.0)}
+    i = 0
+    for t in ws.terms:
+        r = gv[i:i + t.size]
+        if (t.kind is TermKind.EQ and np.max(np.abs(r)) > 1e-9) or \
+                (t.kind is not TermKind.EQ and np.min(r / (np.abs(sv[i:i + t.size]) + 1e-12)) < 0):
+            bad.add(t.keyframe)
+        i += t.size
+    lbx, ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
+    j = 0
+    keys = {}
+    for name, v in zip(ws.x_names, ws.x, strict=True):
+        m_i = int(name.split("_")[1][1:])  # q_m<i>_t<t>
+        if np.any(x0[j:j + v.numel()] < lbx[j:j + v.numel()]) or \
+                np.any(x0[j:j + v.numel()] > ubx[j:j + v.numel()]):
+            bad.add(m_i)
+        keys[m_i] = None
+        j += v.numel()
+    return set(keys) - bad
+
+
+def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
+                  split: dict[int, int] | None = None,
+                  options: SolveOptions = MOTION_OPTIONS,
+                  deadline: float = np.inf) -> MotionResult:
+    """Solve every motion of a plan in one NLP (see the module docstring). ``split``: motion
+    index -> how many times its segments were doubled by repair. Building stops when
+    ``deadline`` (``time.perf_counter()`` seconds) passes; IPOPT gets ``options``'s
+    ``max_wall_time``.
+
+    A motion whose straight joint line already satisfies all its terms (``_settled``) stays
+    out of the NLP, unless the dense check has split it (a collision between its check
+    points: the NLP must move it). Measured on the nut's one-arm plans: 3 or 4 of the 4
+    transits were settled, a third to two thirds of the waypoints."""
+    t0 = time.perf_counter()
+    if not specs:
+        return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
+    split = split or {}
+    timeout = MotionResult(False, [], np.inf, 0, 0.0, 0.0, TIME_LIMIT_REASON)
+    built = _build_motions(problem, robots, kin, specs, range(len(specs)), split, deadline)
+    if built is None:
+        return replace(timeout, build_s=time.perf_counter() - t0)
+    ws, waypoints = built
     screen = PairScreen(ws)
+    x_start = np.concatenate(ws.x0)
+    settled = {m for m in _settled(ws, screen, x_start) if not split.get(m, 0)}
+    fixed_paths = {m: np.vstack([specs[m].q_start, *(x_start[_slice(ws, f"q_m{m}_t{t}")]
+                                                      for t in range(1, len(waypoints[m]) + 1)),
+                                 specs[m].q_end]) for m in settled}
+    d_settled = np.inf  # the settled motions' least clearance beyond the margin
+    if settled and screen.pairs:
+        d = screen.distances(x_start, ACTIVE_DISTANCE) - screen.margins
+        mask = np.array([k in settled for _, _, _, k in screen.pairs])
+        d_settled = float(np.min(d[mask], initial=np.inf))
+    rest = [m for m in range(len(specs)) if m not in settled]
+    if not rest:
+        return MotionResult(True, [fixed_paths[m] for m in range(len(specs))], d_settled, 0,
+                            time.perf_counter() - t0, 0.0)
+    if settled:
+        built = _build_motions(problem, robots, kin, specs, rest, split, deadline)
+        if built is None:
+            return replace(timeout, build_s=time.perf_counter() - t0)
+        ws, waypoints = built
+        screen = PairScreen(ws)
+    if time.perf_counter() > deadline:
+        return replace(timeout, build_s=time.perf_counter() - t0)
     all_pairs = list(ws.pairs)
     ws.pairs = screen.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
     # the solver's construction cannot be interrupted: measured, it takes up to three times
@@ -262,6 +342,9 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     parts = nlp.split(x)
     paths = []
     for m_i, spec in enumerate(specs):
+        if m_i in fixed_paths:
+            paths.append(fixed_paths[m_i])
+            continue
         inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, len(waypoints[m_i]) + 1)]
         paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
     margins = nlp.term_margins(x, np.zeros(0))
@@ -275,5 +358,6 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     reason = "" if ok else (f"worst motion term {worst[1]} ({worst[0]:+.3g})" if
                             worst[0] < -1e-5 else f"{len(bad)} collision pairs violated, "
                             f"e.g. {bad[0][0]}|{bad[0][1]}" if bad else stats["return_status"])
-    return MotionResult(ok, paths, float(np.min(d_all - screen.margins)) if all_pairs
-                        else np.inf, iters, t1 - t0, t2 - t1, reason, failing)
+    d_min = float(np.min(d_all - screen.margins)) if all_pairs else np.inf
+    return MotionResult(ok, paths, min(d_min, d_settled), iters, t1 - t0, t2 - t1, reason,
+                        failing)
