@@ -1,0 +1,101 @@
+"""Motions that stay out of the motion NLP (``lgp_force.motion._settled``): a transit whose
+straight joint line already satisfies every term is returned as that line, an approach
+line seeded by IK is on its TCP line; a motion in collision, or one the dense check split,
+goes through the NLP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import domains.bottle as bottle
+import lgp_force.motion as motion
+import lgp_force.planner as planner
+from lgp_force.robot import MAX_OPENING_M
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    return planner._context(bottle.problem("fixturing", without=("second_arm",), seed=0),
+                            False)
+
+
+def _tcp(rm, q) -> pin.SE3:
+    data = rm.model.createData()
+    pin.framesForwardKinematics(rm.model, data, np.asarray(q, float))
+    return data.oMf[rm.frame_id(rm.ee_frame)]
+
+
+def _transit(rm, q_start, q_end, bodies=None, phase="transit"):
+    return motion.MotionSpec("left", -1, phase, np.asarray(q_start, float),
+                             np.asarray(q_end, float), {}, dict(bodies or {}), MAX_OPENING_M,
+                             frozenset())
+
+
+def _solve(ctx, specs, monkeypatch, *, nlp_allowed, split=None):
+    built = []
+    orig = motion.compile_nlp
+
+    def counting(ws, **kw):
+        built.append(len(ws.x))
+        return orig(ws, **kw)
+
+    monkeypatch.setattr(motion, "compile_nlp", counting)
+    res = motion.solve_motions(ctx.problem, ctx.robots, ctx.kin, specs, split=split)
+    assert bool(built) is nlp_allowed, built
+    return res
+
+
+def test_a_clear_transit_is_its_straight_joint_line_without_an_nlp(ctx, monkeypatch):
+    rm = ctx.robots["left"]
+    q_end = rm.q_home + np.array([0.4, 0.1, 0.0, 0.2, 0.0, -0.1, 0.3])
+    res = _solve(ctx, [_transit(rm, rm.q_home, q_end)], monkeypatch, nlp_allowed=False)
+    assert res.ok and res.iterations == 0 and res.min_distance >= 0.0
+    path = res.paths[0]
+    s = np.linspace(0.0, 1.0, len(path))[:, None]
+    assert np.max(np.abs(path - ((1 - s) * rm.q_home + s * q_end))) < 1e-12
+
+
+def test_an_approach_line_is_seeded_on_its_tcp_line(ctx, monkeypatch):
+    rm = ctx.robots["left"]
+    q_end = rm.q_home
+    X_end = _tcp(rm, q_end)
+    back = pin.SE3(X_end.rotation, X_end.translation - 0.05 * X_end.rotation[:, 2])
+    q_start, err = planner.best_ik(rm, back, [q_end])
+    assert err < 1e-6
+    res = _solve(ctx, [_transit(rm, q_start, q_end, phase="approach")], monkeypatch,
+                 nlp_allowed=False)
+    assert res.ok
+    X_a = _tcp(rm, q_start)
+    path = res.paths[0]
+    for t, q in enumerate(path[1:-1], start=1):
+        s = t / (len(path) - 1)
+        X = _tcp(rm, q)
+        target = (1 - s) * X_a.translation + s * X_end.translation
+        assert np.linalg.norm(X.translation - target) < 1e-9
+        assert np.linalg.norm(pin.log3(X.rotation.T @ X_end.rotation)) < 1e-9
+
+
+def test_a_transit_through_a_body_goes_through_the_nlp_and_clears_it(ctx, monkeypatch):
+    """The bottle stands where the straight joint line's middle puts the hand: the warm
+    start collides, so the NLP moves the motion around it."""
+    rm = ctx.robots["left"]
+    q_end = rm.q_home + np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    X_mid = _tcp(rm, 0.5 * (rm.q_home + q_end))
+    bottle_pose = pin.SE3(np.eye(3), X_mid.translation - np.array([0.0, 0.0, 0.10]))
+    spec = _transit(rm, rm.q_home, q_end, bodies={"bottle": bottle_pose})
+    res = _solve(ctx, [spec], monkeypatch, nlp_allowed=True)
+    assert res.ok and res.iterations > 0 and res.min_distance >= -1e-5
+    s = np.linspace(0.0, 1.0, len(res.paths[0]))[:, None]
+    straight = (1 - s) * rm.q_home + s * q_end
+    assert np.max(np.abs(res.paths[0] - straight)) > 1e-3
+
+
+def test_a_motion_the_dense_check_split_is_not_settled(ctx, monkeypatch):
+    rm = ctx.robots["left"]
+    q_end = rm.q_home + np.array([0.4, 0.1, 0.0, 0.2, 0.0, -0.1, 0.3])
+    res = _solve(ctx, [_transit(rm, rm.q_home, q_end)], monkeypatch, nlp_allowed=True,
+                 split={0: 1})
+    assert res.ok
+
