@@ -591,15 +591,21 @@ class PairScreen:
         rng = np.random.default_rng(0)
         x0 = np.concatenate([np.ravel(v) for v in self.ws.x0]) if self.ws.x0 else np.zeros(0)
         c, R, _ = self._bounds(x0 + rng.uniform(-0.5, 0.5, x0.size))
-        keys = [(_shape_key(g), tuple(np.round(c[i], 9)), tuple(np.round(R[i].ravel(), 9)))
-                for i, g in enumerate(self._cg)]
-        best: dict[tuple, int] = {}
-        for i, (ga, gb) in enumerate(zip(self._ga, self._gb, strict=True)):
-            key = tuple(sorted((keys[ga], keys[gb])))
-            j = best.get(key)
-            if j is None or self.margins[i] > self.margins[j]:
-                best[key] = i
-        keep = np.array(sorted(best.values()), dtype=int)
+        shapes: dict[tuple, int] = {}
+        sid = np.array([shapes.setdefault(_shape_key(g), len(shapes)) for g in self._cg])
+        # one id per body (shape, position, orientation); one key per unordered pair of ids
+        _, body = np.unique(np.column_stack([sid, np.round(c, 9),
+                                             np.round(R.reshape(-1, 9), 9)]),
+                            axis=0, return_inverse=True)
+        body = body.ravel()
+        a, b = body[self._ga], body[self._gb]
+        key = np.minimum(a, b) * (int(body.max()) + 1) + np.maximum(a, b)
+        # per key the largest margin, the first pair among equal ones
+        n = len(self.pairs)
+        order = np.lexsort((np.arange(n), -self.margins, key))
+        first = np.ones(n, dtype=bool)
+        first[1:] = key[order][1:] != key[order][:-1]
+        keep = np.sort(order[first])
         if keep.size == len(self.pairs):
             return
         self.pairs = [self.pairs[i] for i in keep]
