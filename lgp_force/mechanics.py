@@ -160,6 +160,9 @@ def transport_wrench(w_B: Expr, R_AB: Expr, p_AB: Expr) -> Expr:
     p = _vec(p_AB, cm)
     _check_len("w_B", w, 6)
     _check_len("p_AB", p, 3)
+    if cm:  # whole-matrix operations: one casadi call each instead of 30 scalar ones
+        f = ca.mtimes(R, w[0:3])
+        return ca.vertcat(f, ca.mtimes(R, w[3:6]) + ca.cross(p, f))
     f_A = _matvec3(R, [w[0], w[1], w[2]])
     t_rot = _matvec3(R, [w[3], w[4], w[5]])
     pxf = _cross([p[0], p[1], p[2]], f_A)
@@ -431,6 +434,14 @@ def cone_hull_residuals(
     tn = _scalar(tau_n, cm)
     mu_ = _scalar(mu, cm)
     lam_ij = _lam_getter(lam, k, m)
+    if cm:  # whole-matrix operations (one casadi call each): L k x m, corner-major
+        lam_ = lam if _is_ca(lam) else ca.DM(np.asarray(lam, dtype=float))
+        L = lam_ if lam_.shape == (k, m) else ca.reshape(ca.vec(lam_), m, k).T
+        S = ca.mtimes(L, ca.DM(d))  # (sum_j lambda_ij d_j) per corner, k x 2
+        fx, fy = mu_ * Nv * S[:, 0], mu_ * Nv * S[:, 1]
+        eq = ca.vertcat(ca.sum1(fx) - ft[0], ca.sum1(fy) - ft[1],
+                        ca.sum1(P[:, 0] * fy - P[:, 1] * fx) - tn)
+        return eq, {"lambda": ca.vec(L.T), "lambda_sum": 1.0 - ca.sum2(L), "normal": Nv}
 
     fx_sum: Expr = 0.0
     fy_sum: Expr = 0.0

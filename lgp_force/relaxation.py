@@ -109,14 +109,28 @@ class _Lifter:
         P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
         lb, ub = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
         x0 = np.concatenate(ws.x0)
-        w = ca.SX(w)
+        w = ca.vec(ca.SX(w))
+        J = ca.jacobian(w, X)
+        if not ca.depends_on(J, X):
+            return w  # linear: nothing to lift
+        # every row's Hessian at once: d vec(J) / dx, rows c + nw j -> H_c[j, :]
+        HJ = ca.jacobian(ca.vec(J), X)
+        nw, n = w.numel(), X.numel()
+        quadratic = not ca.depends_on(HJ, X)
+        H_all = np.array(ca.Function("h", [X, P], [ca.densify(HJ)])(
+            x0, np.zeros(P.numel()))).reshape(n, nw, n).transpose(1, 0, 2) if quadratic \
+            else None
         rows = []
-        for c in range(w.numel()):
+        for c in range(nw):
             wc = w[c]
-            H = ca.hessian(wc, X)[0]
-            if ca.depends_on(H, X):
-                raise NotConicError(f"{label}: wrench row {c} is not quadratic")
-            Hn = np.array(ca.Function("h", [X, P], [ca.densify(H)])(x0, np.zeros(P.numel())))
+            if not quadratic:
+                H = ca.hessian(wc, X)[0]
+                if ca.depends_on(H, X):
+                    raise NotConicError(f"{label}: wrench row {c} is not quadratic")
+                Hn = np.array(ca.Function("h", [X, P], [ca.densify(H)])(x0,
+                                                                       np.zeros(P.numel())))
+            else:
+                Hn = H_all[c]
             if np.any(np.abs(np.diag(Hn)) > 1e-12):
                 raise NotConicError(f"{label}: wrench row {c} has a square of a variable")
             for i, j in zip(*np.nonzero(np.triu(np.abs(Hn) > 1e-12, 1)), strict=True):
