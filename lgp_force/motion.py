@@ -22,7 +22,9 @@ segment (<= 0.02 rad) and, where a sample is in collision, halves that motion's 
 again (``solve_motions(..., split=...)``): a dense check with repair. Cost: the sum of
 squared joint steps (smoothness, path length). All motions of a plan are ONE NLP with ONE
 batched distance Callback; pairs farther than ``ACTIVE_DISTANCE`` at the warm start join
-only if the solution brings them close (``PairScreen``).
+only if the solution brings them close (``PairScreen``). A motion whose warm start (the
+straight joint line; on approach / retreat, IK waypoints on the TCP line) already satisfies
+every one of its terms is settled and stays out of the NLP (``_settled``).
 """
 
 from __future__ import annotations
