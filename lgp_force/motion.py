@@ -173,25 +173,26 @@ def _tcp(rm, q) -> pin.SE3:
     return data.oMf[rm.frame_id(rm.ee_frame)]
 
 
-def _slice(ws: NLPWorkspace, name: str) -> slice:
-    i = 0
-    for n, v in zip(ws.x_names, ws.x, strict=True):
-        if n == name:
-            return slice(i, i + v.numel())
-        i += v.numel()
-    raise KeyError(name)
+@dataclass(frozen=True)
+class _Span:
+    """Where one motion's entries sit in the workspace lists (``[start, stop)`` of its
+    variables, terms and costs; its distance pairs carry its index as their keyframe)."""
+
+    x: tuple[int, int]
+    terms: tuple[int, int]
+    cost: tuple[int, int]
 
 
-def _build_motions(problem, robots, kin, specs: list[MotionSpec], indices, split: dict,
-                   deadline: float) -> tuple[NLPWorkspace, dict[int, list]] | None:
-    """The terms of the motions ``indices`` (their tags and keyframe fields keep the motion
-    index) in a new workspace; None when ``deadline`` passes."""
+def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
+                   deadline: float) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
+    """The terms of every motion (tags and keyframe fields: the motion index) in a new
+    workspace, and each motion's span in it; None when ``deadline`` passes."""
     ws = NLPWorkspace()
-    waypoints = {}
-    for m_i in indices:
-        spec = specs[m_i]
+    spans = {}
+    for m_i, spec in enumerate(specs):
         if time.perf_counter() > deadline:
             return None
+        x0_, t0_, c0_ = len(ws.x), len(ws.terms), len(ws.cost)
         rm = robots[spec.robot]
         n = segment_count(spec, split.get(m_i, 0))
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
@@ -234,11 +235,35 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], indices, split
             ws.ineq(f"m{m_i}/s{t}/step", ca.vertcat(MAX_STEP - step, MAX_STEP + step), m_i,
                     scale=MAX_STEP)
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
-        waypoints[m_i] = qs
-    return ws, waypoints
+        spans[m_i] = _Span((x0_, len(ws.x)), (t0_, len(ws.terms)), (c0_, len(ws.cost)))
+    return ws, spans
 
 
-def _settled(ws: NLPWorkspace, screen: PairScreen, x0: np.ndarray) -> set[int]:
+def _subset(ws: NLPWorkspace, spans: dict[int, _Span], keep: list[int]) -> NLPWorkspace:
+    """A workspace of the motions ``keep`` only: their variables, terms, costs and distance
+    pairs, the geometries those pairs name and the pose sources of those geometries (the
+    motions are independent blocks: no term of one involves another's variables)."""
+    out = NLPWorkspace()
+    for m in keep:  # one g and one g_scale entry per term
+        sp = spans[m]
+        for name in ("x", "x_names", "x_scale", "lbx", "ubx", "x0"):
+            getattr(out, name).extend(getattr(ws, name)[sp.x[0]:sp.x[1]])
+        out.x_roles.update({n: ws.x_roles[n] for n in ws.x_names[sp.x[0]:sp.x[1]]})
+        out.g.extend(ws.g[sp.terms[0]:sp.terms[1]])
+        out.g_scale.extend(ws.g_scale[sp.terms[0]:sp.terms[1]])
+        out.terms.extend(ws.terms[sp.terms[0]:sp.terms[1]])
+        out.cost.extend(ws.cost[sp.cost[0]:sp.cost[1]])
+    kept = set(keep)
+    out.pairs = [pr for pr in ws.pairs if pr[3] in kept]
+    names = {n for a, b, _, _ in out.pairs for n in (a, b)}
+    out.geometries = {n: g for n, g in ws.geometries.items() if n in names}
+    sources = {g.source for g in out.geometries.values() if g.source is not None}
+    out.source_exprs = {k: e for k, e in ws.source_exprs.items() if k in sources}
+    return out
+
+
+def _settled(ws: NLPWorkspace, spans: dict[int, _Span], screen: PairScreen,
+             x0: np.ndarray) -> set[int]:
     """The motions whose warm start (the straight joint line between their ends) already
     satisfies every one of their terms: each inequality >= 0, each equality within 1e-9,
     every distance pair (active or not) at its margin, the waypoints within the joint
@@ -257,16 +282,12 @@ def _settled(ws: NLPWorkspace, screen: PairScreen, x0: np.ndarray) -> set[int]:
             bad.add(t.keyframe)
         i += t.size
     lbx, ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
-    j = 0
-    keys = {}
-    for name, v in zip(ws.x_names, ws.x, strict=True):
-        m_i = int(name.split("_")[1][1:])  # q_m<i>_t<t>
-        if np.any(x0[j:j + v.numel()] < lbx[j:j + v.numel()]) or \
-                np.any(x0[j:j + v.numel()] > ubx[j:j + v.numel()]):
+    offsets = np.cumsum([0] + [v.numel() for v in ws.x])
+    for m_i, sp in spans.items():
+        sl = slice(offsets[sp.x[0]], offsets[sp.x[1]])
+        if np.any(x0[sl] < lbx[sl]) or np.any(x0[sl] > ubx[sl]):
             bad.add(m_i)
-        keys[m_i] = None
-        j += v.numel()
-    return set(keys) - bad
+    return set(spans) - bad
 
 
 def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
@@ -287,16 +308,16 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
     split = split or {}
     timeout = MotionResult(False, [], np.inf, 0, 0.0, 0.0, TIME_LIMIT_REASON)
-    built = _build_motions(problem, robots, kin, specs, range(len(specs)), split, deadline)
+    built = _build_motions(problem, robots, kin, specs, split, deadline)
     if built is None:
         return replace(timeout, build_s=time.perf_counter() - t0)
-    ws, waypoints = built
+    ws, spans = built
     screen = PairScreen(ws)
     x_start = np.concatenate(ws.x0)
-    settled = {m for m in _settled(ws, screen, x_start) if not split.get(m, 0)}
-    fixed_paths = {m: np.vstack([specs[m].q_start, *(x_start[_slice(ws, f"q_m{m}_t{t}")]
-                                                      for t in range(1, len(waypoints[m]) + 1)),
-                                 specs[m].q_end]) for m in settled}
+    settled = {m for m in _settled(ws, spans, screen, x_start) if not split.get(m, 0)}
+    fixed_paths = {m: np.vstack([specs[m].q_start,
+                                 *ws.x0[spans[m].x[0]:spans[m].x[1]], specs[m].q_end])
+                   for m in settled}
     d_settled = np.inf  # the settled motions' least clearance beyond the margin
     if settled and screen.pairs:
         d = screen.distances(x_start, ACTIVE_DISTANCE) - screen.margins
@@ -307,10 +328,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         return MotionResult(True, [fixed_paths[m] for m in range(len(specs))], d_settled, 0,
                             time.perf_counter() - t0, 0.0)
     if settled:
-        built = _build_motions(problem, robots, kin, specs, rest, split, deadline)
-        if built is None:
-            return replace(timeout, build_s=time.perf_counter() - t0)
-        ws, waypoints = built
+        ws = _subset(ws, spans, rest)
         screen = PairScreen(ws)
     if time.perf_counter() > deadline:
         return replace(timeout, build_s=time.perf_counter() - t0)
@@ -347,7 +365,8 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         if m_i in fixed_paths:
             paths.append(fixed_paths[m_i])
             continue
-        inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, len(waypoints[m_i]) + 1)]
+        n_inner = spans[m_i].x[1] - spans[m_i].x[0]
+        inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, n_inner + 1)]
         paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
     margins = nlp.term_margins(x, np.zeros(0))
     worst = min(((float(np.min(m)), t.name) for t, m in margins), default=(np.inf, ""))
