@@ -35,11 +35,12 @@ def solve_ik(robot: RobotModel, X_target: pin.SE3, q0: np.ndarray, *, iters: int
     return q, err
 
 
-def best_ik(robot: RobotModel, X_target: pin.SE3, starts: list[np.ndarray]):
-    """Run ``solve_ik`` from several starts and keep the best (lowest error)."""
+def best_ik(robot: RobotModel, X_target: pin.SE3, starts: list[np.ndarray], **kw):
+    """Run ``solve_ik`` (options ``kw``) from several starts and keep the best (lowest
+    error); stops at the first start that reaches 1e-4."""
     best = None
     for q0 in starts:
-        q, e = solve_ik(robot, X_target, q0)
+        q, e = solve_ik(robot, X_target, q0, **kw)
         if best is None or e < best[1]:
             best = (q, e)
         if e < 1e-4:

@@ -279,10 +279,24 @@ class SolveOptions:
 
 
 @dataclass
-class CompiledNLP:
-    """The built NLP: solver plus functions to evaluate terms at a solution."""
+class _Solver:
+    """What ``CompiledNLP`` builds on its first solve: IPOPT and its derivatives."""
 
     solver: ca.Function
+    callbacks: list  # Python references to every Callback (CasADi does not own them)
+    problem: dict  # the nlpsol dict (MX)
+    options: dict
+
+
+@dataclass
+class CompiledNLP:
+    """The NLP: bounds and the functions that evaluate its terms at a point, built at once;
+    the solver (the SX Hessian of the Lagrangian, the first derivatives, the distance
+    Callbacks, IPOPT) built on the first ``solve`` (``solver``). A point that already
+    satisfies every term needs no solver (measured: phase 2's start, the phase-1
+    keyframes with IK-seeded approach poses, held in 9 of 11 nut, cutting and bottle
+    plans; its solver took 0.2-0.7 s to build)."""
+
     ws: NLPWorkspace
     lbx: np.ndarray
     ubx: np.ndarray
@@ -290,19 +304,40 @@ class CompiledNLP:
     lbg: np.ndarray
     ubg: np.ndarray
     eval_g: ca.Function  # (x, p) -> (g_smooth, g_scale)
-    eval_d: ca.Function | None  # (x) -> distances
+    eval_d: object  # (x) -> distances (numpy), or None without pairs
     distance_model: DistanceModel | None
-    callbacks: list  # Python references to every Callback (CasADi does not own them)
     n_smooth: int
     x_slices: dict[str, slice]
     pairs: list = field(default_factory=list)  # the distance pairs of this NLP (a, b, m, k)
     x_scale: np.ndarray = field(default_factory=lambda: np.zeros(0))  # physical = scale * x
-    problem: dict = field(default_factory=dict, repr=False)  # the nlpsol dict (MX)
-    options: dict = field(default_factory=dict, repr=False)
     jac_rows: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # dg/dx pattern
     jac_cols: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     last: dict = field(default_factory=dict, repr=False)  # x, lam_x, lam_g of the last solve
+    _build: object = field(default=None, repr=False)  # () -> _Solver
+    _built: list = field(default_factory=list, repr=False)
     _warm: list = field(default_factory=list, repr=False)
+
+    @property
+    def solver_parts(self) -> _Solver:
+        if not self._built:
+            self._built.append(self._build())
+        return self._built[0]
+
+    @property
+    def solver(self) -> ca.Function:
+        return self.solver_parts.solver
+
+    @property
+    def callbacks(self) -> list:
+        return self.solver_parts.callbacks
+
+    @property
+    def problem(self) -> dict:
+        return self.solver_parts.problem
+
+    @property
+    def options(self) -> dict:
+        return self.solver_parts.options
 
     def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None, lbg=None,
               ubg=None, deadline: float = np.inf):
@@ -373,6 +408,19 @@ class CompiledNLP:
         return {"lbx": np.where(frozen, x, self.lbx), "ubx": np.where(frozen, x, self.ubx),
                 "lbg": np.where(touches, self.lbg, -np.inf),
                 "ubg": np.where(touches, self.ubg, np.inf)}
+
+    def holds(self, x: np.ndarray, p: np.ndarray, *, lbg=None, ubg=None,
+              tol: float = _Stopper.FEASIBLE_ABS) -> bool:
+        """Every row (smooth terms and this NLP's distance pairs) and every bound holds at
+        ``x`` to ``tol`` in its own units (IPOPT's ``constr_viol_tol``)."""
+        lbg = self.lbg if lbg is None else lbg
+        ubg = self.ubg if ubg is None else ubg
+        g = np.array(self.eval_g(x, p)[0]).ravel()
+        if self.eval_d is not None:
+            g = np.concatenate([g, np.asarray(self.eval_d(x)).ravel()])
+        viol = np.maximum(lbg - g, g - ubg)
+        return bool(np.all(np.isfinite(g)) and np.max(viol, initial=0.0) <= tol and
+                    self.bound_violation(x) <= tol)
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
         return {k: x[s] for k, s in self.x_slices.items()}
@@ -450,13 +498,9 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     for t in ws.terms:
         lbg.append(np.zeros(t.size))
         ubg.append(np.zeros(t.size) if t.kind is TermKind.EQ else np.full(t.size, np.inf))
-    X = ca.MX.sym("x", x_sx.numel())
-    P = ca.MX.sym("p", p_sx.numel())
-    smooth = ca.Function("smooth", [x_sx, p_sx], [f_sx, g_sx], ["x", "p"], ["f", "g"])
-    f_mx, g_mx = smooth(X, P)
-    callbacks: list = []
-    eval_d = None
     dmodel = None
+    eval_d = None
+    pose_sx = None
     if ws.pairs:
         sources = list(ws.source_exprs)
         dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
@@ -465,54 +509,74 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         if ws.cache.get("poses_key") != key:  # the sources do not change between compiles
             pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources])
             pose_fn = ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"])
-            jac_fn = ca.Function("jac_poses", [x_sx], [ca.jacobian(pose_sx, x_sx)])
-            ws.cache.update(poses_key=key, poses=(pose_fn, jac_fn))
-        pose_fn, jac_fn = ws.cache["poses"]
-        cb = DecisionDistanceCallback(dmodel, pose_fn, x_sx.numel(), jac_fn)
-        callbacks.append(cb)
-        d_mx = cb(X)
+            ws.cache.update(poses_key=key, poses=(pose_fn, pose_sx), jac_poses=None)
+        pose_fn, pose_sx = ws.cache["poses"]
+        d_ws = dmodel.workspace()
+
+        def eval_d(x, pose_fn=pose_fn, d_ws=d_ws):
+            return d_ws.evaluate(np.array(pose_fn(x)).ravel()).d.copy()
+
         margins = np.array([m for _, _, m, _ in ws.pairs])
-        g_mx = ca.vertcat(g_mx, d_mx)
         lbg.append(margins)
         ubg.append(np.full(len(margins), np.inf))
-        eval_d = ca.Function("distances", [X], [d_mx])
-    nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
-    opts = {
-        # the Hessian of the Lagrangian, built in SX (~4x faster to construct than CasADi's
-        # MX derivative of the embedded SX call); the distances' curvature is zero, as
-        # their Callback declares (DESIGN section 5)
-        "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_sx, len(ws.pairs)),
-        # the constraint Jacobian and the objective gradient likewise, from SX (measured on
-        # the nut's phase 2, 130 variables: nlpsol built its own in 0.47 s, the SX Jacobian
-        # takes 0.07 s and is reused by every recompile of the workspace)
-        **_first_derivatives(ws, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, callbacks),
-        "ipopt.print_level": options.print_level,
-        "print_time": False,
-        "ipopt.max_iter": options.max_iter,
-        "ipopt.tol": options.tol,
-        "ipopt.constr_viol_tol": options.constr_viol_tol,
-        "ipopt.hessian_approximation": "exact",
-        "ipopt.max_wall_time": options.max_wall_time,
-        "ipopt.mu_strategy": "adaptive",
-        "ipopt.sb": "yes",
-    }
-    stopper = _Stopper(x_sx.numel(), int(g_mx.numel()))
-    callbacks.append(stopper)  # the last callback (CompiledNLP.solve sets its deadline)
-    opts["iteration_callback"] = stopper
-    solver = ca.nlpsol("keyframes", "ipopt", nlp, opts)
+    # the pattern of dg/dx (smooth rows, then distances: a pair depends on its sources'
+    # variables), without building the derivatives themselves
+    sp = ca.jacobian_sparsity(g_sx, x_sx)
+    if dmodel is not None:
+        sp = ca.vertcat(sp, (ca.DM(dmodel.jacobian_sparsity, 1.0) @ ca.DM(
+            ca.jacobian_sparsity(pose_sx, x_sx), 1.0)).sparsity())
+    rows, cols = (np.array(v, int) for v in sp.get_triplet())
+
+    def build() -> _Solver:
+        X = ca.MX.sym("x", x_sx.numel())
+        P = ca.MX.sym("p", p_sx.numel())
+        smooth = ca.Function("smooth", [x_sx, p_sx], [f_sx, g_sx], ["x", "p"], ["f", "g"])
+        f_mx, g_mx = smooth(X, P)
+        callbacks: list = []
+        if dmodel is not None:
+            if ws.cache.get("jac_poses") is None:
+                ws.cache["jac_poses"] = ca.Function("jac_poses", [x_sx],
+                                                    [ca.jacobian(pose_sx, x_sx)])
+            cb = DecisionDistanceCallback(dmodel, ws.cache["poses"][0], x_sx.numel(),
+                                          ws.cache["jac_poses"])
+            callbacks.append(cb)
+            g_mx = ca.vertcat(g_mx, cb(X))
+        nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
+        opts = {
+            # the Hessian of the Lagrangian, built in SX (~4x faster to construct than
+            # CasADi's MX derivative of the embedded SX call); the distances' curvature is
+            # zero, as their Callback declares (DESIGN section 5)
+            "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_sx, len(ws.pairs)),
+            # the constraint Jacobian and the objective gradient likewise, from SX
+            # (measured on the nut's phase 2, 130 variables: nlpsol built its own in
+            # 0.47 s, the SX Jacobian takes 0.07 s and is reused by every recompile)
+            **_first_derivatives(ws, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, callbacks),
+            "ipopt.print_level": options.print_level,
+            "print_time": False,
+            "ipopt.max_iter": options.max_iter,
+            "ipopt.tol": options.tol,
+            "ipopt.constr_viol_tol": options.constr_viol_tol,
+            "ipopt.hessian_approximation": "exact",
+            "ipopt.max_wall_time": options.max_wall_time,
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.sb": "yes",
+        }
+        stopper = _Stopper(x_sx.numel(), int(g_mx.numel()))
+        callbacks.append(stopper)  # the last callback (CompiledNLP.solve sets its deadline)
+        opts["iteration_callback"] = stopper
+        return _Solver(ca.nlpsol("keyframes", "ipopt", nlp, opts), callbacks, nlp, opts)
+
     slices, i = {}, 0
     for name, v in zip(ws.x_names, ws.x, strict=True):
         slices[name] = slice(i, i + v.numel())
         i += v.numel()
-    # the pattern of dg/dx, smooth rows and distances: the jac_g Function's own output
-    rows, cols = (np.array(v, int) for v in opts["jac_g"].sparsity_out(1).get_triplet())
     return CompiledNLP(
         jac_rows=rows, jac_cols=cols,
-        solver=solver, ws=ws, lbx=np.concatenate(ws.lbx), ubx=np.concatenate(ws.ubx),
+        ws=ws, lbx=np.concatenate(ws.lbx), ubx=np.concatenate(ws.ubx),
         x0=np.concatenate(ws.x0), lbg=np.concatenate(lbg) if lbg else np.zeros(0),
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
-        distance_model=dmodel, callbacks=callbacks, n_smooth=int(g_sx.numel()),
-        x_slices=slices, pairs=list(ws.pairs), problem=nlp, options=opts,
+        distance_model=dmodel, n_smooth=int(g_sx.numel()),
+        x_slices=slices, pairs=list(ws.pairs), _build=build,
         x_scale=np.concatenate(ws.x_scale) if ws.x_scale else np.zeros(0),
     )
 

@@ -217,6 +217,12 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
             if bounds is None:  # phase 1 holds only to the planner's tolerance: no freeze
                 return PhaseResult(x0, {"return_status": "not frozen", "iter_count": 0}, nlp,
                                    False, "a frozen row does not hold", [], len(active), n)
+            if n == 0 and nlp.holds(x0, p, lbg=bounds["lbg"], ubg=bounds["ubg"]) and \
+                    not comp.screen.violated_indices(x0).size:
+                # the start is a solution already (the approach / retreat poses' IK seeds
+                # hold every term): no solver is built
+                x, stats = x0, {"return_status": "Start_Feasible", "iter_count": 0}
+                break
         x, stats = nlp.solve(x, p, deadline=deadline, **bounds)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())
@@ -319,7 +325,9 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
         data = rm.model.createData()
         pin.framesForwardKinematics(rm.model, data, q)
         X = data.oMf[rm.frame_id(rm.ee_frame)]
-        qa, _ = best_ik(rm, pin.SE3(X.rotation, X.translation - STANDOFF * axes_W[:, j]), [q])
+        # to round-off: a start that holds every term needs no phase-2 solve
+        qa, _ = best_ik(rm, pin.SE3(X.rotation, X.translation - STANDOFF * axes_W[:, j]), [q],
+                        tol=1e-12, iters=300)
         x0[s2[f"q_{aux.robot}_k{rec.index}_{aux.role}"]] = qa
     return x0, frozen
 

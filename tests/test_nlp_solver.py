@@ -125,6 +125,44 @@ def test_frozen_bounds_refuse_a_frozen_row_that_does_not_hold():
     assert nlp.frozen_bounds(np.array([0.6 + 5e-8, 0.4, 0.0]), np.zeros(0), frozen) is not None
 
 
+def test_the_solver_is_built_on_the_first_solve_only():
+    """Evaluating, freezing and checking a point need no solver; a start that already
+    holds every row is recognised (``holds``) and costs no IPOPT construction."""
+    nlp = _three_rows()
+    frozen = np.array([True, True, False])
+    x = np.array([0.6, 0.4, 0.6])  # every row holds: a0 + a1 = 1, b = a0, a1 >= 0.2
+    bounds = nlp.frozen_bounds(x, np.zeros(0), frozen)
+    assert nlp.holds(x, np.zeros(0), lbg=bounds["lbg"], ubg=bounds["ubg"])
+    assert not nlp.holds(np.array([0.6, 0.4, 0.5]), np.zeros(0))  # b = a0 violated by 0.1
+    assert not nlp.holds(np.array([0.6, 0.4, 1.5]), np.zeros(0))  # b beyond its bound
+    nlp.term_margins(x, np.zeros(0))
+    assert not nlp._built
+    nlp.solve(x, np.zeros(0))
+    assert len(nlp._built) == 1
+
+
+def test_the_jacobian_pattern_matches_the_solvers_jacobian():
+    """``jac_rows`` / ``jac_cols`` come from the structural pattern (no derivatives); they
+    equal the pattern of the ``jac_g`` Function IPOPT gets."""
+    ws = NLPWorkspace()
+    q = ws.var("q", 3, -1.0, 1.0, 0.0)
+    r = ws.var("r", 2, -1.0, 1.0, 0.0)
+    ws.eq("plane", q[0] + r[1], 0)
+    ws.ineq("floor", r[0] - 0.1, 0)
+    ball = coal.Sphere(0.05)
+    ws.add_geometry(CollisionObject("k0/ball", ball, "k0/src", pin.SE3.Identity()),
+                    symbolic_pose_vector(q, ca.SX.eye(3)))
+    ws.add_geometry(CollisionObject("world/wall", coal.Box(0.1, 1.0, 1.0), None,
+                                    pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.0]))), None)
+    ws.distance("k0/ball", "world/wall", 0.01, 0)
+    ws.add_cost("small", ca.vertcat(q, r), 1.0)
+    for nlp in (_three_rows(), compile_nlp(ws)):
+        jac = nlp.options["jac_g"].sparsity_out(1)
+        rows, cols = (np.array(v, int) for v in jac.get_triplet())
+        assert sorted(zip(rows, cols, strict=True)) == \
+            sorted(zip(nlp.jac_rows, nlp.jac_cols, strict=True))
+
+
 def test_pair_screen_keeps_one_pair_per_body_pair_with_the_largest_margin():
     ws = NLPWorkspace()
     q = ws.var("q", 3, -1.0, 1.0, 0.0)
