@@ -128,6 +128,19 @@ class KeyframeSolution:
     solve_s: float
     nlps: int
     compile_s: float = 0.0  # longest solver construction seen (estimates the motion NLP's)
+    phase1: object = None  # _Phase1 of a two-phase solution (band verification reuses it)
+
+
+@dataclass(frozen=True)
+class _Phase1:
+    """What a solved phase 1 leaves for later checks: its NLP (solver built), parameters,
+    workspace, and phase 2's workspace and pair screen."""
+
+    nlp: object
+    p: np.ndarray
+    ws: NLPWorkspace
+    ws2: NLPWorkspace
+    screen2: PairScreen
 
 
 #: keyframe pairs farther apart than this at the start stay out of the NLP [m]: generous
@@ -386,7 +399,9 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         res = _solve_phase(comp1, x0, p1, deadline)
         phase, comp, p, records = 1, comp1, p1, records_r
         nlps += res.n_solves
+        phase1 = None
         if res.ok:
+            phase1_nlp = res.nlp
             if comp2 is None:
                 ws2 = NLPWorkspace()
                 records2 = translator.build(skeleton, ws2, np.random.default_rng([seed, 0]))
@@ -403,12 +418,13 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
                 res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
                 nlps += res.n_solves
             phase, comp, p, records = 2, comp2, p2, records2
+            phase1 = _Phase1(phase1_nlp, p1, ws1, ws2, comp2.screen)
         t2 = time.perf_counter()
         build_s += t1 - t0
         solve_s += t2 - t1
         ok = res.ok
         last = KeyframeSolution(ok, res.x, p, res.nlp, records, res.margins, res.reason,
-                                build_s, solve_s, nlps, comp.compile_s)
+                                build_s, solve_s, nlps, comp.compile_s, phase1)
         _say(ctx, f"    restart {r} (phase {phase}): {res.stats['return_status']} in "
                   f"{res.stats['iter_count']} it, {res.n_active}/{len(comp.all_pairs)} pairs, "
                   f"{t2 - t0:.2f} s" + ("" if ok else f"; {res.reason}"))
@@ -466,6 +482,8 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue
+            if _band_end_by_phase1(ctx, kf, rec.band_var, F, x0, lbx, ubx, deadline):
+                continue
             x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx, deadline=deadline)
             if not _within(kf.nlp, x, kf.p, lbx, ubx) and time.perf_counter() < deadline:
                 # the warm start's 40 iterations were not enough (measured on a cutting
@@ -474,6 +492,33 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
             ok_all &= _within(kf.nlp, x, kf.p, lbx, ubx)
         out[k] = ends if ok_all else None
     return out
+
+
+def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, F: float, x0, lbx, ubx,
+                        deadline) -> bool:
+    """A point of the plan's NLP with the band parameter at ``F``, built without that NLP's
+    solver: phase 1's NLP (its solver already built) re-solved warm with F fixed, then the
+    approach / retreat poses by IK from its keyframes (``_seed_approach``). True when every
+    term of the plan's NLP, every candidate distance pair and every bound (F fixed) holds
+    there: a feasible point proves the end as a full solve would. Measured: on the cutting
+    board the re-solve of the plan's NLP built its solver for 0.2 s."""
+    ph = kf.phase1
+    if ph is None or time.perf_counter() >= deadline:
+        return False
+    s1, s2 = _x_slices(ph.ws), kf.nlp.x_slices
+    if band_var not in s1:
+        return False
+    x1 = np.concatenate(ph.ws.x0)
+    for name, sl in s1.items():
+        x1[sl] = x0[s2[name]]
+    lb1, ub1 = ph.nlp.lbx.copy(), ph.nlp.ubx.copy()
+    lb1[s1[band_var]] = ub1[s1[band_var]] = x0[s2[band_var]]
+    x1, _ = ph.nlp.solve_warm(x1, ph.p, lbx=lb1, ubx=ub1, deadline=deadline)
+    if not _within(ph.nlp, x1, ph.p, lb1, ub1):
+        return False
+    x2, _ = _seed_approach(ctx, ph.ws, x1, ph.ws2, kf.records)
+    return bool(kf.nlp.holds(x2, kf.p, tol=1e-7) and _within(kf.nlp, x2, kf.p, lbx, ubx)
+                and not ph.screen2.violated_indices(x2).size)
 
 
 def record_values(kf: KeyframeSolution) -> list[dict]:

@@ -70,3 +70,29 @@ def test_a_second_pass_solves_a_skeleton_whose_first_restarts_failed(monkeypatch
     assert not any(t.strategy == plan.strategy and t.status is Status.INFEASIBLE
                    for t in plan.tried)
     assert_executable(plan)
+
+
+def test_band_ends_verified_through_phase_1_as_by_the_full_nlp(monkeypatch):
+    """The press band of a board cut, verified with phase 1's NLP and IK approach poses
+    (``_band_end_by_phase1``), is the band the plan's own NLP re-solved verifies."""
+    import domains.cutting as cutting
+
+    def press_band(plan):
+        act = next(a for a in plan.to_json()["actions"] if a["name"] == "press")
+        return act["band"]["verified"]
+
+    problem = cutting.problem("board", seed=0)
+    fast = planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
+    calls = []
+    orig = planner._band_end_by_phase1
+
+    def counted(*args, **kwargs):
+        calls.append(orig(*args, **kwargs))
+        return calls[-1]
+
+    monkeypatch.setattr(planner, "_band_end_by_phase1", counted)
+    planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
+    assert calls and any(calls)  # the phase-1 path verified at least one end
+    monkeypatch.setattr(planner, "_band_end_by_phase1", lambda *a, **k: False)
+    full = planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
+    assert press_band(fast) is not None and press_band(fast) == press_band(full)
