@@ -453,8 +453,9 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
     The statics band (relaxation, kinematics dropped) is an outer bound of the true band;
     each of its ends (0.1 % inside) is checked with the whole keyframe NLP (kinematics,
     torques, collisions): first the plan itself with F moved there (and every grip force at
-    its maximum, which no grasp term penalises), else the NLP
-    re-solved with F fixed there, warm-started at the plan. Both ends
+    its maximum, which no grasp term penalises), else a point built from phase 1's NLP
+    (``_band_end_by_phase1``), else the NLP re-solved with F fixed there, warm-started at
+    the plan. Both ends
     feasible -> the band holds for the full model; otherwise ``None`` (not verified).
     """
     out = {}
