@@ -316,11 +316,14 @@ class CompiledNLP:
     _build: object = field(default=None, repr=False)  # () -> _Solver
     _built: list = field(default_factory=list, repr=False)
     _warm: list = field(default_factory=list, repr=False)
+    solver_build_s: float = 0.0  # how long building the solver took (0 until it is built)
 
     @property
     def solver_parts(self) -> _Solver:
         if not self._built:
+            t0 = time.perf_counter()
             self._built.append(self._build())
+            self.solver_build_s = time.perf_counter() - t0
         return self._built[0]
 
     @property

@@ -160,9 +160,9 @@ START_DRAWS = 8
 
 class _Compiled:
     """Keyframe NLPs of one skeleton, one per active pair set (built once, reused by every
-    restart). Deadlines are enforced per solve by the IPOPT iteration callback; a solver
-    whose construction would end past the deadline (``compile_s`` estimates it) is not
-    built."""
+    restart). Deadlines are enforced per solve by the IPOPT iteration callback; an NLP
+    whose construction would end past the deadline (``compile_s`` estimates it: the
+    longest seen, terms and solver, ``cost``) is not built."""
 
     def __init__(self, ws: NLPWorkspace, compile_s: float = 0.0):
         self.ws = ws
@@ -170,6 +170,7 @@ class _Compiled:
         self.all_pairs = list(self.screen.pairs)  # duplicates removed
         self.compile_s = compile_s  # longest construction seen (or an estimate) [s]
         self._cache: dict = {}
+        self._setup_s: dict = {}
 
     def get(self, active: frozenset, deadline: float):
         if active in self._cache:
@@ -180,9 +181,16 @@ class _Compiled:
         self.ws.pairs = [self.all_pairs[i] for i in sorted(active)]
         nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100))
         self.ws.pairs = self.all_pairs
-        self.compile_s = max(self.compile_s, time.perf_counter() - t0)
+        self._setup_s[active] = time.perf_counter() - t0
+        self.compile_s = max(self.compile_s, self._setup_s[active])
         self._cache[active] = nlp
         return nlp
+
+    def cost(self, active: frozenset) -> None:
+        """After a solve: count the solver's own construction (built on the first solve)
+        in ``compile_s``."""
+        nlp = self._cache[active]
+        self.compile_s = max(self.compile_s, self._setup_s[active] + nlp.solver_build_s)
 
     def near(self, x, cutoff) -> set[int]:
         return set(self.screen.near_indices(x, cutoff).tolist())
@@ -237,6 +245,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
                 x, stats = x0, {"return_status": "Start_Feasible", "iter_count": 0}
                 break
         x, stats = nlp.solve(x, p, deadline=deadline, **bounds)
+        comp.cost(active)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())
         if not bad or bad <= active or time.perf_counter() > deadline:
