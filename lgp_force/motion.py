@@ -41,7 +41,14 @@ from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
 from lgp_force.frames import compose, const, in_frame, move_wrench
 from lgp_force.ik import solve_ik
 from lgp_force.kinematics import GRAVITY_W
-from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, TermKind, compile_nlp
+from lgp_force.nlp import (
+    NLPWorkspace,
+    PairScreen,
+    SolveOptions,
+    TermKind,
+    compile_nlp,
+    smooth_margins,
+)
 
 MOTION_MARGIN = 0.005  # [m]
 #: largest joint step of one segment [rad]; with midpoint checks: shapes checked every 0.1
@@ -274,13 +281,9 @@ def _settled(ws: NLPWorkspace, spans: dict[int, _Span], screen: PairScreen,
     scale = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
     gv, sv = (np.array(v).ravel() for v in ca.Function("motion_terms", [x_sx], [g, scale])(x0))
     bad: set[int] = {k for _, _, _, k in screen.violated(x0, tol=0.0)}
-    i = 0
-    for t in ws.terms:
-        r = gv[i:i + t.size]
-        if (t.kind is TermKind.EQ and np.max(np.abs(r)) > 1e-9) or \
-                (t.kind is not TermKind.EQ and np.min(r / (np.abs(sv[i:i + t.size]) + 1e-12)) < 0):
+    for t, m in smooth_margins(ws.terms, gv, sv):
+        if np.min(m) < (-1e-9 if t.kind is TermKind.EQ else 0.0):
             bad.add(t.keyframe)
-        i += t.size
     lbx, ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
     offsets = np.cumsum([0] + [v.numel() for v in ws.x])
     for m_i, sp in spans.items():

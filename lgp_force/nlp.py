@@ -402,9 +402,7 @@ class CompiledNLP:
         touches = np.zeros(self.lbg.size, dtype=bool)
         if free_cols.size:
             touches[np.unique(self.jac_rows[np.isin(self.jac_cols, free_cols)])] = True
-        g = np.array(self.eval_g(x, p)[0]).ravel()
-        if self.eval_d is not None:
-            g = np.concatenate([g, np.array(self.eval_d(x)).ravel()])
+        g = self.rows(x, p)
         viol = np.maximum(self.lbg - g, g - self.ubg)
         if np.any(viol[~touches] > tol):
             return None
@@ -412,15 +410,21 @@ class CompiledNLP:
                 "lbg": np.where(touches, self.lbg, -np.inf),
                 "ubg": np.where(touches, self.ubg, np.inf)}
 
+    def rows(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Every constraint row at ``x``, in ``lbg`` / ``ubg`` order: the smooth terms, then
+        this NLP's distance pairs [m]."""
+        g = np.array(self.eval_g(x, p)[0]).ravel()
+        if self.eval_d is None:
+            return g
+        return np.concatenate([g, np.asarray(self.eval_d(x)).ravel()])
+
     def holds(self, x: np.ndarray, p: np.ndarray, *, lbg=None, ubg=None,
               tol: float = _Stopper.FEASIBLE_ABS) -> bool:
         """Every row (smooth terms and this NLP's distance pairs) and every bound holds at
         ``x`` to ``tol`` in its own units (IPOPT's ``constr_viol_tol``)."""
         lbg = self.lbg if lbg is None else lbg
         ubg = self.ubg if ubg is None else ubg
-        g = np.array(self.eval_g(x, p)[0]).ravel()
-        if self.eval_d is not None:
-            g = np.concatenate([g, np.asarray(self.eval_d(x)).ravel()])
+        g = self.rows(x, p)
         viol = np.maximum(lbg - g, g - ubg)
         return bool(np.all(np.isfinite(g)) and np.max(viol, initial=0.0) <= tol and
                     self.bound_violation(x) <= tol)
@@ -431,13 +435,7 @@ class CompiledNLP:
     def term_margins(self, x: np.ndarray, p: np.ndarray) -> list[tuple[TermInfo, np.ndarray]]:
         """Normalised signed margins per term (>= 0 holds); eq terms report -|residual|."""
         g, scale = (np.array(v).ravel() for v in self.eval_g(x, p))
-        out = []
-        i = 0
-        for t in self.ws.terms:
-            r = g[i:i + t.size]
-            s = np.abs(scale[i:i + t.size]) + 1e-12
-            out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
-            i += t.size
+        out = smooth_margins(self.ws.terms, g, scale)
         if self.eval_d is not None:
             d = np.array(self.eval_d(x)).ravel()
             for k, (a, b, margin, kf) in enumerate(self.pairs):
@@ -447,6 +445,35 @@ class CompiledNLP:
 
     def bound_violation(self, x: np.ndarray) -> float:
         return float(max(0.0, np.max(self.lbx - x), np.max(x - self.ubx)))
+
+
+def smooth_margins(terms: list[TermInfo], g: np.ndarray, scale: np.ndarray
+                   ) -> list[tuple[TermInfo, np.ndarray]]:
+    """Per term, its rows of ``g`` as normalised signed margins (>= 0 holds): an inequality
+    ``g / |scale|``, an equality ``-|g|`` (in its own units)."""
+    out = []
+    i = 0
+    for t in terms:
+        r = g[i:i + t.size]
+        s = np.abs(scale[i:i + t.size]) + 1e-12
+        out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
+        i += t.size
+    return out
+
+
+def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
+    """The stacked poses of every collision source of ``ws``: the Function ``x -> poses``
+    and its SX expression, built once per set of sources (cached in ``ws.cache``; shared by
+    the pair screen and every compile)."""
+    sources = list(ws.source_exprs)
+    x_sx = ca.vertcat(*ws.x)
+    key = ("poses", len(sources), x_sx.numel())
+    if ws.cache.get("poses_key") != key:
+        pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources]) if sources \
+            else ca.SX(0, 1)
+        ws.cache.update(poses_key=key, jac_poses=None, poses=(
+            ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"]), pose_sx))
+    return ws.cache["poses"]
 
 
 def _hess_lag(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, npairs: int) -> ca.Function:
@@ -508,12 +535,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         sources = list(ws.source_exprs)
         dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
                                sources)
-        key = ("poses", len(sources), x_sx.numel())
-        if ws.cache.get("poses_key") != key:  # the sources do not change between compiles
-            pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources])
-            pose_fn = ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"])
-            ws.cache.update(poses_key=key, poses=(pose_fn, pose_sx), jac_poses=None)
-        pose_fn, pose_sx = ws.cache["poses"]
+        pose_fn, pose_sx = source_poses(ws)
         d_ws = dmodel.workspace()
 
         def eval_d(x, pose_fn=pose_fn, d_ws=d_ws):
@@ -633,9 +655,7 @@ class PairScreen:
         self._ga = np.array([gindex[a] for a, _, _, _ in self.pairs], dtype=int)
         self._gb = np.array([gindex[b] for _, b, _, _ in self.pairs], dtype=int)
         self.margins = np.array([m for _, _, m, _ in self.pairs])
-        xs = ca.vertcat(*ws.x)
-        self._pose = ca.Function("screen_poses", [xs], [ca.vertcat(*[ws.source_exprs[s]
-                                                                     for s in self.sources])])
+        self._pose = source_poses(ws)[0]
         self._R_SG = np.array([g.X_SG.rotation for g in geoms]).reshape(-1, 3, 3)
         self._cg = [g.coal_geometry() for g in geoms]
         self._coal: dict[int, tuple] = {}

@@ -336,11 +336,13 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
     # tool's approach axis at the solved contact; measured on the nut: seeded along the
     # axis of the IK target instead, the spanner's lines started 0.09 m off and phase 2
     # took 100 iterations)
-    x_sx = ca.vertcat(*ws2.x)
-    p_sx = ca.vertcat(*ws2.p) if ws2.p else ca.SX(0, 1)
-    axes = ca.Function("aux_axes", [x_sx, p_sx],
-                       [ca.horzcat(*(ca.SX(aux.axis_W) for _, aux in seeded))])
-    axes_W = np.array(axes(x0, mu_values(ctx.problem, ws2))).reshape(3, -1, order="F")
+    if "aux_axes" not in ws2.cache:  # built once per workspace (band checks call again)
+        x_sx = ca.vertcat(*ws2.x)
+        p_sx = ca.vertcat(*ws2.p) if ws2.p else ca.SX(0, 1)
+        ws2.cache["aux_axes"] = ca.Function(
+            "aux_axes", [x_sx, p_sx], [ca.horzcat(*(ca.SX(aux.axis_W) for _, aux in seeded))])
+    axes_W = np.array(ws2.cache["aux_axes"](x0, mu_values(ctx.problem, ws2))).reshape(
+        3, -1, order="F")
     for j, (rec, aux) in enumerate(seeded):
         rm = ctx.robots[aux.robot]
         q = x0[s2[f"q_{aux.robot}_k{rec.index}"]]
@@ -492,7 +494,7 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue
-            if _band_end_by_phase1(ctx, kf, rec.band_var, F, x0, lbx, ubx, deadline):
+            if _band_end_by_phase1(ctx, kf, rec.band_var, x0, lbx, ubx, deadline):
                 continue
             x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx, deadline=deadline)
             if not _within(kf.nlp, x, kf.p, lbx, ubx) and time.perf_counter() < deadline:
@@ -504,10 +506,11 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
     return out
 
 
-def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, F: float, x0, lbx, ubx,
+def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, x0, lbx, ubx,
                         deadline) -> bool:
-    """A point of the plan's NLP with the band parameter at ``F``, built without that NLP's
-    solver: phase 1's NLP (its solver already built) re-solved warm with F fixed, then the
+    """A point of the plan's NLP with the band parameter at its value in ``x0`` (fixed by
+    ``lbx`` / ``ubx``), built without that NLP's
+    solver: phase 1's NLP (its solver already built) re-solved warm with it fixed, then the
     approach / retreat poses by IK from its keyframes (``_seed_approach``). True when every
     term of the plan's NLP, every candidate distance pair and every bound (F fixed) holds
     there: a feasible point proves the end as a full solve would. Measured: on the cutting
@@ -1132,8 +1135,8 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         # failed (a local failure, not a certificate) get more restarts, shortest first
         # (measured on the two-arm cutting board, seed 9: every one of the first four
         # restarts failed, restart 7 solved)
-        for skel, strat, band in retry if not found else ():
-            if found:
+        for skel, strat, band in retry:
+            if found:  # a plan (``collect``: every plan of the first pass) ends the pass
                 break
             elapsed = time.perf_counter() - t_start
             if elapsed > time_limit_s:

@@ -116,21 +116,15 @@ class _Lifter:
         # every row's Hessian at once: d vec(J) / dx, rows c + nw j -> H_c[j, :]
         HJ = ca.jacobian(ca.vec(J), X)
         nw, n = w.numel(), X.numel()
-        quadratic = not ca.depends_on(HJ, X)
+        if ca.depends_on(HJ, X):
+            c = next(c for c in range(nw) if ca.depends_on(ca.jacobian(J[c, :], X), X))
+            raise NotConicError(f"{label}: wrench row {c} is not quadratic")
         H_all = np.array(ca.Function("h", [X, P], [ca.densify(HJ)])(
-            x0, np.zeros(P.numel()))).reshape(n, nw, n).transpose(1, 0, 2) if quadratic \
-            else None
+            x0, np.zeros(P.numel()))).reshape(n, nw, n).transpose(1, 0, 2)
         rows = []
         for c in range(nw):
             wc = w[c]
-            if not quadratic:
-                H = ca.hessian(wc, X)[0]
-                if ca.depends_on(H, X):
-                    raise NotConicError(f"{label}: wrench row {c} is not quadratic")
-                Hn = np.array(ca.Function("h", [X, P], [ca.densify(H)])(x0,
-                                                                       np.zeros(P.numel())))
-            else:
-                Hn = H_all[c]
+            Hn = H_all[c]
             if np.any(np.abs(np.diag(Hn)) > 1e-12):
                 raise NotConicError(f"{label}: wrench row {c} has a square of a variable")
             for i, j in zip(*np.nonzero(np.triu(np.abs(Hn) > 1e-12, 1)), strict=True):

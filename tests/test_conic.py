@@ -43,3 +43,32 @@ def test_non_conic_term_is_refused():
                    [("bilinear", x[0] * x[1] + x[0] ** 2 + x[1] ** 2)])
     with pytest.raises(NotConicError, match="cubic"):
         solve_socp(x[0], x, -np.ones(2), np.ones(2), np.zeros(2), [("cubic", x[0] ** 3)])
+
+
+def test_mccormick_lifting_replaces_bilinear_monomials_and_refuses_the_rest():
+    """``relaxation._Lifter``: ``x y`` becomes a variable z within the McCormick envelope
+    of the bounds (its four inequalities hold at every corner product), linear rows pass
+    unchanged, a square and a cubic are refused naming the row."""
+    import casadi as ca
+    import numpy as np
+
+    from lgp_force.nlp import NLPWorkspace
+    from lgp_force.relaxation import _Lifter
+
+    ws = NLPWorkspace()
+    x = ws.var("x", 1, -1.0, 2.0, 0.5)
+    y = ws.var("y", 1, 0.5, 3.0, 1.0)
+    lifted = _Lifter().lift(ws, 0, "joint", ca.vertcat(3.0 * x * y + x, 2.0 * y))
+    assert ws.x_names[-1].startswith("mccormick_") and len(ws.x) == 3
+    z = ws.x[-1]
+    X = ca.vertcat(*ws.x)
+    f = ca.Function("f", [X], [lifted, ws.g[-1]])
+    for xv, yv in [(-1.0, 0.5), (-1.0, 3.0), (2.0, 0.5), (2.0, 3.0)]:
+        w, env = (np.array(v).ravel() for v in f([xv, yv, xv * yv]))
+        np.testing.assert_allclose(w, [3.0 * xv * yv + xv, 2.0 * yv], atol=1e-12)
+        assert np.all(env >= -1e-12)  # z = x y lies in the envelope at the corners
+    assert ca.depends_on(lifted[0], z) and not ca.depends_on(lifted[1], z)
+    with pytest.raises(NotConicError, match="row 1 has a square"):
+        _Lifter().lift(ws, 0, "joint", ca.vertcat(x, x * x))
+    with pytest.raises(NotConicError, match="row 0 is not quadratic"):
+        _Lifter().lift(ws, 0, "joint", ca.vertcat(x * x * y, y))
