@@ -43,8 +43,8 @@ class ConicResult:
 
 def _quadratics(G: ca.SX, x: ca.SX, x0: np.ndarray, names: list[str]):
     """Per row i of ``G``: (Q_i, q_i, q0_i) with G_i(x) = x^T Q_i x / 2 + q_i^T x + q0_i
-    exactly (checked at three points; else NotConicError naming the row). One Function for
-    all rows: values, Jacobian and the stacked row Hessians."""
+    exactly (checked at three points), or a reason naming the row where it is not. One
+    Function for all rows: values, Jacobian and the stacked row Hessians."""
     m, n = G.numel(), x.numel()
     J = ca.jacobian(G, x)
     fn = ca.Function("quadratic", [x], [G, J, ca.jacobian(ca.vec(J), x)])
@@ -52,13 +52,15 @@ def _quadratics(G: ca.SX, x: ca.SX, x0: np.ndarray, names: list[str]):
     g0 = g0.ravel()
     Hs = [H0[i::m][:n] for i in range(m)]  # rows i + m j of d vec(J) / dx: Hessian of G_i
     rng = np.random.default_rng(0)
+    exact_rows = np.ones(m, dtype=bool)
     for z in (x0, x0 + rng.normal(size=n), 3.0 * rng.normal(size=n)):
         exact = np.array(fn(z)[0]).ravel()
         for i in range(m):
             model = 0.5 * z @ Hs[i] @ z + J0[i] @ z + g0[i]
             if abs(exact[i] - model) > 1e-7 * max(1.0, abs(exact[i])):
-                raise NotConicError(f"term {names[i]} is not quadratic in the variables")
-    return [(Hs[i], J0[i], float(g0[i])) for i in range(m)]
+                exact_rows[i] = False
+    return [(Hs[i], J0[i], float(g0[i])) if exact_rows[i] else
+            f"term {names[i]} is not quadratic in the variables" for i in range(m)]
 
 
 def _cone_rows(Q, q, q0, x0, name):
@@ -100,43 +102,73 @@ def _cone_rows(Q, q, q0, x0, name):
     return "soc", A, b
 
 
-def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, ca.SX]]
-               ) -> ConicResult:
-    """minimise the linear ``objective`` over ``x`` within bounds s.t. every term >= 0
-    (or = 0 for a term given as ``(name, rows, True)``).
+@dataclass(frozen=True)
+class ConicRow:
+    """One analysed row: ``kind`` "eq" (``b - A x = 0``), "lin" (``b - A x >= 0``) or
+    "soc" (``b - A x`` in a Lorentz cone), or ``error`` (why it is none of them)."""
 
-    ``terms``: (name, SX vector of rows[, is_equality]), each inequality row affine or a
-    Lorentz-cone quadratic in ``x``, each equality row affine (parameters already
-    substituted).
-    """
+    name: str
+    kind: str
+    A: np.ndarray | None = None
+    b: np.ndarray | None = None
+    error: str = ""
+
+
+def conic_rows(x: ca.SX, x0, terms: list[tuple]) -> list[list[ConicRow]]:
+    """Analyse every row of ``terms`` once (``(name, SX rows[, is_equality])``, parameters
+    already substituted): per term, its rows. A row that is not conic records why
+    instead of raising, so one analysis serves programs over any subset of the terms."""
+    x0 = np.asarray(x0, float)
+    terms = [(t[0], ca.vec(t[1]), len(t) > 2 and bool(t[2])) for t in terms]
+    names = [f"{name}[{r}]" for name, v, _ in terms for r in range(v.numel())]
+    flat = _quadratics(ca.vertcat(*(v for _, v, _ in terms)), x, x0, names) if names else []
+    out, i = [], 0
+    for _, v, eq in terms:
+        rows = []
+        for _ in range(v.numel()):
+            name, quad = names[i], flat[i]
+            i += 1
+            if isinstance(quad, str):
+                rows.append(ConicRow(name, "", error=quad))
+                continue
+            Q, q, q0 = quad
+            if eq:
+                rows.append(ConicRow(name, "eq", -q[None, :], np.array([q0])) if np.allclose(
+                    Q, 0.0, atol=1e-12) else ConicRow(name, "", error=f"equality {name} is "
+                                                                    "not affine"))
+                continue
+            try:
+                kind, A, b = _cone_rows(Q, q, q0, x0, name)
+            except NotConicError as exc:
+                rows.append(ConicRow(name, "", error=str(exc)))
+                continue
+            rows.append(ConicRow(name, kind, A, b))
+        out.append(rows)
+    return out
+
+
+def solve_conic(c: np.ndarray, lbx, ubx, rows: list[ConicRow]) -> ConicResult:
+    """minimise ``c^T x`` within bounds (a fixed bound ``lb = ub`` as an equality row)
+    subject to analysed ``rows`` (``conic_rows``); raises ``NotConicError`` with the first
+    row that is not conic."""
     import clarabel
     import scipy.sparse as sp
 
-    n = x.numel()
-    x0 = np.asarray(x0, float)
-    cvec = np.array(ca.Function("c", [x], [ca.gradient(objective, x)])(x0)).ravel()
-    lin_A, lin_b, socs, eq_A, eq_b = [], [], [], [], []
-    terms = [(t[0], t[1], len(t) > 2 and bool(t[2])) for t in terms]
-    rows = [ca.vec(expr) for _, expr, _ in terms]
-    names = [f"{name}[{r}]" for (name, _, _), v in zip(terms, rows, strict=True)
-             for r in range(v.numel())]
-    is_eq = [e for (_, _, e), v in zip(terms, rows, strict=True) for _ in range(v.numel())]
-    for (Q, q, q0), row, eq in zip(_quadratics(ca.vertcat(*rows), x, x0, names), names,
-                                   is_eq, strict=True):
-        if eq:
-            if not np.allclose(Q, 0.0, atol=1e-12):
-                raise NotConicError(f"equality {row} is not affine")
-            eq_A.append(-q[None, :])
-            eq_b.append(np.array([q0]))
-            continue
-        kind, A, b = _cone_rows(Q, q, q0, x0, row)
-        if kind == "lin":
-            lin_A.append(A)
-            lin_b.append(b)
-        else:
-            socs.append((A, b))
+    bad = next((r for r in rows if r.error), None)
+    if bad is not None:
+        raise NotConicError(bad.error)
+    n = c.size
+    lin_A = [r.A for r in rows if r.kind == "lin"]
+    lin_b = [r.b for r in rows if r.kind == "lin"]
+    socs = [(r.A, r.b) for r in rows if r.kind == "soc"]
+    eq_A = [r.A for r in rows if r.kind == "eq"]
+    eq_b = [r.b for r in rows if r.kind == "eq"]
     eye = np.eye(n)
     for i in range(n):  # bounds as non-negative rows: x - lb >= 0, ub - x >= 0
+        if np.isfinite(lbx[i]) and lbx[i] == ubx[i]:
+            eq_A.append(eye[i:i + 1])
+            eq_b.append(np.array([ubx[i]]))
+            continue
         if np.isfinite(lbx[i]):
             lin_A.append(-eye[i:i + 1])
             lin_b.append(np.array([-lbx[i]]))
@@ -153,7 +185,7 @@ def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, 
         cones.insert(0, clarabel.ZeroConeT(len(eq_A)))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), cvec,
+    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), np.asarray(c, float),
                                     sp.csc_matrix(np.vstack(blocks_A)),
                                     np.concatenate(blocks_b), cones, settings)
     sol = solver.solve()
@@ -165,4 +197,24 @@ def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, 
     else:
         status = ConicStatus.UNKNOWN
     xs = np.array(sol.x, float)
-    return ConicResult(status, xs, float(cvec @ xs) if xs.size else np.nan, st)
+    return ConicResult(status, xs, float(c @ xs) if xs.size else np.nan, st)
+
+
+def linear_cost(objective: ca.SX, x: ca.SX) -> np.ndarray:
+    """The coefficients of a linear ``objective`` in ``x``."""
+    return np.array(ca.Function("c", [x], [ca.gradient(objective, x)])(
+        np.zeros(x.numel()))).ravel()
+
+
+def solve_socp(objective: ca.SX, x: ca.SX, lbx, ubx, x0, terms: list[tuple[str, ca.SX]]
+               ) -> ConicResult:
+    """minimise the linear ``objective`` over ``x`` within bounds s.t. every term >= 0
+    (or = 0 for a term given as ``(name, rows, True)``): ``conic_rows`` then
+    ``solve_conic``.
+
+    ``terms``: (name, SX vector of rows[, is_equality]), each inequality row affine or a
+    Lorentz-cone quadratic in ``x``, each equality row affine (parameters already
+    substituted).
+    """
+    rows = [r for per_term in conic_rows(x, x0, terms) for r in per_term]
+    return solve_conic(linear_cost(objective, x), lbx, ubx, rows)

@@ -44,7 +44,7 @@ import pinocchio as pin
 
 from lgp_force import chain
 from lgp_force.chain import Body, FixtureState, Friction
-from lgp_force.conic import ConicStatus, NotConicError, solve_socp
+from lgp_force.conic import ConicStatus, NotConicError, conic_rows, solve_conic
 from lgp_force.frames import Pose, const
 from lgp_force.kinematics import GRAVITY_W
 from lgp_force.nlp import NLPWorkspace, TermKind
@@ -270,18 +270,73 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     return forces, rec
 
 
-def _margins(ws: NLPWorkspace, x, p) -> list[tuple[str, float]]:
-    """Normalised margin of every inequality term at ``x`` (as ``term_margins``)."""
-    X, P = ca.vertcat(*ws.x), ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
-    g, sc = (np.array(v).ravel() for v in ca.Function(
-        "m", [X, P], [ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)])(x, p))
-    out, i = [], 0
-    for t in ws.terms:
-        if t.kind is TermKind.INEQ:
-            out.append((t.name, float(np.min(g[i:i + t.size] / (np.abs(sc[i:i + t.size]) +
-                                                                 1e-12)))))
-        i += t.size
-    return out
+class _Model:
+    """The chains of one action built once (``_build``) with the friction substituted and
+    every row analysed (``conic.conic_rows``): each program of ``check_action`` (the
+    largest scale, the band's ends; over both chains or one) is a linear objective and a
+    subset of these rows, solved without building anything again. ``unit``: the scale is
+    the constant 1 (a lifted model's McCormick envelopes must see the scale's true
+    bounds); otherwise it is a variable within [0, ``SCALE_MAX``] that band programs fix
+    at 1 by its bounds."""
+
+    def __init__(self, problem, contact, state, task, tool_grasp, lift, success, unit):
+        self.ws = ws = NLPWorkspace()
+        self.band = task.stage.band
+        self.lifter = _Lifter() if lift else None
+        self.scale = 1.0 if unit else ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
+        self.forces, rec = _build(ws, problem, contact, state, self.scale, task, tool_grasp,
+                                  self.lifter)
+        self.chain_of, self.what = rec.chain_of, rec.what
+        self.p = mu_values(problem, ws, success=success)
+        self.X = ca.vertcat(*ws.x)
+        P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        g = ca.substitute(ca.vertcat(*ws.g), P, ca.DM(self.p))
+        sizes = np.cumsum([0] + [t.size for t in ws.terms])
+        self.x0 = np.concatenate(ws.x0)
+        self.rows = conic_rows(self.X, self.x0, [
+            (t.name, g[int(sizes[i]):int(sizes[i + 1])], t.kind is TermKind.EQ)
+            for i, t in enumerate(ws.terms)])
+        self.lbx, self.ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
+        self._margin_fn = ca.Function("m", [self.X], [g, ca.substitute(
+            ca.vertcat(*ws.g_scale), P, ca.DM(self.p))])
+        self._split = np.cumsum([v.numel() for v in ws.x])[:-1]
+        self._scales = np.split(np.concatenate(ws.x_scale), self._split)
+        self._index = dict(zip(ws.x_names, [0, *self._split.tolist()], strict=True))
+
+    def program(self, chains, mode: str, band_lo: float | None = None):
+        """``mode`` max_scale | min_band | max_band over the terms of ``chains``;
+        ``band_lo``: the band parameter's lower bound replaced (physical units). Returns
+        (result, {variable: physical value}, [(term, normalised margin)])."""
+        keep = [lb for lb, c in self.chain_of.items() if c in chains]
+        kept = [any(t.name.startswith(lb) for lb in keep) for t in self.ws.terms]
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        c = np.zeros(self.X.numel())
+        if mode == "max_scale":
+            c[self._index["scale"]] = -1.0
+        else:
+            if "scale" in self._index:
+                lbx[self._index["scale"]] = ubx[self._index["scale"]] = 1.0
+            band = f"{self.band}_k0"
+            i = self._index[band]
+            c[i] = (1.0 if mode == "min_band" else -1.0) * self._scales[
+                self.ws.x_names.index(band)][0]
+            if band_lo is not None:
+                lbx[i] = band_lo / self._scales[self.ws.x_names.index(band)][0]
+        res = solve_conic(c, lbx, ubx, [r for rows, k in zip(self.rows, kept, strict=True)
+                                        if k for r in rows])
+        if not res.x.size:
+            return res, {}, []
+        names = dict(zip(self.ws.x_names, [v * s for v, s in zip(
+            np.split(res.x, self._split), self._scales, strict=True)], strict=True))
+        gv, sv = (np.array(v).ravel() for v in self._margin_fn(res.x))
+        margins, i = [], 0
+        for t, k in zip(self.ws.terms, kept, strict=True):
+            # the lifting's envelopes say nothing about the physics: never the binding term
+            if k and t.kind is TermKind.INEQ and "_mccormick_" not in t.name:
+                margins.append((t.name, float(np.min(gv[i:i + t.size] / (
+                    np.abs(sv[i:i + t.size]) + 1e-12)))))
+            i += t.size
+        return res, names, margins
 
 
 def _abstain(task, why: str) -> RelaxationResult:
@@ -293,7 +348,7 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
                  tool_grasp=None, success: float | None = None) -> RelaxationResult:
     """Solve ``max s`` s.t. both chains hold ``s w0 + sum F_i b_i``; then, at ``s = 1``,
     the band parameter's least and largest feasible value. Each is a second-order-cone
-    program solved by Clarabel (``conic.solve_socp``). Only a certified optimum below 1
+    program solved by Clarabel (``conic.solve_conic``). Only a certified optimum below 1
     (or, for a stage without a fixed part, a certified infeasibility) prunes
     (``feasible=False``); anything the solver cannot certify, a non-conic term or an
     asymmetric stage counts as feasible (``proven=False``). ``task``: the action's task
@@ -309,6 +364,24 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
     if not _symmetric(stage) and not task.aligned:
         return _abstain(task, f"the {stage.name} stage is not symmetric about the task axis "
                               "(the exerter's free angle would have to be fixed)")
+    models: dict[tuple, _Model] = {}
+
+    def model(lift: bool, unit: bool = False, relaxed: bool = False) -> _Model:
+        """The built chains; an unlifted model serves every program (bounds fix the
+        scale and move the band), a lifted one is built per scale kind and band bounds
+        (its envelopes come from the bounds)."""
+        key = (lift, unit, relaxed) if lift else (False, False, False)
+        if key not in models:
+            t = task
+            if relaxed:
+                i = stage.params.index(stage.band)
+                bounds = tuple((0.0, b[1]) if j == i else b for j, b in enumerate(
+                    stage.bounds))
+                t = replace(task, stage=replace(stage, bounds=bounds))
+            models[key] = _Model(problem, contact, state, t, tool_grasp, lift, success,
+                                 key[1])
+        return models[key]
+
     # both chains together; if that is not conic, each chain alone (dropping the other
     # chain's terms only enlarges the feasible set: still an outer bound); last, both
     # chains with their bilinear monomials lifted (McCormick: an outer bound too)
@@ -316,7 +389,7 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
     for chains, lift in ((("exertion", "fixturing"), False), (("exertion",), False),
                          (("fixturing",), False), (("exertion", "fixturing"), True)):
         try:
-            res = _solve(problem, contact, state, chains, task, tool_grasp, lift, success)
+            res = _solve(problem, model, chains, task, lift, success)
         except NotConicError as exc:
             why = str(exc)
             continue
@@ -327,48 +400,16 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
                           "alone is infeasible)")
 
 
-def _program(problem, contact, state, chains, task, tool_grasp, lift, mode, success=None):
-    """One conic program of ``_solve``: ``mode`` max_scale | min_band | max_band."""
+def _solve(problem, model, chains, task, lift: bool, success: float | None = None
+           ) -> RelaxationResult:
+    """The relaxation with the terms of ``chains`` (raises ``NotConicError``); ``model``:
+    ``(lift, unit, relaxed) -> _Model``."""
     stage = task.stage
-    ws = NLPWorkspace()
-    lifter = _Lifter() if lift else None
-    scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0) if mode == "max_scale" else 1.0
-    forces, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, lifter)
-    keep = [lb for lb, c in rec.chain_of.items() if c in chains]
-    if mode == "max_scale":
-        objective = -scale
-    else:
-        objective = forces[stage.band] if mode == "min_band" else -forces[stage.band]
-    p = mu_values(problem, ws, success=success)
-    X = ca.vertcat(*ws.x)
-    P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
-    terms = [(t.name, ca.substitute(g, P, ca.DM(p)), t.kind is TermKind.EQ)
-             for t, g in zip(ws.terms, ws.g, strict=True)
-             if any(t.name.startswith(lb) for lb in keep)]
-    res = solve_socp(ca.substitute(objective, P, ca.DM(p)), X, np.concatenate(ws.lbx),
-                     np.concatenate(ws.ubx), np.concatenate(ws.x0), terms)
-    split = np.cumsum([v.numel() for v in ws.x])[:-1]
-    scales = np.split(np.concatenate(ws.x_scale), split)
-    names = dict(zip(ws.x_names, [v * s for v, s in zip(
-        np.split(res.x, split), scales, strict=True)], strict=True)) if res.x.size else {}
-    # the lifting's envelopes say nothing about the physics: never the binding term
-    margins = [(nm, m) for nm, m in _margins(ws, res.x, p)
-               if any(nm.startswith(lb) for lb in keep) and "_mccormick_" not in nm
-               ] if res.x.size else []
-    return res, names, margins, rec.what, p, ws, lifter
-
-
-def _solve(problem, contact: str, state: FixtureState, chains, task, tool_grasp=None,
-           lift=False, success: float | None = None) -> RelaxationResult:
-    """The relaxation with the terms of ``chains`` (raises ``NotConicError``)."""
-    stage = task.stage
-    results = {"max_scale": _program(problem, contact, state, chains, task, tool_grasp, lift,
-                                     "max_scale", success)}
-    res, parts, margins, what, p, ws, lifter = results["max_scale"]
+    m = model(lift)
+    res, parts, margins = m.program(chains, "max_scale")
     band_name = stage.band
     if res.status is ConicStatus.INFEASIBLE and band_name and stage.required == 0.0:
-        return _band_infeasible(problem, contact, state, chains, task, tool_grasp, lift,
-                                success)
+        return _band_infeasible(problem, model, chains, task, lift, success)
     proven = res.status is ConicStatus.OPTIMAL
     s_max = float(parts["scale"][0]) if proven else np.inf
     F_at = float(parts[f"{band_name}_k0"][0]) if proven and band_name else np.nan
@@ -376,24 +417,22 @@ def _solve(problem, contact: str, state: FixtureState, chains, task, tool_grasp=
     feasible = (not proven) or s_max >= 1.0 + 1e-6
     band = None
     if proven and feasible and band_name:  # the band only where the action is kept
-        for mode in ("min_band", "max_band"):
-            results[mode] = _program(problem, contact, state, chains, task, tool_grasp, lift,
-                                     mode, success)
-        lo_r, hi_r = results["min_band"][0], results["max_band"][0]
+        mb = model(lift, unit=True)
+        lo_r, lo_x, _ = mb.program(chains, "min_band")
+        hi_r, hi_x, _ = mb.program(chains, "max_band")
         if lo_r.status is ConicStatus.OPTIMAL and hi_r.status is ConicStatus.OPTIMAL:
-            band = (float(results["min_band"][1][f"{band_name}_k0"][0]),
-                    float(results["max_band"][1][f"{band_name}_k0"][0]))
+            band = (float(lo_x[f"{band_name}_k0"][0]), float(hi_x[f"{band_name}_k0"][0]))
     reason = ""
     if not feasible:
-        label = max((lb for lb in what if binding.startswith(lb)), key=len, default="")
-        desc = what.get(label, binding)
+        label = max((lb for lb in m.what if binding.startswith(lb)), key=len, default="")
+        desc = m.what.get(label, binding)
         unit = task.required_unit
         at = ""
         if band_name:
             b_unit = stage.units[stage.params.index(band_name)]
             at = f" at the largest feasible {band_name} of {F_at:.1f} {b_unit}"
-        keys = _friction_keys(problem, ws, label or binding, success)
-        detail = _grasp_detail(lifter, label, res.x, p, ws)
+        keys = _friction_keys(problem, m.ws, label or binding, success)
+        detail = _grasp_detail(m.lifter, label, res.x, m.p, m.ws)
         reason = (f"{desc} resists at most {s_max * stage.required:.3f} {unit}{at}"
                   f"{detail}; {stage.required:.3f} {unit} of {task.what} is required"
                   + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
@@ -401,8 +440,7 @@ def _solve(problem, contact: str, state: FixtureState, chains, task, tool_grasp=
                             reason)
 
 
-def _band_infeasible(problem, contact, state, chains, task, tool_grasp, lift,
-                     success=None) -> RelaxationResult:
+def _band_infeasible(problem, model, chains, task, lift, success=None) -> RelaxationResult:
     """A stage without a fixed part certified infeasible over its band: pruned. The reason
     gives the largest band value the chains hold with the band's lower bound dropped
     (itself a certified optimum), and the binding joint there."""
@@ -411,17 +449,15 @@ def _band_infeasible(problem, contact, state, chains, task, tool_grasp, lift,
     i = stage.params.index(name)
     unit = stage.units[i]
     lo, hi = stage.bounds[i]
-    bounds = tuple((0.0, b[1]) if j == i else b for j, b in enumerate(stage.bounds))
-    relaxed = replace(task, stage=replace(stage, bounds=bounds))
-    res, parts, margins, what, p, ws, lifter = _program(
-        problem, contact, state, chains, relaxed, tool_grasp, lift, "max_band", success)
+    m = model(lift, unit=True, relaxed=True)
+    res, parts, margins = m.program(chains, "max_band", band_lo=0.0)
     binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
-    label = max((lb for lb in what if binding.startswith(lb)), key=len, default="")
+    label = max((lb for lb in m.what if binding.startswith(lb)), key=len, default="")
     if res.status is ConicStatus.OPTIMAL:
         F_max = float(parts[f"{name}_k0"][0])
-        desc = what.get(label, binding)
-        keys = _friction_keys(problem, ws, label or binding, success)
-        detail = _grasp_detail(lifter, label, res.x, p, ws)
+        desc = m.what.get(label, binding)
+        keys = _friction_keys(problem, m.ws, label or binding, success)
+        detail = _grasp_detail(m.lifter, label, res.x, m.p, m.ws)
         reason = (f"{desc} resists at most {F_max:.3f} {unit} of {name}{detail}; at least "
                   f"{lo:.3f} {unit} of {name} is required" + (f" ({keys})" if keys else "")
                   + " (certified by a conic solver)")

@@ -72,3 +72,28 @@ def test_mccormick_lifting_replaces_bilinear_monomials_and_refuses_the_rest():
         _Lifter().lift(ws, 0, "joint", ca.vertcat(x, x * x))
     with pytest.raises(NotConicError, match="row 0 is not quadratic"):
         _Lifter().lift(ws, 0, "joint", ca.vertcat(x * x * y, y))
+
+
+def test_one_analysis_serves_programs_over_subsets_of_its_terms():
+    """``conic_rows`` records a non-conic row instead of raising: a program over the other
+    terms solves (and agrees with ``solve_socp`` on them), one that includes it is refused
+    naming it; a fixed bound (lb = ub) holds exactly."""
+    from lgp_force.conic import conic_rows, solve_conic
+
+    x = ca.SX.sym("x", 3)
+    terms = [("disc", 1.0 - x[0] ** 2 - x[1] ** 2), ("bilinear", x[0] * x[1] + x[2]),
+             ("plane", x[0] + x[1] + x[2] - 0.5, True)]
+    lb, ub = np.array([-2.0, -2.0, 0.25]), np.array([2.0, 2.0, 0.25])
+    rows = conic_rows(x, np.zeros(3), terms)
+    assert [len(r) for r in rows] == [1, 1, 1]
+    assert rows[1][0].error and "bilinear" in rows[1][0].error
+    c = np.array([-1.0, 0.0, 0.0])
+    res = solve_conic(c, lb, ub, rows[0] + rows[2])
+    ref = solve_socp(-x[0], x, lb, ub, np.zeros(3), [terms[0], terms[2]])
+    assert res.status is ConicStatus.OPTIMAL
+    np.testing.assert_allclose(res.x, ref.x, atol=1e-6)
+    assert res.x[2] == pytest.approx(0.25, abs=1e-8)  # the fixed bound
+    # max x0 on the unit disc with x0 + x1 = 0.25: x0 = (0.25 + sqrt(2 - 0.0625)) / 2
+    assert res.x[0] == pytest.approx((0.25 + np.sqrt(2 - 0.0625)) / 2, abs=1e-6)
+    with pytest.raises(NotConicError, match="bilinear"):
+        solve_conic(c, lb, ub, [r for per in rows for r in per])
