@@ -155,7 +155,10 @@ CONTINUE_MARGIN = 0.05
 RESTARTS = 4
 SECOND_PASS_RESTARTS = 8
 #: draws of a restart's random seed choices to find a start unlike the earlier ones
-START_DRAWS = 8
+START_DRAWS = 12
+#: distinct draws a restart scores (``_start_score``) before it takes the best one, unless
+#: one is clean earlier (every target reached, nothing below its margin)
+SCORED_DRAWS = 8
 
 
 class _Compiled:
@@ -294,10 +297,12 @@ def _kinematic_start(comp: _Compiled, x0, p, deadline) -> np.ndarray:
     return x if np.all(np.isfinite(x)) else x0
 
 
-def _seed_x0(ctx, ws, records, rng, slices):
-    """Initial guess: numeric IK (damped least squares) for every keyframe's TCP target."""
+def _seed_x0(ctx, ws, records, rng, slices) -> tuple[np.ndarray, float]:
+    """Initial guess: numeric IK (damped least squares) for every keyframe's TCP target.
+    Returns it and the sum of the IK errors left (``solve_ik``'s weighted SE(3) norm)."""
     x0 = np.concatenate(ws.x0)
     q_prev = {n: m.q_home.copy() for n, m in ctx.robots.items()}
+    ik_error = 0.0
     for rec in records:
         for robot in ctx.robots:  # idle arms: start where they were
             key = f"q_{robot}_k{rec.index}"
@@ -308,12 +313,24 @@ def _seed_x0(ctx, ws, records, rng, slices):
             starts = [q_prev[robot], rm.q_home] + [
                 np.clip(rm.q_home + rng.normal(0, 0.5, rm.nq), rm.q_lower, rm.q_upper)
                 for _ in range(3)]
-            q, _ = best_ik(rm, targets[0], starts)
+            q, err = best_ik(rm, targets[0], starts)
+            ik_error += err
             key = f"q_{robot}_k{rec.index}"
             if key in slices:
                 x0[slices[key]] = q
             q_prev[robot] = q
-    return x0
+    return x0, ik_error
+
+
+def _start_score(comp: _Compiled, x0, ik_error: float) -> float:
+    """How far a phase-1 start is from a clean one: the IK error left plus the depth of
+    every candidate distance pair below its margin [m] (0: every target reached, nothing
+    in collision). The IK seeds know no other body; measured on the two-arm cutting board
+    (10 seeds), most failed restarts started with the right arm reaching the knife through
+    the hand holding the vegetable, or an unreachable knife grasp."""
+    d = comp.screen.distances(x0, float(np.max(comp.screen.margins, initial=0.0)) + 1e-3)
+    depth = float(np.sum(np.maximum(comp.screen.margins - d, 0.0)))
+    return ik_error + depth
 
 
 def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]:
@@ -386,7 +403,10 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         # the seed targets' discrete choices (which side, which way round) are drawn at
         # random: a start equal to an earlier one is drawn again (the solve is
         # deterministic, it would only repeat; measured on the two-arm cutting skeleton:
-        # restarts 0-2 had the same start and spent 5 s on the same failure)
+        # restarts 0-2 had the same start and spent 5 s on the same failure); of up to
+        # SCORED_DRAWS distinct draws the one nearest a clean start is taken
+        best = None  # (score, x0, records)
+        scored = 0
         for draw in range(1 if kin_start else START_DRAWS):
             rng = np.random.default_rng([seed, 0 if kin_start else r] + ([draw] if draw else []))
             # the NLP's structure does not depend on the restart: build it once; later
@@ -396,12 +416,22 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             if comp1 is None:
                 comp1, ws1 = _Compiled(ws_r), ws_r
                 p1 = mu_values(ctx.problem, ws1)
-            x0 = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
-            if kin_start or not any(np.allclose(x0, s, rtol=0.0, atol=1e-9) for s in starts):
+            x0, ik_error = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
+            if kin_start:
+                best = (0.0, x0, records_r)
                 break
-        else:
+            if any(np.allclose(x0, s, rtol=0.0, atol=1e-9) for s in starts):
+                continue
+            score = _start_score(comp1, x0, ik_error)
+            scored += 1
+            if best is None or score < best[0]:
+                best = (score, x0, records_r)
+            if score <= 1e-4 or scored >= SCORED_DRAWS or time.perf_counter() >= deadline:
+                break
+        if best is None:
             _say(ctx, f"    restart {r}: every start drawn equals an earlier one; skipped")
             continue
+        _, x0, records_r = best
         starts.append(x0)
         t1 = time.perf_counter()
         if kin_start:  # every IK start failed: restart 0's seed, solved kinematically first

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 import domains.bottle as bottle
 import domains.cutting as cutting
@@ -43,6 +44,50 @@ def test_restarts_start_from_distinct_seeds(monkeypatch):
     for i in range(len(ik)):
         for j in range(i):
             assert np.max(np.abs(ik[i] - ik[j])) > 1e-6, (i, j)
+
+
+def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
+    """Two-arm cutting, seed 0: restart 0's first draws reach the knife through the hand
+    that holds the vegetable. A restart scores up to ``SCORED_DRAWS`` distinct draws
+    (IK error left plus the depth of every pair below its margin, recomputed here from the
+    screen's distances) and starts from the lowest; a clean draw (score 0) ends the
+    drawing. Every phase-1 solve is replaced by a failure, so all restarts run."""
+    problem = cutting.problem("board-two-arm", seed=0)
+    wanted = ("hold(left, cucumber, board)", "pick_knife(right, knife, side)",
+              "press(right, knife, cucumber, left)", "slice(right, knife, cucumber, left)")
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
+    skel = next(s for s in tree.iter_skeletons()
+                if tuple(planner.action_str(a) for a in s) == wanted)
+    scored, starts = [], []
+    orig = planner._start_score
+
+    def score(comp, x0, ik_error):
+        s = orig(comp, x0, ik_error)
+        d = comp.screen.distances(x0, 1.0)
+        depth = float(np.sum(np.clip(comp.screen.margins - d, 0.0, None)))
+        assert s == pytest.approx(ik_error + depth, abs=1e-9)
+        scored.append((len(starts), s, np.array(x0, copy=True)))
+        return s
+
+    def failing_phase(comp, x0, p, deadline, *args, **kwargs):
+        starts.append(np.array(x0, copy=True))
+        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, None,
+                                   False, "failed by the test", [], 0, 0)
+
+    monkeypatch.setattr(planner, "_start_score", score)
+    monkeypatch.setattr(planner, "_solve_phase", failing_phase)
+    monkeypatch.setattr(planner._Compiled, "get", lambda self, active, deadline: None)
+    kf = planner.solve_keyframes(planner._context(problem, False), skel, seed=0)
+    assert not kf.ok
+    for r in range(planner.RESTARTS):
+        draws = [(s, x) for i, s, x in scored if i == r]
+        assert 1 <= len(draws) <= planner.SCORED_DRAWS
+        best = min(draws, key=lambda sx: sx[0])
+        np.testing.assert_array_equal(starts[r], best[1])
+        # drawing stops at the first clean draw, else after SCORED_DRAWS of them
+        assert draws[-1][0] <= 1e-4 or len(draws) == planner.SCORED_DRAWS
+        assert all(s > 1e-4 for s, _ in draws[:-1])
+    assert scored[0][1] > 0.1  # restart 0's first draw is far from clean
 
 
 def test_a_second_pass_solves_a_skeleton_whose_first_restarts_failed(monkeypatch):
