@@ -18,6 +18,9 @@ class Status(StrEnum):
     SOLVED = "solved"
     INFEASIBLE = "infeasible"
     TIMEOUT = "timeout"
+    #: a strategy of the most robust search whose success probability bound does not
+    #: exceed the best plan's (``Tried`` only; never a plan's status)
+    DOMINATED = "dominated"
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import casadi as ca
@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from lgp_force.chain import FixtureState
 from lgp_force.ik import best_ik
-from lgp_force.kinematics import SymbolicKinematics
+from lgp_force.kinematics import GRAVITY_W, SymbolicKinematics
 from lgp_force.motion import (
     MOTION_OPTIONS,
     TIME_LIMIT_REASON,
@@ -37,8 +37,9 @@ from lgp_force.motion import (
 from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
-from lgp_force.relaxation import check_action, mu_values
+from lgp_force.relaxation import check_action, mu_values, success_bound
 from lgp_force.robot import MAX_OPENING_M, load_panda
+from lgp_force.tasks import GraspKind
 from lgp_force.timing import polyline_times
 from lgp_force.translate import PAYLOAD_SLACK, STANDOFF, Chance, KeyframeTranslator
 from skeletons import ModeKind, SkeletonTree, simulate
@@ -56,6 +57,7 @@ class Context:
     relax: dict
     progress: object
     chance: Chance | None = None  # robust planning (``translate.Chance``)
+    bounds: dict = field(default_factory=dict)  # forceful action -> ``SuccessBound``
 
 
 def _context(problem, progress, chance=None) -> Context:
@@ -1020,6 +1022,96 @@ def _relax(ctx, contact: str, state: FixtureState, schema: str | None = None,
     return ctx.relax[key]
 
 
+def carry_needs(problem, skeleton) -> dict[str, float]:
+    """The least friction each pad pair needs to lift what the skeleton picks (table key ->
+    m): for a grasp family with the approach against the part frame's z (TOP, BAR: z_T =
+    -z_F, the pads' normal y_T across it), the weight's component along z_T lies in the
+    pads' plane, |f| >= m g |z_F . z_W|, with the object at its start pose or upright
+    (every place stands it upright, any yaw): the pick keyframe's payload ellipsoid,
+    (2 mu' N)^2 >= |f|^2 with N <= grip_max and a robust keyframe's mu' = m (1 - 2
+    PAYLOAD_SLACK) (``translate.payload_terms``), needs m >= m g |z_F . z_W| / (2 grip_max
+    (1 - 2 PAYLOAD_SLACK)). Other grasp families: no claim (their pads may carry the
+    weight along their normal)."""
+    data, scene = problem.data, problem.scene
+    gr = data.gripper
+    g = float(np.linalg.norm(GRAVITY_W))
+    needs: dict[str, float] = {}
+    for a in skeleton:
+        for m in a.modes:
+            if m.kind not in (ModeKind.GRASP, ModeKind.GRASP_AS):
+                continue
+            o = m.arg("obj")
+            spec = data.grasp_option(o, m.arg("grasp")) if m.kind is ModeKind.GRASP_AS \
+                else data.grasps[o]
+            if spec.kind not in (GraspKind.TOP, GraspKind.BAR):
+                continue
+            obj = scene.movable(o)
+            z_F = obj.frame(spec.frame).rotation[:, 2]
+            c = min(abs(float((obj.X_W_init.rotation @ z_F)[2])), abs(float(z_F[2])))
+            key = scene.params.friction_key(gr.pad_material, spec.material)
+            need = obj.mass * g * c / (2.0 * gr.grip_max * (1.0 - 2.0 * PAYLOAD_SLACK))
+            needs[key] = max(needs.get(key, 0.0), need)
+    return needs
+
+
+def carry_bound(problem, skeleton) -> tuple[float, str]:
+    """``prod P(mu >= need)`` over the uncertain pad pairs of ``carry_needs`` (a bound on
+    the plan's success probability: its other factors are at most 1), and the needs."""
+    params = problem.scene.params
+    p, why = 1.0, []
+    for key, need in carry_needs(problem, skeleton).items():
+        spec = params.param(key).dist
+        if spec is None or spec.model.value == "fixed":
+            continue
+        p_k = spec.survival(need)
+        p *= p_k
+        why.append(f"{key} >= {need:.3f}: P {p_k:.4f}")
+    return p, ", ".join(why)
+
+
+def skeleton_success_bound(ctx: Context, skeleton) -> tuple[float, str]:
+    """An upper bound on the success probability of any plan of ``skeleton`` and what
+    sets it: per forceful action its relaxation's bound (``relaxation.success_bound``,
+    over that action's uncertain pairs; the least over the actions bounds the product
+    over their union, each factor being at least the product), times the lifting bound
+    ``P(mu >= need)`` of every carried pair outside that union (``carry_needs``; one
+    inside it lowers the forceful bound instead). The pairs are independent and every
+    factor is at most 1, so the product over disjoint groups bounds the plan's."""
+    params = ctx.problem.scene.params
+    p_forceful, pairs, why = 1.0, frozenset(), []
+    for i, a in enumerate(skeleton):
+        f = _forceful(a)
+        if f is None:
+            continue
+        state = fixture_of(ctx.problem, skeleton, i)
+        tg = tool_grasp_of(ctx.problem, skeleton, i) if f[0] == "tool" else None
+        task = ctx.problem.data.task_for(a.schema_name)
+        key = (f[0], state, task, tg)
+        if key not in ctx.bounds:
+            ctx.bounds[key] = success_bound(ctx.problem, f[0], state, task=task,
+                                            tool_grasp=tg)
+        b = ctx.bounds[key]
+        pairs = pairs | b.pairs
+        if b.p_max < p_forceful:
+            p_forceful = b.p_max
+        if b.p_max < 1.0:
+            why.append(f"{action_str(a)}: statics at most {b.p_max:.4f} over "
+                       f"{', '.join(sorted(k.split('.', 1)[1] for k in b.pairs))}")
+    p_carry = 1.0
+    for key, need in carry_needs(ctx.problem, skeleton).items():
+        spec = params.param(key).dist
+        if spec is None or spec.model.value == "fixed":
+            continue
+        p = spec.survival(need)
+        if p < 1.0:
+            why.append(f"lifting needs {key.split('.', 1)[1]} >= {need:.3f} (P {p:.4f})")
+        if key in pairs:
+            p_forceful = min(p_forceful, p)
+        else:
+            p_carry *= p
+    return p_forceful * p_carry, "; ".join(why)
+
+
 def needed_friction(kf: KeyframeSolution) -> dict[str, float]:
     """The friction each chance-constrained pair needs in the solved plan (table key ->
     m_k); empty for a nominal plan."""
@@ -1068,6 +1160,9 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
               "nlps_solved": 0}
     status = Status.INFEASIBLE
     retry = []  # (skeleton, strategy, band) whose keyframe NLP failed every restart
+    # the most robust plan (``--robust``): branch and bound on the success probability
+    bnb = collect and ctx.chance is not None and ctx.chance.min_success is None
+    candidates = []  # (order, skeleton, strategy, band) of the most robust search
 
     def attempt(skel, strat, band, first: int) -> _Outcome:
         """Keyframes (restarts ``first`` on), motions, bands and the plan of one skeleton."""
@@ -1152,6 +1247,17 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             band[i] = list(rel.band) if rel.band else None
         if pruned:
             continue
+        if ctx.chance is not None and ctx.chance.min_success is not None:
+            p_carry, why = carry_bound(ctx.problem, skel)
+            if p_carry < ctx.chance.min_success:
+                reason = (f"lifting what it picks succeeds with probability at most "
+                          f"{p_carry:.4f} < {ctx.chance.min_success:g} ({why})")
+                tried.append(Tried(strat, Status.INFEASIBLE, reason))
+                _say(ctx, f"    pruned: {reason}")
+                continue
+        if bnb:  # the most robust plan: every candidate first, then branch and bound
+            candidates.append((len(candidates), skel, strat, band))
+            continue
         outcome = attempt(skel, strat, band, 0)
         if outcome is _Outcome.TIMEOUT:
             status = Status.TIMEOUT
@@ -1161,6 +1267,32 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         if outcome is _Outcome.SOLVED and (not collect or len(found) >= limit):
             break
     else:
+        # the most robust plan: the candidates by decreasing bound; one whose bound does
+        # not exceed the best plan's probability cannot beat it and is not solved (a lone
+        # candidate needs no bound)
+        bounded = []
+        for order, skel, strat, band in candidates:
+            bound, why = skeleton_success_bound(ctx, skel) if len(candidates) > 1 else (1.0, "")
+            _say(ctx, f"    success probability at most {bound:.4f} ({why}): {' ; '.join(strat)}")
+            bounded.append((bound, order, skel, strat, band, why))
+        for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
+            best = max((p.data["robust"]["p_success"] for p in found), default=-1.0)
+            if bound <= best:
+                tried.append(Tried(strat, Status.DOMINATED,
+                                   f"success probability at most {bound:.4f} ({why}) <= "
+                                   f"{best:.4f}, the best plan's"))
+                continue
+            elapsed = time.perf_counter() - t_start
+            if elapsed > time_limit_s:
+                status = Status.TIMEOUT
+                break
+            _say(ctx, f"[{elapsed:6.2f} s] bound {bound:.4f}: {' ; '.join(strat)}")
+            outcome = attempt(skel, strat, band, 0)
+            if outcome is _Outcome.TIMEOUT:
+                status = Status.TIMEOUT
+                break
+            if outcome is _Outcome.NLP_FAILED:
+                retry.append((skel, strat, band))
         # nothing found: a second pass, while time is left. The skeletons whose keyframe NLP
         # failed (a local failure, not a certificate) get more restarts, shortest first
         # (measured on the two-arm cutting board, seed 9: every one of the first four

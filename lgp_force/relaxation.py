@@ -36,6 +36,7 @@ Sound pruning needs an outer bound, and a certificate:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -400,6 +401,63 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
                           "alone is infeasible)")
 
 
+#: bisection steps of ``success_bound`` over v = -log(1 - S) in [0, -log(1e-9)]: the bound
+#: is within 0.5 % of 1 - S above the certified value
+SUCCESS_BISECTIONS = 12
+
+
+@dataclass(frozen=True)
+class SuccessBound:
+    """No plan with this action has ``prod_k P(mu_k >= m_k)`` over ``pairs`` (the uncertain
+    friction table keys its chains depend on) of ``p_max`` or more."""
+
+    p_max: float
+    pairs: frozenset[str]
+
+
+def success_bound(problem, contact: str, state: FixtureState, *, task=None,
+                  tool_grasp=None, steps: int = SUCCESS_BISECTIONS) -> SuccessBound:
+    """An upper bound on the success probability of an action (robust planning, DESIGN
+    section 6): the least S at which ``check_action(success=S)`` prunes with a certificate,
+    by bisection over ``v = -log(1 - S)``.
+
+    Why it bounds: a plan whose product over the action's uncertain pairs is s has every
+    factor P_k >= s, so each needed friction m_k is at most the value its pair exceeds with
+    probability s; with every pair at that value the chains hold what the plan's do (every
+    term is monotone in mu), so the relaxation at S = s is feasible. A certified
+    infeasibility at S therefore proves s < S for every plan; the relaxation's feasible
+    set shrinks as S grows, which makes the bisection valid. ``p_max`` is 1 when the
+    relaxation holds at S = 1 - 1e-9 (or proves nothing)."""
+    task = task or problem.data.task
+    ws = NLPWorkspace()
+    _build(ws, problem, contact, state, 1.0, task, tool_grasp)
+    g = ca.vertcat(*ws.g)
+    params = problem.scene.params
+    pairs = frozenset(
+        k for k in params.keys() if k.startswith("friction.") and
+        params.param(k).dist is not None and params.param(k).dist.model.value != "fixed" and
+        mu_param_name(k) in ws.p_names and
+        ca.depends_on(g, ws.p[ws.p_names.index(mu_param_name(k))]))
+    if not pairs:
+        return SuccessBound(1.0, pairs)
+
+    def pruned(v: float) -> bool:
+        res = check_action(problem, contact, state, task=task, tool_grasp=tool_grasp,
+                           success=-math.expm1(-v))
+        return (not res.feasible) and res.proven
+
+    lo, hi = 0.0, -math.log(1e-9)
+    if not pruned(hi):
+        return SuccessBound(1.0, pairs)
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if pruned(mid):
+            hi = mid
+        else:
+            lo = mid
+    return SuccessBound(-math.expm1(-hi), pairs)
+
+
 def _solve(problem, model, chains, task, lift: bool, success: float | None = None
            ) -> RelaxationResult:
     """The relaxation with the terms of ``chains`` (raises ``NotConicError``); ``model``:
@@ -535,4 +593,4 @@ def mu_values(problem, ws: NLPWorkspace, *, success: float | None = None) -> np.
     return np.array([table[n] for n in ws.p_names])
 
 
-__all__ = ["RelaxationResult", "check_action", "mu_values"]
+__all__ = ["RelaxationResult", "SuccessBound", "check_action", "mu_values", "success_bound"]

@@ -66,17 +66,51 @@ def test_nut_min_success_takes_the_medium_weight(tmp_path):
     assert_executable(plan)
 
 
-@pytest.mark.slow
 def test_nut_most_robust_plan_is_the_medium_weight(tmp_path):
     """Maximal success: the heavy weight presses the beam down hardest but strains the
     grasp that carries it (pads on steel normal(0.42, 0.05) need 0.31), the light one leaves
-    the beam's friction too uncertain; the medium one wins, the others are runners-up."""
+    the beam's friction too uncertain; the medium one wins. The others are runners-up or
+    dominated: their success bound (branch and bound, ``planner.skeleton_success_bound``)
+    does not exceed the medium plan's probability, so they are not solved."""
     plan = _solve(tmp_path, "nut", "--without", "second_arm", "--robust", "--time-limit", "300")
     assert _forceful(plan)["fixture"] == "weight:weight_medium"
-    runners = [t for t in plan["tried"] if "runner-up" in (t.get("reason") or "")]
-    assert {_w(t["strategy"]) for t in runners} == {"weight_light", "weight_heavy"}
+    p = plan["robust"]["p_success"]
+    others = [t for t in plan["tried"] if "runner-up" in (t.get("reason") or "") or
+              t["status"] == "dominated"]
+    assert {_w(t["strategy"]) for t in others} == {"weight_light", "weight_heavy"}
+    for t in others:
+        if t["status"] == "dominated":
+            bound = float(t["reason"].split("at most ")[1].split(" ")[0])
+            assert bound <= p
     _mc_agrees(plan)
     assert_executable(plan)
+
+
+@pytest.mark.slow
+def test_success_bounds_hold_for_every_weight_solved(monkeypatch):
+    """Soundness of the branch and bound: with the bounds switched off every weight's
+    skeleton is solved for its most robust plan; each plan's success probability is at
+    most its skeleton's bound, and the medium weight still wins."""
+    import domains.nut as nut
+    import lgp_force
+    import lgp_force.planner as planner
+    from skeletons import SkeletonTree
+
+    problem = nut.problem("fixturing", without=("second_arm",), seed=0)
+    ctx = planner._context(problem, False, planner.Chance(None))
+    monkeypatch.setattr(planner, "skeleton_success_bound", lambda ctx, skel: (1.0, ""))
+    plan = lgp_force.solve(problem, seed=0, robust=True, time_limit_s=300)
+    monkeypatch.undo()
+    assert _forceful(plan.to_json())["fixture"] == "weight:weight_medium"
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
+    skels = {tuple(planner.action_str(a) for a in s): s for s in tree.iter_skeletons()}
+    solved = [(plan.strategy, plan.data["robust"]["p_success"])] + [
+        (t.strategy, float(t.reason.split("probability ")[1].split(" ")[0]))
+        for t in plan.tried if "runner-up" in t.reason]
+    assert len(solved) == 3
+    for strategy, p in solved:
+        bound, _ = planner.skeleton_success_bound(ctx, skels[strategy])
+        assert p <= bound + 5e-5, (strategy, p, bound)  # the runner-ups' 4 decimals
 
 
 def _w(strategy) -> str:
@@ -109,3 +143,58 @@ def test_cutting_most_robust_top_grasp_holds_the_knife_toward_the_blade(tmp_path
     assert plan["robust"]["p_success"] > 0.99
     _mc_agrees(plan)
     assert_executable(plan)
+
+
+def test_success_bound_matches_a_scan_of_placements():
+    """``relaxation.success_bound`` (bisection over S of the certified relaxation, the
+    weight's place a variable) against an independent route: the weight fixed at each of
+    41 places along its region, the capacity at the nominal friction (``check_action``),
+    the beam's needed friction mu0 tau / capacity (the table hull binds, so the capacity is
+    linear in mu) and its survival. The bisection's bound is an upper bound on the best
+    place's probability, within its resolution (0.5 % of 1 - P)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    import domains.nut as nut
+    from lgp_force.chain import FixtureState
+    from lgp_force.relaxation import check_action, success_bound
+
+    p0 = nut.problem("fixturing", without=("second_arm",))
+    params = p0.scene.params
+    bt = params.friction("beam", "table")
+    region = p0.scene.regions[0]
+    for w in ("weight_light", "weight_medium", "weight_heavy"):
+        best = 0.0
+        for x in np.linspace(region.lo[0], region.hi[0], 41):
+            r = replace(region, lo=(float(x), 0.0), hi=(float(x), 0.0))
+            prob = replace(p0, scene=replace(p0.scene, regions=(r,)))
+            res = check_action(prob, "tool", FixtureState("table", loads=(w,)))
+            best = max(best, bt.survival(params["friction.beam.table"] *
+                                         params["task.torque"] / res.capacity))
+        b = success_bound(p0, "tool", FixtureState("table", loads=(w,)))
+        assert b.pairs == {"friction.beam.table"}
+        assert best <= b.p_max <= 1.0 - 0.99 * (1.0 - best), (w, best, b.p_max)
+
+
+def test_lifting_bound_is_the_weight_over_twice_the_grip():
+    """``planner.carry_needs``: a weight picked with the top grasp (z_T = -z_F, upright)
+    puts its whole weight in the pads' plane: the pads need m g / (2 N_max (1 - 2 x 0.01))
+    (the robust keyframes' payload slack); the heavy weight's need sets the pad pair's,
+    and its survival bounds the plan (``carry_bound``)."""
+    import domains.nut as nut
+    import lgp_force.planner as planner
+    from skeletons import SkeletonTree
+
+    problem = nut.problem("fixturing", without=("second_arm",), seed=0)
+    params = problem.scene.params
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
+    skel = next(s for s in tree.iter_skeletons() if any(
+        planner.action_str(a) == "pick(left, weight_heavy, table)" for a in s) and any(
+        planner.action_str(a) == "pick(left, spanner, rack)" for a in s))
+    needs = planner.carry_needs(problem, skel)
+    want = params["mass.weight_heavy"] * 9.81 / (2 * params["grip.max"] * 0.98)
+    assert needs["friction.pad.steel"] == pytest.approx(want, rel=1e-3)
+    p, why = planner.carry_bound(problem, skel)
+    assert p == pytest.approx(params.friction("pad", "steel").survival(want), rel=1e-3)
+    assert "friction.pad.steel" in why
