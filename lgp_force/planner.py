@@ -1213,6 +1213,39 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
         return _Outcome.SOLVED
 
+    def by_bound(cands) -> None:
+        """``--robust``: attempt ``cands`` ((order, skeleton, strategy, band)) by
+        decreasing success bound (``skeleton_success_bound``; a lone candidate needs
+        none); one whose bound does not exceed the best plan's probability cannot beat it
+        and is not solved."""
+        nonlocal status
+        bounded = []
+        for order, skel, strat, band in cands:
+            bound, why = skeleton_success_bound(ctx, skel) if len(cands) > 1 else (1.0, "")
+            if len(cands) > 1:
+                _say(ctx, f"    success probability at most {bound:.4f} ({why}): "
+                          f"{' ; '.join(strat)}")
+            bounded.append((bound, order, skel, strat, band, why))
+        for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
+            best = max((p.data["robust"]["p_success"] for p in found), default=-1.0)
+            if bound <= best:
+                tried.append(Tried(strat, Status.DOMINATED,
+                                   f"success probability at most {bound:.4f} ({why}) <= "
+                                   f"{best:.4f}, the best plan's"))
+                continue
+            elapsed = time.perf_counter() - t_start
+            if elapsed > time_limit_s:
+                status = Status.TIMEOUT
+                return
+            if len(cands) > 1:
+                _say(ctx, f"[{elapsed:6.2f} s] bound {bound:.4f}: {' ; '.join(strat)}")
+            outcome = attempt(skel, strat, band, 0)
+            if outcome is _Outcome.TIMEOUT:
+                status = Status.TIMEOUT
+                return
+            if outcome is _Outcome.NLP_FAILED:
+                retry.append((skel, strat, band))
+
     for skel in tree.iter_skeletons():
         elapsed = time.perf_counter() - t_start
         if elapsed > time_limit_s:
@@ -1267,32 +1300,8 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         if outcome is _Outcome.SOLVED and (not collect or len(found) >= limit):
             break
     else:
-        # the most robust plan: the candidates by decreasing bound; one whose bound does
-        # not exceed the best plan's probability cannot beat it and is not solved (a lone
-        # candidate needs no bound)
-        bounded = []
-        for order, skel, strat, band in candidates:
-            bound, why = skeleton_success_bound(ctx, skel) if len(candidates) > 1 else (1.0, "")
-            _say(ctx, f"    success probability at most {bound:.4f} ({why}): {' ; '.join(strat)}")
-            bounded.append((bound, order, skel, strat, band, why))
-        for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
-            best = max((p.data["robust"]["p_success"] for p in found), default=-1.0)
-            if bound <= best:
-                tried.append(Tried(strat, Status.DOMINATED,
-                                   f"success probability at most {bound:.4f} ({why}) <= "
-                                   f"{best:.4f}, the best plan's"))
-                continue
-            elapsed = time.perf_counter() - t_start
-            if elapsed > time_limit_s:
-                status = Status.TIMEOUT
-                break
-            _say(ctx, f"[{elapsed:6.2f} s] bound {bound:.4f}: {' ; '.join(strat)}")
-            outcome = attempt(skel, strat, band, 0)
-            if outcome is _Outcome.TIMEOUT:
-                status = Status.TIMEOUT
-                break
-            if outcome is _Outcome.NLP_FAILED:
-                retry.append((skel, strat, band))
+        if candidates:
+            by_bound(candidates)
         # nothing found: a second pass, while time is left. The skeletons whose keyframe NLP
         # failed (a local failure, not a certificate) get more restarts, shortest first
         # (measured on the two-arm cutting board, seed 9: every one of the first four
