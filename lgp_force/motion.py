@@ -191,9 +191,11 @@ class _Span:
 
 
 def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
-                   deadline: float) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
+                   deadline: float, segments: dict[int, int] | None = None
+                   ) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
     """The terms of every motion (tags and keyframe fields: the motion index) in a new
-    workspace, and each motion's span in it; None when ``deadline`` passes."""
+    workspace, and each motion's span in it; None when ``deadline`` passes. ``segments``:
+    motion index -> its segment count, instead of ``segment_count``'s."""
     ws = NLPWorkspace()
     spans = {}
     for m_i, spec in enumerate(specs):
@@ -201,7 +203,7 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
             return None
         x0_, t0_, c0_ = len(ws.x), len(ws.terms), len(ws.cost)
         rm = robots[spec.robot]
-        n = segment_count(spec, split.get(m_i, 0))
+        n = (segments or {}).get(m_i) or segment_count(spec, split.get(m_i, 0))
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
         qs = []
         for t in range(1, n):
@@ -244,6 +246,85 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
         spans[m_i] = _Span((x0_, len(ws.x)), (t0_, len(ws.terms)), (c0_, len(ws.cost)))
     return ws, spans
+
+
+#: heights [m] a transit / transfer is lifted by (``_lifted``) when its straight joint
+#: line is not settled, tried in order
+LIFTS = (0.08, 0.15)
+
+
+def _lifted_corners(rm, spec: MotionSpec, lift: float) -> np.ndarray | None:
+    """The corners of a lifted path: the start, its TCP pose ``lift`` higher (world z, same
+    orientation, by IK from the start), the end's lifted pose, the end; None when an IK
+    misses (1e-6)."""
+    up = np.array([0.0, 0.0, lift])
+    corners = [spec.q_start]
+    for q in (spec.q_start, spec.q_end):
+        X = _tcp(rm, q)
+        q_up, err = solve_ik(rm, pin.SE3(X.rotation, X.translation + up), q)
+        if err > 1e-6:
+            return None
+        corners.append(q_up)
+    corners.append(spec.q_end)
+    return np.array(corners)
+
+
+def _on_polyline(Q: np.ndarray, n: int) -> list[np.ndarray]:
+    """The ``n - 1`` interior waypoints at equal spacing of the polyline ``Q``'s max-norm
+    arc length: no step exceeds the total over n (triangle inequality at the corners)."""
+    seg = np.max(np.abs(np.diff(Q, axis=0)), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(arc[-1])
+    out = []
+    for t in range(1, n):
+        a = total * t / n
+        i = min(int(np.searchsorted(arc, a, side="right")) - 1, len(seg) - 1)
+        f = 0.0 if seg[i] == 0.0 else (a - arc[i]) / seg[i]
+        out.append((1.0 - f) * Q[i] + f * Q[i + 1])
+    return out
+
+
+def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, ws, sp: _Span, screen,
+            x_start, deadline) -> tuple[np.ndarray, float] | None:
+    """A settled lifted path for a motion whose straight joint line is not settled, with
+    its least clearance beyond the margin; None if no lift of ``LIFTS`` settles it. With
+    the motion's own segment count the lifted waypoints are checked in the plan's
+    workspace; a lifted path too long for it (a step above ``MAX_STEP``) gets a workspace
+    of its own with enough segments (each lift is straight lines in joint space: the same
+    terms, the same check)."""
+    spec = specs[m]
+    rm = robots[spec.robot]
+    n = sp.x[1] - sp.x[0] + 1
+    offsets = np.cumsum([0] + [v.numel() for v in ws.x])
+    for lift in LIFTS:
+        Q = _lifted_corners(rm, spec, lift)
+        if Q is None or time.perf_counter() > deadline:
+            continue
+        total = float(np.sum(np.max(np.abs(np.diff(Q, axis=0)), axis=1)))
+        if total / n <= MAX_STEP * (1.0 - 1e-6):
+            inner = _on_polyline(Q, n)
+            x = x_start.copy()
+            x[offsets[sp.x[0]]:offsets[sp.x[1]]] = np.concatenate(inner)
+            if _settled(ws, {m: sp}, screen, x):
+                mask = np.array([k == m for _, _, _, k in screen.pairs])
+                d = screen.distances(x, ACTIVE_DISTANCE) - screen.margins
+                return np.vstack([spec.q_start, *inner, spec.q_end]), float(
+                    np.min(d[mask], initial=np.inf))
+            continue
+        n_own = int(np.ceil(total / (MAX_STEP * 0.98)))
+        built = _build_motions(problem, robots, kin, [spec], {}, deadline, {0: n_own})
+        if built is None:
+            return None
+        ws_own, spans_own = built
+        inner = _on_polyline(Q, n_own)
+        ws_own.x0[:] = inner
+        screen_own = PairScreen(ws_own)
+        x = np.concatenate(inner)
+        if _settled(ws_own, spans_own, screen_own, x):
+            d = screen_own.distances(x, ACTIVE_DISTANCE) - screen_own.margins
+            return np.vstack([spec.q_start, *inner, spec.q_end]), float(
+                np.min(d, initial=np.inf))
+    return None
 
 
 def _subset(ws: NLPWorkspace, spans: dict[int, _Span], keep: list[int]) -> NLPWorkspace:
@@ -318,14 +399,27 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     screen = PairScreen(ws)
     x_start = np.concatenate(ws.x0)
     settled = {m for m in _settled(ws, spans, screen, x_start) if not split.get(m, 0)}
-    fixed_paths = {m: np.vstack([specs[m].q_start,
-                                 *ws.x0[spans[m].x[0]:spans[m].x[1]], specs[m].q_end])
-                   for m in settled}
-    d_settled = np.inf  # the settled motions' least clearance beyond the margin
-    if settled and screen.pairs:
+    # a transit / transfer whose straight joint line is not settled is tried lifted
+    # (measured on the vise cutting plans: the hand, or what it carries, swept through the
+    # object it had just released or lifted out of the vise); settled, it needs no NLP
+    lifted = {}
+    for m, spec in enumerate(specs):
+        if m not in settled and not spec.line and not split.get(m, 0):
+            got = _lifted(problem, robots, kin, specs, m, ws, spans[m], screen, x_start,
+                          deadline)
+            if got is not None:
+                lifted[m] = got
+    settled |= set(lifted)
+    fixed_paths = {m: lifted[m][0] if m in lifted else np.vstack(
+        [specs[m].q_start, *ws.x0[spans[m].x[0]:spans[m].x[1]], specs[m].q_end])
+        for m in settled}
+    # the settled motions' least clearance beyond the margin
+    d_settled = min((d for _, d in lifted.values()), default=np.inf)
+    straight = settled - set(lifted)
+    if straight and screen.pairs:
         d = screen.distances(x_start, ACTIVE_DISTANCE) - screen.margins
-        mask = np.array([k in settled for _, _, _, k in screen.pairs])
-        d_settled = float(np.min(d[mask], initial=np.inf))
+        mask = np.array([k in straight for _, _, _, k in screen.pairs])
+        d_settled = min(d_settled, float(np.min(d[mask], initial=np.inf)))
     rest = [m for m in range(len(specs)) if m not in settled]
     if not rest:
         return MotionResult(True, [fixed_paths[m] for m in range(len(specs))], d_settled, 0,

@@ -133,11 +133,12 @@ def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_pat
     assert r.returncode == 2
 
 
-@pytest.mark.parametrize("limit", [1.0, 2.0])
+@pytest.mark.parametrize("limit", [0.75, 1.5])
 def test_time_limit_is_honoured_within_ten_percent(limit):
     """Every solve stops at the deadline (an IPOPT iteration callback) and no solver is
-    built that would end past it: the vise problem needs about 3 s here; with a shorter
-    limit the planner returns TIMEOUT (never a false INFEASIBLE) within 10 % of it."""
+    built that would end past it: the vise problem needs about 2.1 s here (3 s before the
+    lifted transits); with a shorter limit the planner returns TIMEOUT (never a false
+    INFEASIBLE) within 10 % of it."""
     problem = bottle.problem("fixturing", without=("second_arm", "mats"), seed=2)
     t0 = time.perf_counter()
     plan = lgp_force.solve(problem, seed=2, time_limit_s=limit)

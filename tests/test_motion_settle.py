@@ -99,3 +99,47 @@ def test_a_motion_the_dense_check_split_is_not_settled(ctx, monkeypatch):
                  split={0: 1})
     assert res.ok
 
+
+
+def test_lifted_waypoints_lie_on_the_polyline_with_bounded_steps():
+    """``motion._on_polyline``: n - 1 interior points on the corners' polyline, every step
+    (max-norm) at most the polyline's max-norm length over n."""
+    rng = np.random.default_rng(4)
+    Q = np.cumsum(rng.normal(0, 0.3, (4, 7)), axis=0)
+    total = float(np.sum(np.max(np.abs(np.diff(Q, axis=0)), axis=1)))
+    for n in (3, 7, 12):
+        inner = motion._on_polyline(Q, n)
+        assert len(inner) == n - 1
+        path = np.vstack([Q[0], *inner, Q[-1]])
+        assert np.max(np.abs(np.diff(path, axis=0))) <= total / n + 1e-12
+        for q in inner:  # on one of the polyline's segments
+            d = []
+            for a, b in zip(Q[:-1], Q[1:], strict=True):
+                t = np.clip(np.dot(q - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+                d.append(np.linalg.norm(a + t * (b - a) - q))
+            assert min(d) < 1e-12
+
+
+def test_vise_cutting_transits_are_lifted_instead_of_solved(monkeypatch):
+    """The vise cutting plan (seed 0): three transits / transfers sweep the hand or the
+    blocker through what it just released or lifted out of the vise; lifted 8 or 15 cm
+    (``motion._lifted``) every one is settled, so no motion NLP is built, and the plan
+    passes the independent checker. A lifted motion's TCP rises above both its ends."""
+    import domains.cutting as cutting
+    from tests.checking import assert_executable
+
+    built = []
+    orig = motion.compile_nlp
+    monkeypatch.setattr(motion, "compile_nlp",
+                        lambda ws, **kw: built.append(1) or orig(ws, **kw))
+    plan = planner.solve(cutting.problem("vise", seed=0), seed=0, max_depth=cutting.MAX_DEPTH)
+    assert plan.solved and not built
+    assert_executable(plan)
+    rm = planner.load_panda("left", cutting.problem("vise", seed=0).scene.robots[0].X_W_base)
+    rises = []
+    for m in plan.to_json()["motions"]:
+        if m["phase"] not in ("transit", "transfer"):
+            continue
+        z = [_tcp(rm, qi).translation[2] for qi in np.array(m["q"])]
+        rises.append(max(z) - max(z[0], z[-1]))
+    assert max(rises) >= 0.08 - 1e-3
