@@ -269,6 +269,10 @@ class _Stopper(ca.Callback):
         return x
 
 
+#: initial barrier of a solve from a start that nearly holds every term (``CompiledNLP.solve``)
+NEAR_MU_INIT = 1e-3
+
+
 @dataclass(frozen=True)
 class SolveOptions:
     max_iter: int = 400
@@ -316,6 +320,7 @@ class CompiledNLP:
     _build: object = field(default=None, repr=False)  # () -> _Solver
     _built: list = field(default_factory=list, repr=False)
     _warm: list = field(default_factory=list, repr=False)
+    _near: list = field(default_factory=list, repr=False)
     solver_build_s: float = 0.0  # how long building the solver took (0 until it is built)
 
     @property
@@ -343,15 +348,24 @@ class CompiledNLP:
         return self.solver_parts.options
 
     def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None, lbg=None,
-              ubg=None, deadline: float = np.inf):
-        """Solve from ``x0``; IPOPT stops at ``deadline`` (``time.perf_counter()`` s)."""
+              ubg=None, deadline: float = np.inf, near: bool = False):
+        """Solve from ``x0``; IPOPT stops at ``deadline`` (``time.perf_counter()`` s).
+        ``near``: the start nearly holds every term, so the barrier starts small
+        (``NEAR_MU_INIT``, monotone) instead of IPOPT's adaptive 0.1."""
         lbx = self.lbx if lbx is None else lbx
         ubx = self.ubx if ubx is None else ubx
         lbg = self.lbg if lbg is None else lbg
         ubg = self.ubg if ubg is None else ubg
         self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg)
-        sol = self.solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        stats = self.callbacks[-1].named(self.solver.stats())
+        solver = self.solver
+        if near:
+            if not self._near:
+                opts = dict(self.options)
+                opts.update({"ipopt.mu_strategy": "monotone", "ipopt.mu_init": NEAR_MU_INIT})
+                self._near.append(ca.nlpsol("near", "ipopt", self.problem, opts))
+            solver = self._near[0]
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = self.callbacks[-1].named(solver.stats())
         self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
                      "lam_g": np.array(sol["lam_g"]).ravel()}
         return self.callbacks[-1].returned_x(np.array(sol["x"]).ravel()), stats

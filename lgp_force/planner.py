@@ -156,6 +156,9 @@ CONTINUE_MARGIN = 0.05
 #: search's second pass over the skeletons whose keyframes all failed
 RESTARTS = 4
 SECOND_PASS_RESTARTS = 8
+#: a phase-1 start whose every normalised term margin is above -NEAR_START (and that is
+#: clear of every body) is solved with a small first barrier (``CompiledNLP.solve(near=)``)
+NEAR_START = 0.05
 #: draws of a restart's random seed choices to find a start unlike the earlier ones
 START_DRAWS = 12
 #: distinct draws a restart scores (``_start_score``) before it takes the best one, unless
@@ -249,7 +252,15 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
                 # hold every term): no solver is built
                 x, stats = x0, {"return_status": "Start_Feasible", "iter_count": 0}
                 break
-        x, stats = nlp.solve(x, p, deadline=deadline, **bounds)
+        near = False
+        if frozen is None and n == 0:
+            # a start within NEAR_START of every term and clear of every body: a small
+            # first barrier (measured on the vise cutting plans, 10 seeds: from such IK
+            # starts IPOPT's adaptive barrier walked off to tool-tip residuals of 100 in 3
+            # restarts; with it none failed, 465 -> 318 phase-1 iterations)
+            worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
+            near = worst >= -NEAR_START and not comp.screen.violated_indices(x).size
+        x, stats = nlp.solve(x, p, deadline=deadline, near=near, **bounds)
         comp.cost(active)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())

@@ -202,3 +202,23 @@ def test_kinematic_bounds_free_exactly_the_statics_rows():
     np.testing.assert_array_equal(b["lbg"], [0.0, -np.inf, -np.inf, -np.inf, 0.0])
     np.testing.assert_array_equal(b["ubg"], [0.0, np.inf, np.inf, np.inf, np.inf])
     np.testing.assert_array_equal(nlp.lbg, [0.0, 0.0, 0.0, 0.0, 0.0])  # the NLP's own
+
+
+def test_a_near_start_solves_with_a_small_monotone_barrier_to_the_same_point():
+    """``solve(near=True)``: a second IPOPT on the same problem with a monotone barrier
+    from ``NEAR_MU_INIT``, built once. From a start that nearly holds every row it
+    reaches what the default solve reaches: min b^2 s.t. a0 + a1 = 1, b = a0, a1 >= 0.2
+    has a = (0, 1), b = 0 (both stop within the stall rule's 1e-3 of it)."""
+    from lgp_force.nlp import NEAR_MU_INIT
+
+    nlp = _three_rows()
+    x0 = np.array([0.05, 0.96, 0.05])
+    x_def, _ = nlp.solve(x0, np.zeros(0))
+    x_near, _ = nlp.solve(x0, np.zeros(0), near=True)
+    np.testing.assert_allclose(x_near, [0.0, 1.0, 0.0], atol=1e-3)
+    np.testing.assert_allclose(x_def, [0.0, 1.0, 0.0], atol=1e-3)
+    assert len(nlp._near) == 1 and nlp._near[0] is not nlp.solver
+    assert nlp._near[0].name() == "near"
+    assert NEAR_MU_INIT < 0.1  # IPOPT's default first barrier
+    nlp.solve(x0, np.zeros(0), near=True)
+    assert len(nlp._near) == 1
