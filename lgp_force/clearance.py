@@ -74,11 +74,14 @@ def _numeric(X) -> pin.SE3:
 
 def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[str, ArmConfig],
                   objects: Mapping[str, object], rules: ClearanceRules, margin: float,
-                  touch_margin: float = 0.0) -> None:
+                  touch_margin: float = 0.0, moving_objects: frozenset = frozenset()) -> None:
     """Add the geometries and distance pairs of one scene configuration named ``tag``.
 
     ``objects``: object -> pose (``pin.SE3``, or an SX ``(p, R)`` pair possibly depending on
-    the decision variables). Term names: ``k<k>/collision/<a>|<b>`` (``NLPWorkspace``).
+    the decision variables). ``moving_objects``: objects whose pairs are those of a moving
+    one even at a numeric pose (a carried object in a numeric check of a motion, where the
+    moving arm's ``ArmConfig.q`` is numeric too). Term names: ``k<k>/collision/<a>|<b>``
+    (``NLPWorkspace``).
     """
     scene = problem.scene
     pedestal = {r.name: r.pedestal for r in scene.robots}
@@ -117,7 +120,7 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
     moving_obj: dict[str, None] = {}  # insertion-ordered (a set's order is the hash seed's)
     for oname, X in objects.items():
         names = []
-        symbolic = _is_symbolic(X)
+        symbolic = oname in moving_objects or _is_symbolic(X)
         if symbolic:
             moving_obj[oname] = None
             src = f"{tag}/{oname}"

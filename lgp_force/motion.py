@@ -188,33 +188,51 @@ class _Span:
     x: tuple[int, int]
     terms: tuple[int, int]
     cost: tuple[int, int]
+    waypoints: tuple = ()  # the interior waypoints it was built from (its warm start)
+
+
+def _straight_start(rm, spec: MotionSpec, n: int) -> list[np.ndarray]:
+    """A motion's warm start: the straight joint line at ``n`` segments; on an approach /
+    retreat, each waypoint by IK on the TCP line (from the joint interpolation, to 1e-10)."""
+    X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
+    out = []
+    for t in range(1, n):
+        s = t / n
+        q0 = (1 - s) * spec.q_start + s * spec.q_end
+        if spec.line:
+            q_ik, err = solve_ik(rm, pin.SE3(X_b.rotation, (1 - s) * X_a.translation +
+                                             s * X_b.translation), q0, tol=1e-12, iters=50)
+            q0 = q_ik if err < 1e-10 else q0
+        out.append(q0)
+    return out
 
 
 def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
-                   deadline: float, segments: dict[int, int] | None = None
-                   ) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
-    """The terms of every motion (tags and keyframe fields: the motion index) in a new
-    workspace, and each motion's span in it; None when ``deadline`` passes. ``segments``:
-    motion index -> its segment count, instead of ``segment_count``'s."""
+                   deadline: float, *, only=None, starts: dict | None = None,
+                   numeric: bool = False) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
+    """The terms of the motions ``only`` (default: all; tags and keyframe fields: the
+    motion index) in a new workspace, and each one's span in it; None when ``deadline``
+    passes. ``starts``: motion index -> its interior waypoints (their count sets its
+    segments), instead of ``_straight_start``. ``numeric``: the waypoints are those values,
+    not variables: every term is a number, and the distance pairs are those the variables'
+    workspace would have (the moving arm and what it carries count as moving), so
+    ``_settled`` checks a warm start without building any expression of the variables."""
     ws = NLPWorkspace()
     spans = {}
-    for m_i, spec in enumerate(specs):
+    for m_i in (range(len(specs)) if only is None else only):
+        spec = specs[m_i]
         if time.perf_counter() > deadline:
             return None
         x0_, t0_, c0_ = len(ws.x), len(ws.terms), len(ws.cost)
         rm = robots[spec.robot]
-        n = (segments or {}).get(m_i) or segment_count(spec, split.get(m_i, 0))
+        inner = (starts or {}).get(m_i)
+        if inner is None:
+            inner = _straight_start(rm, spec, segment_count(spec, split.get(m_i, 0)))
+        n = len(inner) + 1
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
-        qs = []
-        for t in range(1, n):
-            s = t / n
-            q0 = (1 - s) * spec.q_start + s * spec.q_end
-            if spec.line:  # on the TCP line already (IK from the joint interpolation)
-                q_ik, err = solve_ik(rm, pin.SE3(X_b.rotation, (1 - s) * X_a.translation +
-                                                 s * X_b.translation), q0, tol=1e-12, iters=50)
-                q0 = q_ik if err < 1e-10 else q0
-            qs.append(ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
-                             q0))
+        qs = [ca.DM(q0) if numeric else
+              ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3, q0)
+              for t, q0 in enumerate(inner, start=1)]
         path = [ca.DM(spec.q_start), *qs, ca.DM(spec.q_end)]
         rules = spec.rules()
         others = {r: ArmConfig(q, op, False) for r, (q, op) in spec.others.items()}
@@ -228,7 +246,8 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
                                                 const(spec.X_TO))
             add_clearance(ws, tag, m_i, problem=problem, robots=robots, kin=kin,
                           arms={spec.robot: ArmConfig(qv, spec.opening, True), **others},
-                          objects=objects, rules=rules, margin=MOTION_MARGIN)
+                          objects=objects, rules=rules, margin=MOTION_MARGIN,
+                          moving_objects=frozenset({spec.carried} if spec.carried else ()))
 
         for t, qv in enumerate(qs, start=1):
             if time.perf_counter() > deadline:
@@ -238,13 +257,17 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
                 _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
             if spec.payload is not None:
                 _payload_terms(ws, m_i, t, rm, kin[spec.robot], qv, spec.payload)
+            if numeric:  # the variables' bounds, as a term
+                ws.ineq(f"m{m_i}/t{t}/joint_bounds", ca.vertcat(
+                    qv - ca.DM(rm.q_lower + 1e-3), ca.DM(rm.q_upper - 1e-3) - qv), m_i)
         for t in range(n):
             place(f"m{m_i}/t{t}h", 0.5 * (path[t] + path[t + 1]))
             step = path[t + 1] - path[t]
             ws.ineq(f"m{m_i}/s{t}/step", ca.vertcat(MAX_STEP - step, MAX_STEP + step), m_i,
                     scale=MAX_STEP)
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
-        spans[m_i] = _Span((x0_, len(ws.x)), (t0_, len(ws.terms)), (c0_, len(ws.cost)))
+        spans[m_i] = _Span((x0_, len(ws.x)), (t0_, len(ws.terms)), (c0_, len(ws.cost)),
+                           tuple(inner))
     return ws, spans
 
 
@@ -284,93 +307,47 @@ def _on_polyline(Q: np.ndarray, n: int) -> list[np.ndarray]:
     return out
 
 
-def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, ws, sp: _Span, screen,
-            x_start, deadline) -> tuple[np.ndarray, float] | None:
-    """A settled lifted path for a motion whose straight joint line is not settled, with
-    its least clearance beyond the margin; None if no lift of ``LIFTS`` settles it. With
-    the motion's own segment count the lifted waypoints are checked in the plan's
-    workspace; a lifted path too long for it (a step above ``MAX_STEP``) gets a workspace
-    of its own with enough segments (each lift is straight lines in joint space: the same
-    terms, the same check)."""
+def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline
+            ) -> tuple[np.ndarray, float] | None:
+    """A settled lifted path for motion ``m`` (its straight joint line is not settled),
+    with its least clearance beyond the margin; None if no lift of ``LIFTS`` settles it.
+    Each lift is straight joint lines, checked numerically with the motion's own terms
+    (``_build_motions(numeric=True)``) at enough segments for ``MAX_STEP``."""
     spec = specs[m]
     rm = robots[spec.robot]
-    n = sp.x[1] - sp.x[0] + 1
-    offsets = np.cumsum([0] + [v.numel() for v in ws.x])
     for lift in LIFTS:
         Q = _lifted_corners(rm, spec, lift)
-        if Q is None or time.perf_counter() > deadline:
+        if Q is None:
             continue
         total = float(np.sum(np.max(np.abs(np.diff(Q, axis=0)), axis=1)))
-        if total / n <= MAX_STEP * (1.0 - 1e-6):
-            inner = _on_polyline(Q, n)
-            x = x_start.copy()
-            x[offsets[sp.x[0]]:offsets[sp.x[1]]] = np.concatenate(inner)
-            if _settled(ws, {m: sp}, screen, x):
-                mask = np.array([k == m for _, _, _, k in screen.pairs])
-                d = screen.distances(x, ACTIVE_DISTANCE) - screen.margins
-                return np.vstack([spec.q_start, *inner, spec.q_end]), float(
-                    np.min(d[mask], initial=np.inf))
-            continue
-        n_own = int(np.ceil(total / (MAX_STEP * 0.98)))
-        built = _build_motions(problem, robots, kin, [spec], {}, deadline, {0: n_own})
+        n = max(segment_count(spec), int(np.ceil(total / (MAX_STEP * 0.98))))
+        inner = _on_polyline(Q, n)
+        built = _build_motions(problem, robots, kin, specs, {}, deadline, only=[m],
+                               starts={m: inner}, numeric=True)
         if built is None:
             return None
-        ws_own, spans_own = built
-        inner = _on_polyline(Q, n_own)
-        ws_own.x0[:] = inner
-        screen_own = PairScreen(ws_own)
-        x = np.concatenate(inner)
-        if _settled(ws_own, spans_own, screen_own, x):
-            d = screen_own.distances(x, ACTIVE_DISTANCE) - screen_own.margins
+        ws, spans = built
+        screen = PairScreen(ws)
+        if _settled(ws, spans, screen):
+            d = screen.distances(np.zeros(0), ACTIVE_DISTANCE) - screen.margins
             return np.vstack([spec.q_start, *inner, spec.q_end]), float(
                 np.min(d, initial=np.inf))
     return None
 
 
-def _subset(ws: NLPWorkspace, spans: dict[int, _Span], keep: list[int]) -> NLPWorkspace:
-    """A workspace of the motions ``keep`` only: their variables, terms, costs and distance
-    pairs, the geometries those pairs name and the pose sources of those geometries (the
-    motions are independent blocks: no term of one involves another's variables)."""
-    out = NLPWorkspace()
-    for m in keep:  # one g and one g_scale entry per term
-        sp = spans[m]
-        for name in ("x", "x_names", "x_scale", "lbx", "ubx", "x0"):
-            getattr(out, name).extend(getattr(ws, name)[sp.x[0]:sp.x[1]])
-        out.x_roles.update({n: ws.x_roles[n] for n in ws.x_names[sp.x[0]:sp.x[1]]})
-        out.g.extend(ws.g[sp.terms[0]:sp.terms[1]])
-        out.g_scale.extend(ws.g_scale[sp.terms[0]:sp.terms[1]])
-        out.terms.extend(ws.terms[sp.terms[0]:sp.terms[1]])
-        out.cost.extend(ws.cost[sp.cost[0]:sp.cost[1]])
-    kept = set(keep)
-    out.pairs = [pr for pr in ws.pairs if pr[3] in kept]
-    names = {n for a, b, _, _ in out.pairs for n in (a, b)}
-    out.geometries = {n: g for n, g in ws.geometries.items() if n in names}
-    sources = {g.source for g in out.geometries.values() if g.source is not None}
-    out.source_exprs = {k: e for k, e in ws.source_exprs.items() if k in sources}
-    return out
-
-
-def _settled(ws: NLPWorkspace, spans: dict[int, _Span], screen: PairScreen,
-             x0: np.ndarray) -> set[int]:
-    """The motions whose warm start (the straight joint line between their ends) already
-    satisfies every one of their terms: each inequality >= 0, each equality within 1e-9,
-    every distance pair (active or not) at its margin, the waypoints within the joint
-    bounds. Such a motion is its own solution: with its ends fixed, the straight joint line
-    minimises the sum of squared steps exactly, so the NLP would only return it."""
-    x_sx = ca.vertcat(*ws.x)
-    g = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
-    scale = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
-    gv, sv = (np.array(v).ravel() for v in ca.Function("motion_terms", [x_sx], [g, scale])(x0))
-    bad: set[int] = {k for _, _, _, k in screen.violated(x0, tol=0.0)}
+def _settled(ws: NLPWorkspace, spans: dict[int, _Span], screen: PairScreen) -> set[int]:
+    """The motions of a numeric workspace (``_build_motions(numeric=True)``) whose warm
+    start satisfies every one of their terms: each inequality >= 0 (the joint bounds
+    among them), each equality within 1e-9, every distance pair at its margin. Such a
+    motion needs no NLP: a straight joint line between fixed ends minimises the sum of
+    squared steps exactly (the NLP would only return it); a lifted one is a valid path,
+    not the shortest."""
+    gv = np.array(ca.evalf(ca.vertcat(*ws.g))).ravel() if ws.g else np.zeros(0)
+    sv = np.array(ca.evalf(ca.vertcat(*ws.g_scale))).ravel() if ws.g_scale else np.zeros(0)
+    bad: set[int] = {k for _, _, _, k in screen.violated(np.zeros(0), tol=0.0)}
     for t, m in smooth_margins(ws.terms, gv, sv):
         if np.min(m) < (-1e-9 if t.kind is TermKind.EQ else 0.0):
             bad.add(t.keyframe)
-    lbx, ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
-    offsets = np.cumsum([0] + [v.numel() for v in ws.x])
-    for m_i, sp in spans.items():
-        sl = slice(offsets[sp.x[0]], offsets[sp.x[1]])
-        if np.any(x0[sl] < lbx[sl]) or np.any(x0[sl] > ubx[sl]):
-            bad.add(m_i)
     return set(spans) - bad
 
 
@@ -392,43 +369,41 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
     split = split or {}
     timeout = MotionResult(False, [], np.inf, 0, 0.0, 0.0, TIME_LIMIT_REASON)
-    built = _build_motions(problem, robots, kin, specs, split, deadline)
+    # every motion's warm start checked numerically first: only the motions it does not
+    # settle get variables, terms and an NLP
+    built = _build_motions(problem, robots, kin, specs, split, deadline, numeric=True)
     if built is None:
         return replace(timeout, build_s=time.perf_counter() - t0)
-    ws, spans = built
-    screen = PairScreen(ws)
-    x_start = np.concatenate(ws.x0)
-    settled = {m for m in _settled(ws, spans, screen, x_start) if not split.get(m, 0)}
+    ws_n, spans_n = built
+    screen_n = PairScreen(ws_n)
+    settled = {m for m in _settled(ws_n, spans_n, screen_n) if not split.get(m, 0)}
+    fixed_paths = {m: np.vstack([specs[m].q_start, *spans_n[m].waypoints, specs[m].q_end])
+                   for m in settled}
+    d_settled = np.inf  # the settled motions' least clearance beyond the margin
+    if settled and screen_n.pairs:
+        d = screen_n.distances(np.zeros(0), ACTIVE_DISTANCE) - screen_n.margins
+        mask = np.array([k in settled for _, _, _, k in screen_n.pairs])
+        d_settled = float(np.min(d[mask], initial=np.inf))
     # a transit / transfer whose straight joint line is not settled is tried lifted
     # (measured on the vise cutting plans: the hand, or what it carries, swept through the
     # object it had just released or lifted out of the vise); settled, it needs no NLP
-    lifted = {}
     for m, spec in enumerate(specs):
         if m not in settled and not spec.line and not split.get(m, 0):
-            got = _lifted(problem, robots, kin, specs, m, ws, spans[m], screen, x_start,
-                          deadline)
+            got = _lifted(problem, robots, kin, specs, m, deadline)
             if got is not None:
-                lifted[m] = got
-    settled |= set(lifted)
-    fixed_paths = {m: lifted[m][0] if m in lifted else np.vstack(
-        [specs[m].q_start, *ws.x0[spans[m].x[0]:spans[m].x[1]], specs[m].q_end])
-        for m in settled}
-    # the settled motions' least clearance beyond the margin
-    d_settled = min((d for _, d in lifted.values()), default=np.inf)
-    straight = settled - set(lifted)
-    if straight and screen.pairs:
-        d = screen.distances(x_start, ACTIVE_DISTANCE) - screen.margins
-        mask = np.array([k in straight for _, _, _, k in screen.pairs])
-        d_settled = min(d_settled, float(np.min(d[mask], initial=np.inf)))
+                fixed_paths[m], d_m = got
+                settled.add(m)
+                d_settled = min(d_settled, d_m)
     rest = [m for m in range(len(specs)) if m not in settled]
     if not rest:
         return MotionResult(True, [fixed_paths[m] for m in range(len(specs))], d_settled, 0,
                             time.perf_counter() - t0, 0.0)
-    if settled:
-        ws = _subset(ws, spans, rest)
-        screen = PairScreen(ws)
-    if time.perf_counter() > deadline:
+    built = _build_motions(problem, robots, kin, specs, split, deadline, only=rest,
+                           starts={m: list(spans_n[m].waypoints) for m in rest})
+    if built is None or time.perf_counter() > deadline:
         return replace(timeout, build_s=time.perf_counter() - t0)
+    ws, spans = built
+    screen = PairScreen(ws)
     all_pairs = list(ws.pairs)
     ws.pairs = screen.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
     # the solver's construction cannot be interrupted: measured, it takes up to three times

@@ -271,6 +271,10 @@ class _Stopper(ca.Callback):
 
 #: initial barrier of a solve from a start that nearly holds every term (``CompiledNLP.solve``)
 NEAR_MU_INIT = 1e-3
+#: solver construction per structural nonzero of the constraint Jacobian [s]: measured over
+#: the first keyframe NLP of 9 cutting, nut and bottle plans, 14-66 us (the SX Hessian
+#: dominates); the largest, so the estimate is an upper one
+SOLVER_S_PER_JAC_NZ = 70e-6
 
 
 @dataclass(frozen=True)
@@ -322,6 +326,16 @@ class CompiledNLP:
     _warm: list = field(default_factory=list, repr=False)
     _near: list = field(default_factory=list, repr=False)
     solver_build_s: float = 0.0  # how long building the solver took (0 until it is built)
+
+    @property
+    def solver_built(self) -> bool:
+        return bool(self._built)
+
+    @property
+    def solver_build_estimate_s(self) -> float:
+        """An upper estimate of the solver's construction [s], before it is built:
+        ``SOLVER_S_PER_JAC_NZ`` per structural nonzero of the constraint Jacobian."""
+        return SOLVER_S_PER_JAC_NZ * self.jac_rows.size
 
     @property
     def solver_parts(self) -> _Solver:
@@ -480,10 +494,10 @@ def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
     and its SX expression, built once per set of sources (cached in ``ws.cache``; shared by
     the pair screen and every compile)."""
     sources = list(ws.source_exprs)
-    x_sx = ca.vertcat(*ws.x)
+    x_sx = ca.vertcat(*ws.x) if ws.x else ca.SX(0, 1)  # a numeric workspace has none
     key = ("poses", len(sources), x_sx.numel())
     if ws.cache.get("poses_key") != key:
-        pose_sx = ca.vertcat(*[ws.source_exprs[s] for s in sources]) if sources \
+        pose_sx = ca.vertcat(*[ca.SX(ws.source_exprs[s]) for s in sources]) if sources \
             else ca.SX(0, 1)
         ws.cache.update(poses_key=key, jac_poses=None, poses=(
             ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"]), pose_sx))

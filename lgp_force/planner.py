@@ -181,18 +181,27 @@ class _Compiled:
         self._setup_s: dict = {}
 
     def get(self, active: frozenset, deadline: float):
-        if active in self._cache:
-            return self._cache[active]
+        """The NLP of the pairs ``active`` (its solver is built on its first solve); None
+        when building it would end past ``deadline`` (``compile_s``)."""
         t0 = time.perf_counter()
-        if deadline - t0 < self.compile_s:
-            return None
-        self.ws.pairs = [self.all_pairs[i] for i in sorted(active)]
-        nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100))
-        self.ws.pairs = self.all_pairs
-        self._setup_s[active] = time.perf_counter() - t0
-        self.compile_s = max(self.compile_s, self._setup_s[active])
-        self._cache[active] = nlp
+        nlp = self._cache.get(active)
+        if nlp is None:
+            if deadline - t0 < self.compile_s:
+                return None
+            self.ws.pairs = [self.all_pairs[i] for i in sorted(active)]
+            nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100))
+            self.ws.pairs = self.all_pairs
+            self._setup_s[active] = time.perf_counter() - t0
+            self.compile_s = max(self.compile_s, self._setup_s[active])
+            self._cache[active] = nlp
         return nlp
+
+    def solver_in_time(self, nlp, deadline: float) -> bool:
+        """Whether ``nlp``'s solver is built, or could be before ``deadline`` (the larger of
+        ``compile_s`` and its size estimate; measured: the vise cutting search with a 0.6 s
+        limit began its first keyframe solver at 0.45 s and ended at 0.9 s)."""
+        return nlp.solver_built or deadline - time.perf_counter() >= max(
+            self.compile_s, nlp.solver_build_estimate_s)
 
     def cost(self, active: frozenset) -> None:
         """After a solve: count the solver's own construction (built on the first solve)
@@ -252,6 +261,10 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
                 # hold every term): no solver is built
                 x, stats = x0, {"return_status": "Start_Feasible", "iter_count": 0}
                 break
+        if not comp.solver_in_time(nlp, deadline):
+            if n == 0:  # nothing solved: the time limit, not a failure
+                nlp = None
+            break
         near = False
         if frozen is None and n == 0:
             # a start within NEAR_START of every term and clear of every body: a small
@@ -304,7 +317,7 @@ def _kinematic_start(comp: _Compiled, x0, p, deadline) -> np.ndarray:
     -> 6.0 s); as one more restart after the IK starts failed it changes nothing the IK
     starts solve and saves the skeletons they do not (nut: two-arm max 10.3 -> 5.9 s)."""
     nlp = comp.get(frozenset(comp.near(x0, KF_ACTIVE_DISTANCE)), deadline)
-    if nlp is None:
+    if nlp is None or not comp.solver_in_time(nlp, deadline):
         return x0
     x, _ = nlp.solve(x0, p, deadline=deadline, **nlp.kinematic_bounds())
     return x if np.all(np.isfinite(x)) else x0
@@ -387,7 +400,7 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
 
 
 def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTARTS,
-                    deadline: float = np.inf, first: int = 0) -> KeyframeSolution:
+                    deadline: float = np.inf, first: int = 0) -> KeyframeSolution | None:
     """Solve the keyframe NLP of ``skeleton``, in two phases from up to ``restarts`` seeded
     IK starts, then once more from restart 0's IK seed solved kinematically first
     (``_kinematic_start``): (1) the keyframes alone; (2) from its solution, the whole NLP with the
@@ -400,7 +413,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
     (``time.perf_counter()`` seconds) as IPOPT's ``max_wall_time``.
 
     ``first``: the index of the first restart (its random stream ``[seed, r]``); a later
-    round (``first > 0``, the search's second pass) has no kinematic start."""
+    round (``first > 0``, the search's second pass) has no kinematic start. None: the time
+    limit came first (before any restart, or before a solver could be built)."""
     build_s = solve_s = 0.0
     last = None
     nlps = 0
@@ -451,6 +465,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             x0 = _kinematic_start(comp1, x0, p1, deadline)
             nlps += 1
         res = _solve_phase(comp1, x0, p1, deadline)
+        if res.nlp is None:  # its solver could not be built in time: a time limit
+            return None
         phase, comp, p, records = 1, comp1, p1, records_r
         nlps += res.n_solves
         phase1 = None

@@ -133,15 +133,17 @@ def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_pat
     assert r.returncode == 2
 
 
-@pytest.mark.parametrize("limit", [0.75, 1.5])
+@pytest.mark.parametrize("limit", [0.6, 1.2])
 def test_time_limit_is_honoured_within_ten_percent(limit):
     """Every solve stops at the deadline (an IPOPT iteration callback) and no solver is
-    built that would end past it: the vise problem needs about 2.1 s here (3 s before the
-    lifted transits); with a shorter limit the planner returns TIMEOUT (never a false
+    built that would end past it: the vise cutting problem (8 actions, 58 skeletons) needs
+    1.7-2.5 s here; with a shorter limit the planner returns TIMEOUT (never a false
     INFEASIBLE) within 10 % of it."""
-    problem = bottle.problem("fixturing", without=("second_arm", "mats"), seed=2)
+    import domains.cutting as cutting
+
+    problem = cutting.problem("vise", seed=0)
     t0 = time.perf_counter()
-    plan = lgp_force.solve(problem, seed=2, time_limit_s=limit)
+    plan = lgp_force.solve(problem, seed=0, time_limit_s=limit, max_depth=cutting.MAX_DEPTH)
     elapsed = time.perf_counter() - t0
     assert plan.status is Status.TIMEOUT and elapsed <= 1.1 * limit, elapsed
 

@@ -31,7 +31,8 @@ def test_restarts_start_from_distinct_seeds(monkeypatch):
 
     def failing_phase(comp, x0, p, deadline, *args, **kwargs):
         starts.append(np.array(x0, copy=True))
-        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, None,
+        # a failed solve (its NLP a placeholder: None would say the time limit came first)
+        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
                                    False, "failed by the test", [], 0, 0)
 
     monkeypatch.setattr(planner, "_solve_phase", failing_phase)
@@ -71,7 +72,8 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
 
     def failing_phase(comp, x0, p, deadline, *args, **kwargs):
         starts.append(np.array(x0, copy=True))
-        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, None,
+        # a failed solve (its NLP a placeholder: None would say the time limit came first)
+        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
                                    False, "failed by the test", [], 0, 0)
 
     monkeypatch.setattr(planner, "_start_score", score)
