@@ -1240,6 +1240,13 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
         return _Outcome.SOLVED
 
+    def first_pass(skel, strat, band) -> _Outcome:
+        """``attempt`` from restart 0; a keyframe failure is queued for the second pass."""
+        outcome = attempt(skel, strat, band, 0)
+        if outcome is _Outcome.NLP_FAILED:
+            retry.append((skel, strat, band))
+        return outcome
+
     def by_bound(cands) -> None:
         """``--robust``: attempt ``cands`` ((order, skeleton, strategy, band)) by
         decreasing success bound (``skeleton_success_bound``; a lone candidate needs
@@ -1266,12 +1273,9 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                 return
             if len(cands) > 1:
                 _say(ctx, f"[{elapsed:6.2f} s] bound {bound:.4f}: {' ; '.join(strat)}")
-            outcome = attempt(skel, strat, band, 0)
-            if outcome is _Outcome.TIMEOUT:
+            if first_pass(skel, strat, band) is _Outcome.TIMEOUT:
                 status = Status.TIMEOUT
                 return
-            if outcome is _Outcome.NLP_FAILED:
-                retry.append((skel, strat, band))
 
     for skel in tree.iter_skeletons():
         elapsed = time.perf_counter() - t_start
@@ -1318,12 +1322,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         if bnb:  # the most robust plan: every candidate first, then branch and bound
             candidates.append((len(candidates), skel, strat, band))
             continue
-        outcome = attempt(skel, strat, band, 0)
+        outcome = first_pass(skel, strat, band)
         if outcome is _Outcome.TIMEOUT:
             status = Status.TIMEOUT
             break
-        if outcome is _Outcome.NLP_FAILED:
-            retry.append((skel, strat, band))
         if outcome is _Outcome.SOLVED and (not collect or len(found) >= limit):
             break
     else:

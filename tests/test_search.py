@@ -17,23 +17,35 @@ from skeletons import SkeletonTree
 from tests.checking import assert_executable
 
 
+def _two_arm_cut_skeleton(problem):
+    """The two-arm board's plan skeleton: the left arm holds, the right one cuts."""
+    wanted = ("hold(left, cucumber, board)", "pick_knife(right, knife, side)",
+              "press(right, knife, cucumber, left)", "slice(right, knife, cucumber, left)")
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
+    return next(s for s in tree.iter_skeletons()
+                if tuple(planner.action_str(a) for a in s) == wanted)
+
+
+def _failing_phase(starts: list):
+    """A phase solve that records its start and fails (its NLP a placeholder: None would
+    say the time limit came first)."""
+
+    def failing_phase(comp, x0, p, deadline, *args, **kwargs):
+        starts.append(np.array(x0, copy=True))
+        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
+                                   False, "failed by the test", [], 0, 0)
+
+    return failing_phase
+
+
 def test_restarts_start_from_distinct_seeds(monkeypatch):
     """Two-arm cutting, seed 8: the skeleton's random seed choices (which side of the
     handle, which way round) drew the same start for restarts 0-2 before starts were made
     distinct. Every phase-1 solve is replaced by a failure, so all restarts run."""
     problem = cutting.problem("board-two-arm", seed=8)
-    wanted = ("hold(left, cucumber, board)", "pick_knife(right, knife, side)",
-              "press(right, knife, cucumber, left)", "slice(right, knife, cucumber, left)")
-    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
-    skel = next(s for s in tree.iter_skeletons()
-                if tuple(planner.action_str(a) for a in s) == wanted)
+    skel = _two_arm_cut_skeleton(problem)
     starts = []
-
-    def failing_phase(comp, x0, p, deadline, *args, **kwargs):
-        starts.append(np.array(x0, copy=True))
-        # a failed solve (its NLP a placeholder: None would say the time limit came first)
-        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
-                                   False, "failed by the test", [], 0, 0)
+    failing_phase = _failing_phase(starts)
 
     monkeypatch.setattr(planner, "_solve_phase", failing_phase)
     monkeypatch.setattr(planner._Compiled, "get", lambda self, active, deadline: None)
@@ -54,11 +66,7 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
     screen's distances) and starts from the lowest; a clean draw (score 0) ends the
     drawing. Every phase-1 solve is replaced by a failure, so all restarts run."""
     problem = cutting.problem("board-two-arm", seed=0)
-    wanted = ("hold(left, cucumber, board)", "pick_knife(right, knife, side)",
-              "press(right, knife, cucumber, left)", "slice(right, knife, cucumber, left)")
-    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
-    skel = next(s for s in tree.iter_skeletons()
-                if tuple(planner.action_str(a) for a in s) == wanted)
+    skel = _two_arm_cut_skeleton(problem)
     scored, starts = [], []
     orig = planner._start_score
 
@@ -70,11 +78,7 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
         scored.append((len(starts), s, np.array(x0, copy=True)))
         return s
 
-    def failing_phase(comp, x0, p, deadline, *args, **kwargs):
-        starts.append(np.array(x0, copy=True))
-        # a failed solve (its NLP a placeholder: None would say the time limit came first)
-        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
-                                   False, "failed by the test", [], 0, 0)
+    failing_phase = _failing_phase(starts)
 
     monkeypatch.setattr(planner, "_start_score", score)
     monkeypatch.setattr(planner, "_solve_phase", failing_phase)
