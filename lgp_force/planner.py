@@ -156,6 +156,9 @@ CONTINUE_MARGIN = 0.05
 #: search's second pass over the skeletons whose keyframes all failed
 RESTARTS = 4
 SECOND_PASS_RESTARTS = 8
+#: phase 2's setup (walk, pair screen, approach seeds, frozen start) over phase 1's walk and
+#: seeding (measured on the vise cutting problem: 0.35 s against 0.06 s)
+PHASE2_SETUP = 6.0
 #: a phase-1 start whose every normalised term margin is above -NEAR_START (and that is
 #: clear of every body) is solved with a small first barrier (``CompiledNLP.solve(near=)``)
 NEAR_START = 0.05
@@ -470,6 +473,11 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         phase, comp, p, records = 1, comp1, p1, records_r
         nlps += res.n_solves
         phase1 = None
+        if res.ok and deadline - time.perf_counter() < (PHASE2_SETUP * (t1 - t0) if comp2 is None
+                                                        else 0.0):
+            # phase 2's setup (its walk, pair screen and frozen start) would end past the
+            # time limit
+            return None
         if res.ok:
             phase1_nlp = res.nlp
             if comp2 is None:
