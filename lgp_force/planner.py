@@ -163,10 +163,15 @@ PHASE2_SETUP = 6.0
 #: clear of every body) is solved with a small first barrier (``CompiledNLP.solve(near=)``)
 NEAR_START = 0.05
 #: draws of a restart's random seed choices to find a start unlike the earlier ones
-START_DRAWS = 12
+START_DRAWS = 20
 #: distinct draws a restart scores (``_start_score``) before it takes the best one, unless
-#: one is clean earlier (every target reached, nothing below its margin)
-SCORED_DRAWS = 8
+#: one is clean earlier (score at most CLEAN_START: every target reached, nothing below its
+#: margin). Measured on the two-arm cutting board, 10 seeds, two runs each: 8 draws
+#: 18.7-20.3 s in all, 16 draws 13.4-14.3 s (its failed restarts began 1.3-2.7 m deep; the
+#: medians 1.25-1.5 s either way). A looser CLEAN_START of 2 cm
+#: changed the bottle's starts and slowed its blue-mat plans (8 seeds: 8.4 -> 10.0 s)
+SCORED_DRAWS = 16
+CLEAN_START = 1e-4
 
 
 class _Compiled:
@@ -456,7 +461,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             scored += 1
             if best is None or score < best[0]:
                 best = (score, x0, records_r)
-            if score <= 1e-4 or scored >= SCORED_DRAWS or time.perf_counter() >= deadline:
+            if score <= CLEAN_START or scored >= SCORED_DRAWS or \
+                    time.perf_counter() >= deadline:
                 break
         if best is None:
             _say(ctx, f"    restart {r}: every start drawn equals an earlier one; skipped")

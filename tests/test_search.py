@@ -63,8 +63,9 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
     """Two-arm cutting, seed 0: restart 0's first draws reach the knife through the hand
     that holds the vegetable. A restart scores up to ``SCORED_DRAWS`` distinct draws
     (IK error left plus the depth of every pair below its margin, recomputed here from the
-    screen's distances) and starts from the lowest; a clean draw (score 0) ends the
-    drawing. Every phase-1 solve is replaced by a failure, so all restarts run."""
+    screen's distances) and starts from the lowest; a clean draw (score at most
+    ``CLEAN_START``) ends the drawing. Every phase-1 solve is replaced by a failure, so
+    all restarts run."""
     problem = cutting.problem("board-two-arm", seed=0)
     skel = _two_arm_cut_skeleton(problem)
     scored, starts = [], []
@@ -91,8 +92,8 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
         best = min(draws, key=lambda sx: sx[0])
         np.testing.assert_array_equal(starts[r], best[1])
         # drawing stops at the first clean draw, else after SCORED_DRAWS of them
-        assert draws[-1][0] <= 1e-4 or len(draws) == planner.SCORED_DRAWS
-        assert all(s > 1e-4 for s, _ in draws[:-1])
+        assert draws[-1][0] <= planner.CLEAN_START or len(draws) == planner.SCORED_DRAWS
+        assert all(s > planner.CLEAN_START for s, _ in draws[:-1])
     assert scored[0][1] > 0.1  # restart 0's first draw is far from clean
 
 
