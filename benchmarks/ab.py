@@ -4,9 +4,10 @@
         [--case cutting:vise --case nut:second_arm ...] [--out benchmarks/out/ab]
 
 The baseline commit is checked out in a git worktree (``.ab-<commit>`` next to the
-repository, reused when present). For each case and seed the two trees are run
-alternately, each in a fresh process that first solves a warm-up problem (seed + 100:
-imports, robot models) and then times ``lgp_force.solve`` on the seed. Alternating keeps
+repository, reused when present; ``git worktree remove ../.ab-<commit>`` deletes it).
+For each case and seed the two trees are run alternately, each in a fresh process that
+first solves a warm-up problem (seed + 100: imports, robot models) and then times
+``lgp_force.solve`` on the seed. Alternating keeps
 the machine's drift out of the ratio. Cases: ``cutting:<setting>`` (vise, board,
 board-two-arm) and ``nut:<removed>`` (``second_arm`` for one arm, ``weights`` for two; as
 ``--without``). Prints a Markdown table of the medians and their ratio (this tree /
