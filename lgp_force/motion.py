@@ -182,13 +182,12 @@ def _tcp(rm, q) -> pin.SE3:
 
 @dataclass(frozen=True)
 class _Span:
-    """Where one motion's entries sit in the workspace lists (``[start, stop)`` of its
-    variables, terms and costs; its distance pairs carry its index as their keyframe)."""
+    """One motion in a workspace: ``[start, stop)`` of its variables (none in a numeric
+    workspace) and the interior waypoints it was built from (its warm start); its terms
+    and distance pairs carry its index as their keyframe."""
 
     x: tuple[int, int]
-    terms: tuple[int, int]
-    cost: tuple[int, int]
-    waypoints: tuple = ()  # the interior waypoints it was built from (its warm start)
+    waypoints: tuple
 
 
 def _straight_start(rm, spec: MotionSpec, n: int) -> list[np.ndarray]:
@@ -223,7 +222,7 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
         spec = specs[m_i]
         if time.perf_counter() > deadline:
             return None
-        x0_, t0_, c0_ = len(ws.x), len(ws.terms), len(ws.cost)
+        x0_ = len(ws.x)
         rm = robots[spec.robot]
         inner = (starts or {}).get(m_i)
         if inner is None:
@@ -266,8 +265,7 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
             ws.ineq(f"m{m_i}/s{t}/step", ca.vertcat(MAX_STEP - step, MAX_STEP + step), m_i,
                     scale=MAX_STEP)
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
-        spans[m_i] = _Span((x0_, len(ws.x)), (t0_, len(ws.terms)), (c0_, len(ws.cost)),
-                           tuple(inner))
+        spans[m_i] = _Span((x0_, len(ws.x)), tuple(inner))
     return ws, spans
 
 
@@ -292,10 +290,15 @@ def _lifted_corners(rm, spec: MotionSpec, lift: float) -> np.ndarray | None:
     return np.array(corners)
 
 
+def _maxnorm_segments(Q: np.ndarray) -> np.ndarray:
+    """The max-norm length of each segment of the polyline ``Q`` (rows: corners) [rad]."""
+    return np.max(np.abs(np.diff(Q, axis=0)), axis=1)
+
+
 def _on_polyline(Q: np.ndarray, n: int) -> list[np.ndarray]:
     """The ``n - 1`` interior waypoints at equal spacing of the polyline ``Q``'s max-norm
     arc length: no step exceeds the total over n (triangle inequality at the corners)."""
-    seg = np.max(np.abs(np.diff(Q, axis=0)), axis=1)
+    seg = _maxnorm_segments(Q)
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     total = float(arc[-1])
     out = []
@@ -319,7 +322,7 @@ def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline
         Q = _lifted_corners(rm, spec, lift)
         if Q is None:
             continue
-        total = float(np.sum(np.max(np.abs(np.diff(Q, axis=0)), axis=1)))
+        total = float(np.sum(_maxnorm_segments(Q)))
         n = max(segment_count(spec), int(np.ceil(total / (MAX_STEP * 0.98))))
         inner = _on_polyline(Q, n)
         built = _build_motions(problem, robots, kin, specs, {}, deadline, only=[m],

@@ -1095,19 +1095,23 @@ def carry_needs(problem, skeleton) -> dict[str, float]:
     return needs
 
 
+def _carry_factors(problem, skeleton) -> dict[str, tuple[float, float]]:
+    """Per uncertain pad pair of ``carry_needs``: (need, P(mu >= need))."""
+    params = problem.scene.params
+    out = {}
+    for key, need in carry_needs(problem, skeleton).items():
+        spec = params.param(key).dist
+        if spec is not None and spec.model.value != "fixed":
+            out[key] = (need, spec.survival(need))
+    return out
+
+
 def carry_bound(problem, skeleton) -> tuple[float, str]:
     """``prod P(mu >= need)`` over the uncertain pad pairs of ``carry_needs`` (a bound on
     the plan's success probability: its other factors are at most 1), and the needs."""
-    params = problem.scene.params
-    p, why = 1.0, []
-    for key, need in carry_needs(problem, skeleton).items():
-        spec = params.param(key).dist
-        if spec is None or spec.model.value == "fixed":
-            continue
-        p_k = spec.survival(need)
-        p *= p_k
-        why.append(f"{key} >= {need:.3f}: P {p_k:.4f}")
-    return p, ", ".join(why)
+    factors = _carry_factors(problem, skeleton)
+    return float(np.prod([p for _, p in factors.values()])), ", ".join(
+        f"{key} >= {need:.3f}: P {p:.4f}" for key, (need, p) in factors.items())
 
 
 def skeleton_success_bound(ctx: Context, skeleton) -> tuple[float, str]:
@@ -1118,7 +1122,6 @@ def skeleton_success_bound(ctx: Context, skeleton) -> tuple[float, str]:
     ``P(mu >= need)`` of every carried pair outside that union (``carry_needs``; one
     inside it lowers the forceful bound instead). The pairs are independent and every
     factor is at most 1, so the product over disjoint groups bounds the plan's."""
-    params = ctx.problem.scene.params
     p_forceful, pairs, why = 1.0, frozenset(), []
     for i, a in enumerate(skeleton):
         f = _forceful(a)
@@ -1133,17 +1136,12 @@ def skeleton_success_bound(ctx: Context, skeleton) -> tuple[float, str]:
                                             tool_grasp=tg)
         b = ctx.bounds[key]
         pairs = pairs | b.pairs
-        if b.p_max < p_forceful:
-            p_forceful = b.p_max
+        p_forceful = min(p_forceful, b.p_max)
         if b.p_max < 1.0:
             why.append(f"{action_str(a)}: statics at most {b.p_max:.4f} over "
                        f"{', '.join(sorted(k.split('.', 1)[1] for k in b.pairs))}")
     p_carry = 1.0
-    for key, need in carry_needs(ctx.problem, skeleton).items():
-        spec = params.param(key).dist
-        if spec is None or spec.model.value == "fixed":
-            continue
-        p = spec.survival(need)
+    for key, (need, p) in _carry_factors(ctx.problem, skeleton).items():
         if p < 1.0:
             why.append(f"lifting needs {key.split('.', 1)[1]} >= {need:.3f} (P {p:.4f})")
         if key in pairs:

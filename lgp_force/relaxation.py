@@ -48,7 +48,7 @@ from lgp_force.chain import Body, FixtureState, Friction
 from lgp_force.conic import ConicStatus, NotConicError, conic_rows, solve_conic
 from lgp_force.frames import Pose, const
 from lgp_force.kinematics import GRAVITY_W
-from lgp_force.nlp import NLPWorkspace, TermKind
+from lgp_force.nlp import NLPWorkspace, TermKind, smooth_margins
 from lgp_force.params import mu_param_name
 
 #: largest stage scale the relaxation looks for (100 x the required wrench)
@@ -271,72 +271,89 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     return forces, rec
 
 
-class _Model:
-    """The chains of one action built once (``_build``) with the friction substituted and
-    every row analysed (``conic.conic_rows``): each program of ``check_action`` (the
-    largest scale, the band's ends; over both chains or one) is a linear objective and a
-    subset of these rows, solved without building anything again. ``unit``: the scale is
-    the constant 1 (a lifted model's McCormick envelopes must see the scale's true
-    bounds); otherwise it is a variable within [0, ``SCALE_MAX``] that band programs fix
-    at 1 by its bounds."""
+class _Chains:
+    """The chains of one action built once (``_build``), independent of the friction
+    values: every program of ``check_action`` and every friction value of
+    ``success_bound``'s bisection is a ``_Model`` of them. ``unit``: the scale is the
+    constant 1 (a lifted model's McCormick envelopes must see the scale's true bounds);
+    otherwise it is a variable within [0, ``SCALE_MAX``] that band programs fix at 1 by its
+    bounds."""
 
-    def __init__(self, problem, contact, state, task, tool_grasp, lift, success, unit):
+    def __init__(self, problem, contact, state, task, tool_grasp, lift, unit):
         self.ws = ws = NLPWorkspace()
         self.band = task.stage.band
         self.lifter = _Lifter() if lift else None
-        self.scale = 1.0 if unit else ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
-        self.forces, rec = _build(ws, problem, contact, state, self.scale, task, tool_grasp,
-                                  self.lifter)
+        scale = 1.0 if unit else ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
+        _, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, self.lifter)
         self.chain_of, self.what = rec.chain_of, rec.what
-        self.p = mu_values(problem, ws, success=success)
         self.X = ca.vertcat(*ws.x)
-        P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
-        g = ca.substitute(ca.vertcat(*ws.g), P, ca.DM(self.p))
-        sizes = np.cumsum([0] + [t.size for t in ws.terms])
+        self.P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        self.g, self.g_scale = ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)
         self.x0 = np.concatenate(ws.x0)
-        self.rows = conic_rows(self.X, self.x0, [
-            (t.name, g[int(sizes[i]):int(sizes[i + 1])], t.kind is TermKind.EQ)
-            for i, t in enumerate(ws.terms)])
         self.lbx, self.ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
-        self._margin_fn = ca.Function("m", [self.X], [g, ca.substitute(
-            ca.vertcat(*ws.g_scale), P, ca.DM(self.p))])
-        self._split = np.cumsum([v.numel() for v in ws.x])[:-1]
-        self._scales = np.split(np.concatenate(ws.x_scale), self._split)
-        self._index = dict(zip(ws.x_names, [0, *self._split.tolist()], strict=True))
+        self.split = np.cumsum([v.numel() for v in ws.x])[:-1]
+        self.scales = np.split(np.concatenate(ws.x_scale), self.split)
+        self.index = dict(zip(ws.x_names, [0, *self.split.tolist()], strict=True))
+
+    def pairs(self, problem) -> frozenset[str]:
+        """The uncertain friction table keys the chains' terms depend on."""
+        params, ws = problem.scene.params, self.ws
+        return frozenset(
+            k for k in params.keys() if k.startswith("friction.") and
+            params.param(k).dist is not None and params.param(k).dist.model.value != "fixed"
+            and mu_param_name(k) in ws.p_names and
+            ca.depends_on(self.g, ws.p[ws.p_names.index(mu_param_name(k))]))
+
+
+class _Model:
+    """``_Chains`` at one set of friction values (``success``): the friction substituted
+    and every row analysed (``conic.conic_rows``), so each program (the largest scale, the
+    band's ends; over both chains or one) is a linear objective and a subset of these rows,
+    solved without building anything again."""
+
+    def __init__(self, chains: _Chains, problem, success):
+        self.chains = ch = chains
+        self.ws, self.lifter, self.what = ch.ws, ch.lifter, ch.what
+        self.p = mu_values(problem, ch.ws, success=success)
+        g = ca.substitute(ch.g, ch.P, ca.DM(self.p))
+        sizes = np.cumsum([0] + [t.size for t in ch.ws.terms])
+        self.rows = conic_rows(ch.X, ch.x0, [
+            (t.name, g[int(sizes[i]):int(sizes[i + 1])], t.kind is TermKind.EQ)
+            for i, t in enumerate(ch.ws.terms)])
+        self._margin_fn = ca.Function("m", [ch.X], [g, ca.substitute(ch.g_scale, ch.P,
+                                                                      ca.DM(self.p))])
 
     def program(self, chains, mode: str, band_lo: float | None = None):
         """``mode`` max_scale | min_band | max_band over the terms of ``chains``;
         ``band_lo``: the band parameter's lower bound replaced (physical units). Returns
         (result, {variable: physical value}, [(term, normalised margin)])."""
-        keep = [lb for lb, c in self.chain_of.items() if c in chains]
-        kept = [any(t.name.startswith(lb) for lb in keep) for t in self.ws.terms]
-        lbx, ubx = self.lbx.copy(), self.ubx.copy()
-        c = np.zeros(self.X.numel())
+        ch = self.chains
+        keep = [lb for lb, c in ch.chain_of.items() if c in chains]
+        kept = [any(t.name.startswith(lb) for lb in keep) for t in ch.ws.terms]
+        lbx, ubx = ch.lbx.copy(), ch.ubx.copy()
+        c = np.zeros(ch.X.numel())
         if mode == "max_scale":
-            c[self._index["scale"]] = -1.0
+            c[ch.index["scale"]] = -1.0
         else:
-            if "scale" in self._index:
-                lbx[self._index["scale"]] = ubx[self._index["scale"]] = 1.0
-            band = f"{self.band}_k0"
-            i = self._index[band]
-            c[i] = (1.0 if mode == "min_band" else -1.0) * self._scales[
-                self.ws.x_names.index(band)][0]
+            if "scale" in ch.index:
+                lbx[ch.index["scale"]] = ubx[ch.index["scale"]] = 1.0
+            band = f"{ch.band}_k0"
+            i = ch.index[band]
+            s_band = ch.scales[ch.ws.x_names.index(band)][0]
+            c[i] = (1.0 if mode == "min_band" else -1.0) * s_band
             if band_lo is not None:
-                lbx[i] = band_lo / self._scales[self.ws.x_names.index(band)][0]
+                lbx[i] = band_lo / s_band
         res = solve_conic(c, lbx, ubx, [r for rows, k in zip(self.rows, kept, strict=True)
                                         if k for r in rows])
         if not res.x.size:
             return res, {}, []
-        names = dict(zip(self.ws.x_names, [v * s for v, s in zip(
-            np.split(res.x, self._split), self._scales, strict=True)], strict=True))
+        names = dict(zip(ch.ws.x_names, [v * s for v, s in zip(
+            np.split(res.x, ch.split), ch.scales, strict=True)], strict=True))
         gv, sv = (np.array(v).ravel() for v in self._margin_fn(res.x))
-        margins, i = [], 0
-        for t, k in zip(self.ws.terms, kept, strict=True):
-            # the lifting's envelopes say nothing about the physics: never the binding term
-            if k and t.kind is TermKind.INEQ and "_mccormick_" not in t.name:
-                margins.append((t.name, float(np.min(gv[i:i + t.size] / (
-                    np.abs(sv[i:i + t.size]) + 1e-12)))))
-            i += t.size
+        # the lifting's envelopes say nothing about the physics: never the binding term
+        margins = [(t.name, float(np.min(m))) for (t, m), k in zip(
+            smooth_margins(ch.ws.terms, gv, sv), kept, strict=True)
+            if k and t.kind is TermKind.INEQ and "_mccormick_" not in t.name]
         return res, names, margins
 
 
@@ -360,7 +377,31 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
     (the product of the pairs' probabilities is at most each one), and every term is
     monotone in mu: so ``success = P`` keeps pruning sound for ``min_success = P``, and
     ``success = 1e-9`` (the most favourable value) for the most robust plan."""
-    task = task or problem.data.task
+    return _check_action(problem, contact, state, task or problem.data.task, tool_grasp,
+                         success, {})
+
+
+def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool = False,
+            unit: bool = False, relaxed: bool = False) -> _Chains:
+    """The built chains, from ``built`` when there: an unlifted build serves every program
+    (bounds fix the scale and move the band), a lifted one is built per scale kind and
+    band bounds (its envelopes come from the bounds)."""
+    key = (lift, unit, relaxed) if lift else (False, False, False)
+    if key not in built:
+        t = task
+        if relaxed:
+            stage = task.stage
+            i = stage.params.index(stage.band)
+            bounds = tuple((0.0, b[1]) if j == i else b for j, b in enumerate(stage.bounds))
+            t = replace(task, stage=replace(stage, bounds=bounds))
+        built[key] = _Chains(problem, contact, state, t, tool_grasp, lift, key[1])
+    return built[key]
+
+
+def _check_action(problem, contact, state, task, tool_grasp, success, built: dict
+                  ) -> RelaxationResult:
+    """``check_action`` with the chains' builds kept in ``built`` (``success_bound`` calls
+    it at many friction values; the builds do not depend on them)."""
     stage = task.stage
     if not _symmetric(stage) and not task.aligned:
         return _abstain(task, f"the {stage.name} stage is not symmetric about the task axis "
@@ -368,19 +409,10 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
     models: dict[tuple, _Model] = {}
 
     def model(lift: bool, unit: bool = False, relaxed: bool = False) -> _Model:
-        """The built chains; an unlifted model serves every program (bounds fix the
-        scale and move the band), a lifted one is built per scale kind and band bounds
-        (its envelopes come from the bounds)."""
         key = (lift, unit, relaxed) if lift else (False, False, False)
         if key not in models:
-            t = task
-            if relaxed:
-                i = stage.params.index(stage.band)
-                bounds = tuple((0.0, b[1]) if j == i else b for j, b in enumerate(
-                    stage.bounds))
-                t = replace(task, stage=replace(stage, bounds=bounds))
-            models[key] = _Model(problem, contact, state, t, tool_grasp, lift, success,
-                                 key[1])
+            models[key] = _Model(_chains(problem, contact, state, task, tool_grasp, built,
+                                         lift, unit, relaxed), problem, success)
         return models[key]
 
     # both chains together; if that is not conic, each chain alone (dropping the other
@@ -429,21 +461,14 @@ def success_bound(problem, contact: str, state: FixtureState, *, task=None,
     set shrinks as S grows, which makes the bisection valid. ``p_max`` is 1 when the
     relaxation holds at S = 1 - 1e-9 (or proves nothing)."""
     task = task or problem.data.task
-    ws = NLPWorkspace()
-    _build(ws, problem, contact, state, 1.0, task, tool_grasp)
-    g = ca.vertcat(*ws.g)
-    params = problem.scene.params
-    pairs = frozenset(
-        k for k in params.keys() if k.startswith("friction.") and
-        params.param(k).dist is not None and params.param(k).dist.model.value != "fixed" and
-        mu_param_name(k) in ws.p_names and
-        ca.depends_on(g, ws.p[ws.p_names.index(mu_param_name(k))]))
+    built: dict = {}  # the chains are built once for every friction value below
+    pairs = _chains(problem, contact, state, task, tool_grasp, built).pairs(problem)
     if not pairs:
         return SuccessBound(1.0, pairs)
 
     def pruned(v: float) -> bool:
-        res = check_action(problem, contact, state, task=task, tool_grasp=tool_grasp,
-                           success=-math.expm1(-v))
+        res = _check_action(problem, contact, state, task, tool_grasp, -math.expm1(-v),
+                            built)
         return (not res.feasible) and res.proven
 
     lo, hi = 0.0, -math.log(1e-9)
