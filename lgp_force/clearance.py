@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.collision import CollisionObject, symbolic_pose_vector
+from lgp_force.collision import CollisionObject, se3_to_vector, symbolic_pose_vector
 from lgp_force.robot import BASE_LINKS, HAND_LINKS, self_collision_link_pairs
 
 
@@ -97,9 +97,12 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
     caps: dict[str, list[tuple[str, str]]] = {}
     for rname, cfg in arms.items():
         rm = robots[rname]
-        if not cfg.moving:
+        # a numeric configuration (a motion's numeric check moves the arm through numbers):
+        # one numeric forward kinematics, not one CasADi call per frame
+        numeric = not cfg.moving or not isinstance(cfg.q, ca.SX)
+        if numeric:
             data = rm.model.createData()
-            pin.framesForwardKinematics(rm.model, data, np.asarray(cfg.q, float))
+            pin.framesForwardKinematics(rm.model, data, np.asarray(ca.DM(cfg.q), float).ravel())
         fk: dict[str, object] = {}
         names = []
         for c in rm.capsules:
@@ -108,7 +111,8 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
             if cfg.moving:
                 src = f"{tag}/{rname}/{frame}"
                 if src not in fk:
-                    fk[src] = symbolic_pose_vector(*kin[rname].fk(frame)(cfg.q))
+                    fk[src] = se3_to_vector(data.oMf[rm.frame_id(frame)]) if numeric else \
+                        symbolic_pose_vector(*kin[rname].fk(frame)(cfg.q))
                 ws.add_geometry(CollisionObject(gname, c.coal_geometry(), src, X_FC), fk[src])
             else:
                 X = data.oMf[rm.frame_id(frame)] * X_FC

@@ -332,9 +332,8 @@ def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline
         ws, spans = built
         screen = PairScreen(ws)
         if _settled(ws, spans, screen):
-            d = screen.distances(np.zeros(0), ACTIVE_DISTANCE) - screen.margins
-            return np.vstack([spec.q_start, *inner, spec.q_end]), float(
-                np.min(d, initial=np.inf))
+            return np.vstack([spec.q_start, *inner, spec.q_end]), screen.least_clearance(
+                np.zeros(0), ACTIVE_DISTANCE)
     return None
 
 
@@ -384,9 +383,8 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
                    for m in settled}
     d_settled = np.inf  # the settled motions' least clearance beyond the margin
     if settled and screen_n.pairs:
-        d = screen_n.distances(np.zeros(0), ACTIVE_DISTANCE) - screen_n.margins
-        mask = np.array([k in settled for _, _, _, k in screen_n.pairs])
-        d_settled = float(np.min(d[mask], initial=np.inf))
+        d_settled = screen_n.least_clearance(np.zeros(0), ACTIVE_DISTANCE, np.array(
+            [k in settled for _, _, _, k in screen_n.pairs]))
     # a transit / transfer whose straight joint line is not settled is tried lifted
     # (measured on the vise cutting plans: the hand, or what it carries, swept through the
     # object it had just released or lifted out of the vise); settled, it needs no NLP
@@ -450,10 +448,9 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     failing = failing | frozenset(k for _, _, _, k in bad)
     ok = bool(np.all(np.isfinite(x))) and nlp.bound_violation(x) < 1e-6 and \
         worst[0] >= -1e-5 and not bad
-    d_all = screen.distances(x, ACTIVE_DISTANCE) if all_pairs else np.array([np.inf])
     reason = "" if ok else (f"worst motion term {worst[1]} ({worst[0]:+.3g})" if
                             worst[0] < -1e-5 else f"{len(bad)} collision pairs violated, "
                             f"e.g. {bad[0][0]}|{bad[0][1]}" if bad else stats["return_status"])
-    d_min = float(np.min(d_all - screen.margins)) if all_pairs else np.inf
+    d_min = screen.least_clearance(x, ACTIVE_DISTANCE) if all_pairs else np.inf
     return MotionResult(ok, paths, min(d_min, d_settled), iters, t1 - t0, t2 - t1, reason,
                         failing)

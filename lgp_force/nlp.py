@@ -170,7 +170,12 @@ class _Stopper(ca.Callback):
       feasible within 10 to 40). Measured too: a window of 20 and a factor of 0.1 stopped
       the nut's robust (P >= 0.985) keyframes on their way to a plan.
 
-    ``arm(deadline, lbx, ubx, lbg, ubg)`` is called before each solve."""
+    * with ``feasible_only`` (a feasibility question, as a band end's: any point that holds
+      every term answers it), at the first iterate with every constraint and bound within
+      ``FEASIBLE_ABS``; ``returned_x`` gives it.
+
+    ``arm(deadline, lbx, ubx, lbg, ubg, feasible_only=False)`` is called before each
+    solve."""
 
     STALL_WINDOW = 10
     STALL_RTOL = 1e-3
@@ -188,25 +193,28 @@ class _Stopper(ca.Callback):
         self.history: list[float] = []  # best feasible objective so far, at every iterate
         self.violations: list[float] = []  # constraint violation at every iterate
         self.best_f, self.best_x = np.inf, None  # the best feasible iterate
-        self.stalled = self.stuck = False
+        self.stalled = self.stuck = self.found = False
+        self.feasible_only = False
         self.construct("stopper", {})
 
-    def arm(self, deadline, lbx, ubx, lbg, ubg):
+    def arm(self, deadline, lbx, ubx, lbg, ubg, feasible_only: bool = False):
         self.deadline = deadline
+        self.feasible_only = feasible_only
         self.bounds = (np.asarray(lbx, float), np.asarray(ubx, float),
                        np.asarray(lbg, float), np.asarray(ubg, float))
         self.history = []
         self.violations = []
         self.best_f, self.best_x = np.inf, None
-        self.stalled = self.stuck = False
+        self.stalled = self.stuck = self.found = False
 
     def named(self, stats: dict) -> dict:
         """IPOPT's stats with ``return_status`` saying why this callback stopped the solve
-        (``Feasible_Stalled`` / ``Infeasible_Stuck``; the deadline stays
+        (``Feasible_Stalled`` / ``Infeasible_Stuck`` / ``Feasible_Found``; the deadline stays
         ``User_Requested_Stop``)."""
-        if stats.get("return_status") == "User_Requested_Stop" and (self.stalled or self.stuck):
+        if stats.get("return_status") == "User_Requested_Stop" and (
+                self.stalled or self.stuck or self.found):
             stats = dict(stats, return_status="Feasible_Stalled" if self.stalled
-                         else "Infeasible_Stuck")
+                         else "Feasible_Found" if self.found else "Infeasible_Stuck")
         return stats
 
     def get_n_in(self):
@@ -243,6 +251,9 @@ class _Stopper(ca.Callback):
         f = float(arg[1])
         if viol <= self.FEASIBLE_ABS and f == f and f < self.best_f:
             self.best_f, self.best_x = f, x.copy()
+            if self.feasible_only:
+                self.found = True
+                return [1.0]
         self.history.append(self.best_f)
         w = self.STALL_WINDOW
         h = self.history
@@ -263,7 +274,7 @@ class _Stopper(ca.Callback):
     def returned_x(self, x: np.ndarray) -> np.ndarray:
         """The point a solve returns: the best feasible iterate when the objective stalled
         or the last iterate is infeasible (IPOPT returns its last), else IPOPT's ``x``."""
-        if self.best_x is not None and (self.stalled or not self.violations or
+        if self.best_x is not None and (self.stalled or self.found or not self.violations or
                                         not self.violations[-1] <= self.FEASIBLE_ABS):
             return self.best_x
         return x
@@ -385,9 +396,10 @@ class CompiledNLP:
         return self.callbacks[-1].returned_x(np.array(sol["x"]).ravel()), stats
 
     def solve_warm(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None,
-                   deadline: float = np.inf):
+                   deadline: float = np.inf, feasible_only: bool = False):
         """Re-solve near a previous solution with IPOPT's warm start (its multipliers, a
-        small initial barrier); the warm solver is built once, on first use."""
+        small initial barrier); the warm solver is built once, on first use.
+        ``feasible_only``: stop at the first feasible iterate (``_Stopper``)."""
         if not self._warm:
             opts = dict(self.options)
             opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
@@ -398,7 +410,7 @@ class CompiledNLP:
         solver = self._warm[0]
         lbx = self.lbx if lbx is None else lbx
         ubx = self.ubx if ubx is None else ubx
-        self.callbacks[-1].arm(deadline, lbx, ubx, self.lbg, self.ubg)
+        self.callbacks[-1].arm(deadline, lbx, ubx, self.lbg, self.ubg, feasible_only)
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg,
                      lam_x0=self.last.get("lam_x", 0), lam_g0=self.last.get("lam_g", 0))
         return (self.callbacks[-1].returned_x(np.array(sol["x"]).ravel()),
@@ -492,10 +504,18 @@ def smooth_margins(terms: list[TermInfo], g: np.ndarray, scale: np.ndarray
 def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
     """The stacked poses of every collision source of ``ws``: the Function ``x -> poses``
     and its SX expression, built once per set of sources (cached in ``ws.cache``; shared by
-    the pair screen and every compile)."""
+    the pair screen and every compile). A numeric workspace (no variables) gets a
+    callable returning the stacked numbers, and no expression."""
     sources = list(ws.source_exprs)
     x_sx = ca.vertcat(*ws.x) if ws.x else ca.SX(0, 1)  # a numeric workspace has none
     key = ("poses", len(sources), x_sx.numel())
+    if ws.cache.get("poses_key") != key and not ws.x:
+        # every pose a number: the stacked numbers, and no expression
+        poses = np.concatenate([np.ravel(v) if isinstance(v, np.ndarray) else
+                                np.asarray(ca.DM(v), float).ravel(order="F")
+                                for v in ws.source_exprs.values()]) if sources else np.zeros(0)
+        ws.cache.update(poses_key=key, jac_poses=None,
+                        poses=(lambda x, poses=poses: poses, None))
     if ws.cache.get("poses_key") != key:
         pose_sx = ca.vertcat(*[ca.SX(ws.source_exprs[s]) for s in sources]) if sources \
             else ca.SX(0, 1)
@@ -686,7 +706,10 @@ class PairScreen:
         self._pose = source_poses(ws)[0]
         self._R_SG = np.array([g.X_SG.rotation for g in geoms]).reshape(-1, 3, 3)
         self._cg = [g.coal_geometry() for g in geoms]
-        self._coal: dict[int, tuple] = {}
+        self._coal: dict[int, object] = {}  # pair index -> its coal distance functor
+        self._req = coal.DistanceRequest()
+        self._req.enable_signed_distance = True
+        self._res = coal.DistanceResult()
         self._dedupe()
 
     def _dedupe(self) -> None:
@@ -741,9 +764,28 @@ class PairScreen:
         bound >= cutoff) instead of their exact distance."""
         c, R, lb = self._bounds(x)
         d = lb.copy()
-        for i in np.flatnonzero(lb < cutoff):
-            d[i] = self._exact(int(i), c, R)
+        tf: dict[int, coal.Transform3s] = {}
+        for i in np.flatnonzero(lb < cutoff).tolist():
+            d[i] = self._exact(i, c, R, tf)
         return d
+
+    def least_clearance(self, x, cutoff: float, mask: np.ndarray | None = None) -> float:
+        """``min(distances(x, cutoff) - margins)`` over the pairs of ``mask`` (default
+        all; inf when none), with coal called only while a pair's bound could still set
+        the minimum (pairs by increasing bound minus margin; the bound never exceeds the
+        distance)."""
+        c, R, lb = self._bounds(x)
+        m = self.margins
+        keep = np.ones(lb.size, dtype=bool) if mask is None else np.asarray(mask, bool)
+        near = keep & (lb < cutoff)
+        best = float(np.min((lb - m)[keep & ~near], initial=np.inf))
+        idx = np.flatnonzero(near)
+        tf: dict[int, coal.Transform3s] = {}
+        for i in idx[np.argsort((lb - m)[idx], kind="stable")].tolist():
+            if lb[i] - m[i] >= best:
+                break
+            best = min(best, self._exact(i, c, R, tf) - m[i])
+        return best
 
     def _bounds(self, x):
         c, poses = self._centres(x)
@@ -757,20 +799,21 @@ class PairScreen:
             self._rad[self._gb]
         return c, R, lb
 
-    def _exact(self, i: int, c, R) -> float:
-        """Signed coal distance of candidate pair i (functor and request cached)."""
-        item = self._coal.get(i)
-        if item is None:
-            ga, gb = self._ga[i], self._gb[i]
-            req = coal.DistanceRequest()
-            req.enable_signed_distance = True
-            item = (coal.ComputeDistance(self._cg[ga], self._cg[gb]), req, coal.DistanceResult())
-            self._coal[i] = item
-        fn, req, res = item
-        ga, gb = self._ga[i], self._gb[i]
-        res.clear()
-        return float(fn(coal.Transform3s(R[ga], c[ga]), coal.Transform3s(R[gb], c[gb]), req,
-                        res))
+    def _exact(self, i: int, c, R, tf: dict) -> float:
+        """Signed coal distance of candidate pair i (its functor cached; ``tf``: geometry
+        index -> its coal transform at this x, filled on first use)."""
+        fn = self._coal.get(i)
+        ga, gb = int(self._ga[i]), int(self._gb[i])
+        if fn is None:
+            fn = self._coal[i] = coal.ComputeDistance(self._cg[ga], self._cg[gb])
+        ta = tf.get(ga)
+        if ta is None:
+            ta = tf[ga] = coal.Transform3s(R[ga], c[ga])
+        tb = tf.get(gb)
+        if tb is None:
+            tb = tf[gb] = coal.Transform3s(R[gb], c[gb])
+        self._res.clear()
+        return float(fn(ta, tb, self._req, self._res))
 
     def near_indices(self, x, cutoff: float) -> np.ndarray:
         """Indices of the candidate pairs closer than ``cutoff`` at ``x``."""

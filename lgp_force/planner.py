@@ -599,7 +599,8 @@ def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, x0, lbx, ubx,
         x1[sl] = x0[s2[name]]
     lb1, ub1 = ph.nlp.lbx.copy(), ph.nlp.ubx.copy()
     lb1[s1[band_var]] = ub1[s1[band_var]] = x0[s2[band_var]]
-    x1, _ = ph.nlp.solve_warm(x1, ph.p, lbx=lb1, ubx=ub1, deadline=deadline)
+    x1, _ = ph.nlp.solve_warm(x1, ph.p, lbx=lb1, ubx=ub1, deadline=deadline,
+                              feasible_only=True)
     if not _within(ph.nlp, x1, ph.p, lb1, ub1):
         return False
     x2, _ = _seed_approach(ctx, ph.ws, x1, ph.ws2, kf.records)

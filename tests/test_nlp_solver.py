@@ -7,6 +7,9 @@ import casadi as ca
 import coal
 import numpy as np
 import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lgp_force.collision import CollisionObject, symbolic_pose_vector
 from lgp_force.nlp import NLPWorkspace, PairScreen, _Stopper, compile_nlp
@@ -185,6 +188,66 @@ def test_pair_screen_keeps_one_pair_per_body_pair_with_the_largest_margin():
     # the kept pairs' distances are the coal distances of those bodies
     d = screen.distances(np.array([0.5, 0.0, 0.0]), 10.0)
     np.testing.assert_allclose(d, [0.5 - 0.05 - 0.05] * 2, atol=1e-6)
+
+
+def _ball_screen(numeric: bool):
+    """Three balls of one source and two walls and a box; ``numeric``: the balls at a fixed
+    pose (no variables), as a motion's numeric check builds them."""
+    ws = NLPWorkspace()
+    if numeric:
+        pose = np.concatenate([[0.1, -0.2, 0.3], np.eye(3).ravel(order="F")])
+    else:
+        pose = symbolic_pose_vector(ws.var("q", 3, -1.0, 1.0, 0.0), ca.SX.eye(3))
+    for i, r in enumerate((0.05, 0.1, 0.02)):
+        ws.add_geometry(CollisionObject(f"ball{i}", coal.Sphere(r), "src",
+                                        pin.SE3(np.eye(3), np.array([0.0, 0.15 * i, 0.0]))),
+                        pose)
+    walls = [("wall_x", coal.Box(0.1, 1.0, 1.0), [0.6, 0.0, 0.0]),
+             ("wall_y", coal.Box(1.0, 0.1, 1.0), [0.0, 0.7, 0.0]),
+             ("block", coal.Box(0.2, 0.2, 0.2), [-0.3, -0.3, 0.1])]
+    for name, g, p in walls:
+        ws.add_geometry(CollisionObject(name, g, None, pin.SE3(np.eye(3), np.array(p))), None)
+    for i in range(3):
+        for j, (name, _, _) in enumerate(walls):
+            ws.distance(f"ball{i}", name, 0.01 * (i + j), 0)
+    return PairScreen(ws)
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=st.lists(st.floats(-0.6, 0.6), min_size=3, max_size=3),
+       cutoff=st.floats(0.0, 1.0), mask=st.lists(st.booleans(), min_size=9, max_size=9))
+def test_least_clearance_is_the_least_screened_distance_minus_margin(x, cutoff, mask):
+    """``least_clearance`` (coal only while a bound could set the minimum) equals the
+    minimum of ``distances`` (coal for every pair below the cutoff) minus the margins."""
+    screen = _ball_screen(numeric=False)
+    x, mask = np.array(x), np.array(mask)
+    expect = float(np.min((screen.distances(x, cutoff) - screen.margins)[mask],
+                          initial=np.inf))
+    assert screen.least_clearance(x, cutoff, mask) == pytest.approx(expect, abs=1e-12)
+    assert screen.least_clearance(x, cutoff) == pytest.approx(
+        float(np.min(screen.distances(x, cutoff) - screen.margins)), abs=1e-12)
+
+
+def test_a_numeric_workspace_screens_the_poses_it_was_given():
+    """A workspace without variables (a motion's numeric check) keeps its poses as numbers:
+    its distances are those of the same shapes with the variables at those values."""
+    numeric, symbolic = _ball_screen(numeric=True), _ball_screen(numeric=False)
+    np.testing.assert_allclose(numeric.distances(np.zeros(0), 10.0),
+                               symbolic.distances(np.array([0.1, -0.2, 0.3]), 10.0),
+                               atol=1e-12)
+
+
+def test_a_feasibility_question_stops_at_the_first_feasible_iterate():
+    s = _Stopper(1, 1)
+    s.arm(np.inf, np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([np.inf]),
+          feasible_only=True)
+    assert not _iterate(s, [0.3], 2.0, [-0.1])  # g >= 0 violated: go on
+    assert _iterate(s, [0.4], 3.0, [0.2])
+    assert s.named({"return_status": "User_Requested_Stop"})["return_status"] == \
+        "Feasible_Found"
+    assert s.returned_x(np.array([9.0])) == [0.4]
+    s.arm(np.inf, np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([np.inf]))
+    assert not _iterate(s, [0.4], 3.0, [0.2])  # an optimisation goes on
 
 
 def test_kinematic_bounds_free_exactly_the_statics_rows():
