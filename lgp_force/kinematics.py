@@ -95,7 +95,7 @@ class SymbolicKinematics:
             self._R[j], self._p[j] = R_j, p_j
             self._axis_W[j] = R_pj @ ca.DM(axis)
             self._kind[j] = kind
-        self._cache: dict[tuple[str, str], ca.Function] = {}
+        self._cache: dict[tuple, ca.Function] = {}
 
     # ------------------------------------------------------------------ frames
     def frame_pose_sx(self, frame: str) -> tuple[ca.SX, ca.SX]:
@@ -133,6 +133,15 @@ class SymbolicKinematics:
             self._cache[key] = ca.Function(
                 f"fk_{frame}", [self.q], [p, R], ["q"], ["p_WF", "R_WF"]
             )
+        return self._cache[key]
+
+    def function(self, key: tuple, build) -> ca.Function:
+        """``build(q)`` (a Function of the configuration symbol ``self.q``), built once and
+        kept under ``key`` (hashable): callers' functions of q, such as a carried payload's
+        terms, are built once per robot like this module's own."""
+        key = ("user", key)
+        if key not in self._cache:
+            self._cache[key] = build(self.q)
         return self._cache[key]
 
     def jacobian(self, frame: str) -> ca.Function:

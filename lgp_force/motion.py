@@ -147,20 +147,36 @@ def segment_count(spec: MotionSpec, split: int = 0) -> int:
     return n * 2 ** split
 
 
+def _payload_function(rm, kin, pl: Payload) -> ca.Function:
+    """``Function('payload', [q], [ellipsoid, tau_upper, tau_lower])``: the grasp limit
+    surface and the joint torque margins of the carried payload ``pl`` at configuration q
+    (DESIGN 3(a) and 3(d)). Built once per arm and payload (``Kinematics.function``): a
+    motion's numeric check evaluates it at every waypoint with one call."""
+
+    def build(q):
+        X_WT = kin.fk(rm.ee_frame)(q)
+        p_com = X_WT[0] + X_WT[1] @ ca.DM(pl.com_T)
+        w_W = move_wrench(ca.vertcat(ca.DM(pl.mass * -GRAVITY_W), ca.DM.zeros(3)), p_com,
+                          X_WT[0])
+        mu = pl.mu * (1.0 - pl.margin)
+        m = mech.grasp_margins(in_frame(w_W, X_WT), pl.grip_N, mu=mu, r=pl.pad_radius,
+                               c=pl.c, round_axis=pl.round_axis,
+                               part_radius=pl.round_radius)
+        tq = mech.joint_torque_margins(kin.gravity(q), kin.jacobian(rm.ee_frame)(q), w_W,
+                                       ca.DM(rm.tau_max))
+        return ca.Function("payload", [q], [m["ellipsoid"], tq["tau_upper"], tq["tau_lower"]],
+                           ["q"], ["ellipsoid", "tau_upper", "tau_lower"])
+
+    return kin.function(("payload", rm.ee_frame, pl), build)
+
+
 def _payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
     """Grasp limit surface and joint torques of the carried payload at one waypoint."""
-    X_WT = kin.fk(rm.ee_frame)(qv)
-    p_com = X_WT[0] + X_WT[1] @ ca.DM(pl.com_T)
-    w_W = move_wrench(ca.vertcat(ca.DM(pl.mass * -GRAVITY_W), ca.DM.zeros(3)), p_com, X_WT[0])
+    ellipsoid, upper, lower = _payload_function(rm, kin, pl)(qv)
     mu = pl.mu * (1.0 - pl.margin)
-    m = mech.grasp_margins(in_frame(w_W, X_WT), pl.grip_N, mu=mu, r=pl.pad_radius, c=pl.c,
-                           round_axis=pl.round_axis, part_radius=pl.round_radius)
-    ws.ineq(f"m{m_i}/t{t}/payload_ellipsoid", m["ellipsoid"], m_i,
-            scale=(2 * mu * pl.grip_N) ** 2)
-    tq = mech.joint_torque_margins(kin.gravity(qv), kin.jacobian(rm.ee_frame)(qv), w_W,
-                                   ca.DM(rm.tau_max))
-    ws.ineq(f"m{m_i}/t{t}/torque_upper", tq["tau_upper"], m_i, scale=ca.DM(rm.tau_max))
-    ws.ineq(f"m{m_i}/t{t}/torque_lower", tq["tau_lower"], m_i, scale=ca.DM(rm.tau_max))
+    ws.ineq(f"m{m_i}/t{t}/payload_ellipsoid", ellipsoid, m_i, scale=(2 * mu * pl.grip_N) ** 2)
+    ws.ineq(f"m{m_i}/t{t}/torque_upper", upper, m_i, scale=ca.DM(rm.tau_max))
+    ws.ineq(f"m{m_i}/t{t}/torque_lower", lower, m_i, scale=ca.DM(rm.tau_max))
 
 
 def _line_terms(ws, m_i, t, n, rm, kin, qv, X_a: pin.SE3, X_b: pin.SE3):

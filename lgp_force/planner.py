@@ -445,12 +445,15 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         for draw in range(1 if kin_start else START_DRAWS):
             rng = np.random.default_rng([seed, 0 if kin_start else r] + ([draw] if draw else []))
             # the NLP's structure does not depend on the restart: build it once; later
-            # restarts walk the skeleton again only for their (random) IK seed targets
-            ws_r = NLPWorkspace()
-            records_r = translator.build(skeleton, ws_r, rng, approach=False)
+            # draws replay only its (random) IK seed steps (``KeyframeTranslator.reseed``;
+            # measured on the two-arm cutting board: up to 8 draws a plan, a build 35 ms)
             if comp1 is None:
-                comp1, ws1 = _Compiled(ws_r), ws_r
+                ws1 = NLPWorkspace()
+                records1 = records_r = translator.build(skeleton, ws1, rng, approach=False)
+                comp1 = _Compiled(ws1)
                 p1 = mu_values(ctx.problem, ws1)
+            else:
+                records_r = translator.reseed(records1, rng)
             x0, ik_error = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
             if kin_start:
                 best = (0.0, x0, records_r)

@@ -35,6 +35,7 @@ Friction coefficients come from one factory, ``chain.Friction`` (NLP parameters
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -159,6 +160,10 @@ class ActionRecord:
     torques: dict[str, ca.SX] = field(default_factory=dict)
     contacts: list[tuple[str, str]] = field(default_factory=list)
     seeds: dict[str, list[pin.SE3]] = field(default_factory=dict)  # IK targets per robot
+    #: how ``seeds`` were drawn, in build order: (robot, step), ``step(rng, num_pose,
+    #: num_X_TO) -> targets`` (numeric; it may update the numeric poses, as a pick or a
+    #: place does), so ``KeyframeTranslator.reseed`` draws new targets without a new build
+    seeders: list[tuple[str, Callable]] = field(default_factory=list)
     q: dict[str, ca.SX] = field(default_factory=dict)  # every robot's q at this keyframe
     poses: dict[str, Pose] = field(default_factory=dict)  # every object's pose at it
     carried: dict[str, str] = field(default_factory=dict)  # object -> robot after it
@@ -251,6 +256,27 @@ class KeyframeTranslator:
             # approach roughly horizontal and from above-ish is implied; keep the hand
             # from approaching from below the table: z_T not pointing up
             ws.ineq(f"{name}/grasp_approach", 0.2 - X_WT[1][2, 2], k)
+
+    @staticmethod
+    def _seed(rec: ActionRecord, robot: str, step: Callable, rng, num_pose, num_X_TO) -> None:
+        """``rec.seeds[robot]`` by ``step`` (kept in ``rec.seeders`` for ``reseed``)."""
+        rec.seeders.append((robot, step))
+        rec.seeds[robot] = step(rng, num_pose, num_X_TO)
+
+    def reseed(self, records: list[ActionRecord], rng) -> list[ActionRecord]:
+        """``records`` with the IK seed targets a build with ``rng`` would have drawn: every
+        seed step replayed in build order from the initial numeric poses (the steps are the
+        build's only use of ``rng``), nothing else rebuilt. The records returned share
+        every expression with ``records``."""
+        num_pose = {m.name: m.X_W_init for m in self.problem.scene.movables}
+        num_X_TO: dict[str, pin.SE3] = {}
+        out = []
+        for rec in records:
+            seeds = {}
+            for robot, step in rec.seeders:
+                seeds[robot] = step(rng, num_pose, num_X_TO)
+            out.append(replace(rec, seeds=seeds))
+        return out
 
     def seed_tcp(self, spec: GraspSpec, X_WO: pin.SE3, robot: str, rng) -> pin.SE3:
         """A nominal TCP target for IK seeding (numeric)."""
@@ -535,18 +561,25 @@ class KeyframeTranslator:
         h = ws.var(f"h_{oname}_k{k}", 1, spec.h_range[0], spec.h_range[1], _h_seed(spec))
         X_WT = self.tcp(robot, q_cur[robot])
         self.grasp_geometry(ws, k, name, spec, st.pose, X_WT, h)
-        rec.seeds[robot] = [self.seed_tcp(spec, num_pose[oname], robot, rng)]
+        pick = kindm in (ModeKind.GRASP, ModeKind.GRASP_AS)
+
+        def step(rng, num_pose, num_X_TO, spec=spec, oname=oname, robot=robot, pick=pick):
+            X = self.seed_tcp(spec, num_pose[oname], robot, rng)
+            if pick:
+                num_X_TO[oname] = X.actInv(num_pose[oname])
+            return [X]
+
+        self._seed(rec, robot, step, rng, num_pose, num_X_TO)
         rec.geometry.append(_grasp_geometry(robot, oname, spec))
         kf.contacts.add((robot, oname))
         kf.exempt.add((robot, spec.part))
         opening[robot] = spec.width
         kf.aux.append(_AuxSpec(robot, "pre", X_WT[1][:, 2], MAX_OPENING_M, oname, None))
-        if kindm in (ModeKind.GRASP, ModeKind.GRASP_AS):
+        if pick:
             st.carried_by = robot
             st.picked_q = q_cur[robot]
             st.grasp = spec if kindm is ModeKind.GRASP_AS else None
             st.X_TO = compose(inverse(X_WT), st.pose)
-            num_X_TO[oname] = rec.seeds[robot][0].actInv(num_pose[oname])
             self.payload_terms(ws, k, name, robot, q_cur[robot], oname, X_WT, st.pose, rec,
                                spec=st.grasp)
             kf.aux.append(_AuxSpec(robot, "post", ca.DM(DOWN), opening[robot], None, oname))
@@ -586,9 +619,10 @@ class KeyframeTranslator:
             ws.ineq(f"{name}/in_{region.name}", ca.vertcat(p_R[0:2] - lo, hi - p_R[0:2]), k,
                     scale=0.05)
             ws.add_cost(f"{name}/centre_{region.name}", (p_R[0:2] - (lo + hi) / 2) / 0.05, 0.01)
-            X_num_R = num_pose[region.obj] * scene.movable(region.obj).frame(region.frame)
-            target = pin.SE3(num_pose[oname].rotation, X_num_R.act(np.array(
-                [*((lo + hi) / 2), 0.0])))
+            def target(num_pose, oname=oname, region=region, mid=(lo + hi) / 2):
+                X_num_R = num_pose[region.obj] * scene.movable(region.obj).frame(region.frame)
+                return pin.SE3(num_pose[oname].rotation, X_num_R.act(np.array([*mid, 0.0])))
+
             support_bodies = set()
             on_object = region.obj
             kf.touching.add(frozenset((oname, region.obj)))
@@ -602,23 +636,34 @@ class KeyframeTranslator:
                                                           hi - X_WO[0][0:2]), k, scale=0.05)
             ws.add_cost(f"{name}/centre_{surf.name}",
                         (X_WO[0][0:2] - ca.DM(surf.center_xy)) / 0.05, 0.01)
-            target = pin.SE3(num_pose[oname].rotation, np.array([*surf.center_xy, surf.top_z]))
+            def target(num_pose, oname=oname, surf=surf):
+                return pin.SE3(num_pose[oname].rotation,
+                               np.array([*surf.center_xy, surf.top_z]))
+
             support_bodies = {surf.name, scene.table.name}
         else:
             vise = scene.vise(mode.arg("vise"))
             ws.eq(f"{name}/in_vise", X_WO[0] - ca.DM([*vise.bed.center_xy,
                                                         vise.bed.top_z]), k)
-            R_target = num_pose[oname].rotation
-            if obj.footprint.kind == "rect":
+            rect = obj.footprint.kind == "rect"
+            if rect:
                 # a rectangular base between the jaws: its length across the closing
                 # direction y_G (x_O . y_G = 0), its width (y_O) clamped
                 y_G = ca.DM(vise.X_WG.rotation[:, 1])
                 ws.eq(f"{name}/in_vise_across", ca.dot(X_WO[1][:, 0], y_G), k)
-                R_target = _turned_across(R_target, vise.X_WG.rotation[:, 1])
-            target = pin.SE3(R_target, np.array([*vise.bed.center_xy, vise.bed.top_z]))
+
+            def target(num_pose, oname=oname, vise=vise, rect=rect):
+                R = num_pose[oname].rotation
+                if rect:
+                    R = _turned_across(R, vise.X_WG.rotation[:, 1])
+                return pin.SE3(R, np.array([*vise.bed.center_xy, vise.bed.top_z]))
+
             support_bodies = {scene.table.name, vise.bed.name}  # its bed, if a body
-        rec.seeds[robot] = [target * num_X_TO[oname].inverse()]
-        num_pose[oname] = target
+        def step(rng, num_pose, num_X_TO, target=target, oname=oname):
+            X = num_pose[oname] = target(num_pose)
+            return [X * num_X_TO[oname].inverse()]
+
+        self._seed(rec, robot, step, None, num_pose, num_X_TO)
         # lowered onto the support: the pre-place pose is above it, object in hand
         kf.aux.append(_AuxSpec(robot, "pre", ca.DM(DOWN), opening[robot], None, oname,
                                X_TO=st.X_TO,
@@ -694,7 +739,9 @@ class KeyframeTranslator:
         obj = P.scene.movable(oname)
         X_WO = st.pose
         X_WF = compose(X_WO, const(obj.frame(task.frame)))
-        X_num_F = num_pose[oname] * obj.frame(task.frame)
+        # the task frame's numeric pose (with the offset at mid range), from the numeric
+        # poses of the seed walk (``reseed``)
+        X_FF = obj.frame(task.frame)
         prev = st.last_task if task.follows else None
         if task.follows and (prev is None or contact != "tool"):
             raise ValueError(f"{name}: continues {task.follows!r} with a tool, but no tool "
@@ -702,7 +749,7 @@ class KeyframeTranslator:
         if task.offset_range is not None:
             lo, hi = task.offset_range
             axis_F = np.asarray(task.offset_axis, float)
-            X_num_F = X_num_F * pin.SE3(np.eye(3), 0.5 * (lo + hi) * axis_F)
+            X_FF = X_FF * pin.SE3(np.eye(3), 0.5 * (lo + hi) * axis_F)
             if prev is None:
                 u = ws.var(f"offset_{oname}_k{k}", 1, lo, hi, 0.5 * (lo + hi))
                 X_WF = (X_WF[0] + X_WF[1] @ ca.DM(axis_F) * u, X_WF[1])
@@ -720,7 +767,11 @@ class KeyframeTranslator:
                        np.mean(spec.h_range))
             self.grasp_geometry(ws, k, name, spec, X_WO, X_WT, h)
             grip = grip_var(ws, gr, robot, k)
-            rec.seeds[robot] = [self.seed_tcp(spec, num_pose[oname], robot, rng)]
+
+            def step(rng, num_pose, num_X_TO, spec=spec, oname=oname, robot=robot):
+                return [self.seed_tcp(spec, num_pose[oname], robot, rng)]
+
+            self._seed(rec, robot, step, rng, num_pose, num_X_TO)
             rec.geometry.append(_grasp_geometry(robot, oname, spec))
             kf.exempt.add((robot, spec.part))
             opening[robot] = spec.width
@@ -732,9 +783,13 @@ class KeyframeTranslator:
             X_WH = compose(X_WT, const(patch.X_TH))
             patch_on_face(ws, k, f"{name}/{contact}", X_WH, X_WF)
             frames["H"] = X_WH
-            yaw = rng.uniform(-np.pi, np.pi)
-            X_H = X_num_F * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw), np.zeros(3))
-            rec.seeds[robot] = [X_H * patch.X_TH.inverse()]
+            def step(rng, num_pose, num_X_TO, oname=oname, X_FF=X_FF, patch=patch):
+                yaw = rng.uniform(-np.pi, np.pi)
+                X_H = num_pose[oname] * X_FF * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw),
+                                                              np.zeros(3))
+                return [X_H * patch.X_TH.inverse()]
+
+            self._seed(rec, robot, step, rng, num_pose, num_X_TO)
             rec.geometry.append(ContactGeometry("patch", robot, oname, task.face_part, "hand",
                                                 X_WH))
             kf.exempt.add((robot, task.face_part))
@@ -746,8 +801,7 @@ class KeyframeTranslator:
             tst = objects[tool.name]
             X_WOt = compose(X_WT, tst.X_TO)
             X_WJ = compose(X_WOt, const(tool.X_OJ))
-            yaw = 0.0 if task.aligned else rng.uniform(-np.pi, np.pi)
-            X_J_target = X_num_F * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw), np.zeros(3))
+            X_CJ = pin.SE3.Identity()  # the tool joint's target in the contact frame
             if prev is None:
                 patch_on_face(ws, k, f"{name}/tool", X_WJ, X_WF)
                 if task.aligned:  # x_J along x_F (0.9 keeps the branch)
@@ -764,7 +818,7 @@ class KeyframeTranslator:
                 ws.eq(f"{name}/stroke_orientation",
                       ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]), k)
                 ws.ineq(f"{name}/stroke_orientation_sign", ca.trace(E) - 2.0, k)
-                X_J_target = X_J_target * pin.SE3(np.eye(3), np.array([lo, 0.0, 0.0]))
+                X_CJ = pin.SE3(np.eye(3), np.array([lo, 0.0, 0.0]))
             frames["J"] = X_WC
             grip = rec_grip = grip_var(ws, gr, robot, k)
             t_obj = P.scene.movable(tool.name)
@@ -772,7 +826,14 @@ class KeyframeTranslator:
             tool_grasp = chain.grasp_joint(fr, gr, tst.grasp or tool.grasp, robot, tool.name,
                                            X_WT, rec_grip, f"{name}/tool_grasp",
                                            what=f"the grasp on the {tool.name}")
-            rec.seeds[robot] = [X_J_target * tool.X_OJ.inverse() * num_X_TO[tool.name].inverse()]
+            def step(rng, num_pose, num_X_TO, oname=oname, X_FF=X_FF, X_CJ=X_CJ, tool=tool,
+                     aligned=task.aligned):
+                yaw = 0.0 if aligned else rng.uniform(-np.pi, np.pi)
+                X_J = num_pose[oname] * X_FF * flip * pin.SE3(pin.rpy.rpyToMatrix(0, 0, yaw),
+                                                              np.zeros(3)) * X_CJ
+                return [X_J * tool.X_OJ.inverse() * num_X_TO[tool.name].inverse()]
+
+            self._seed(rec, robot, step, rng, num_pose, num_X_TO)
             rec.contacts.append((tool.name, oname))
             if (task.tool_contact or tool.contact) == "rigid":  # J on the face, parts touching
                 rec.geometry.append(ContactGeometry("rigid", robot, oname, task.face_part,

@@ -11,6 +11,7 @@ import pytest
 
 import domains.bottle as bottle
 import domains.cutting as cutting
+import domains.nut as nut
 import lgp_force.planner as planner
 from lgp_force.plan import Status
 from skeletons import SkeletonTree
@@ -148,3 +149,42 @@ def test_band_ends_verified_through_phase_1_as_by_the_full_nlp(monkeypatch):
     monkeypatch.setattr(planner, "_band_end_by_phase1", lambda *a, **k: False)
     full = planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
     assert press_band(fast) is not None and press_band(fast) == press_band(full)
+
+
+@pytest.mark.parametrize("problem", [
+    cutting.problem("vise", seed=3), cutting.problem("board-two-arm", seed=1),
+    bottle.problem("push-twist", seed=0), nut.problem("fixturing", seed=2)],
+    ids=["cutting-vise", "cutting-two-arm", "bottle-push-twist", "nut"])
+def test_a_new_draw_replays_the_seed_steps_a_build_would_take(problem):
+    """A restart's later draws do not walk the skeleton again: ``reseed`` replays the
+    build's seed steps (picks, places, grasps, patches, tools) with the new random
+    stream. Over the first skeletons of each tree: the same IK targets as a whole new
+    build with that stream, and the stream left in the same state."""
+    from lgp_force.nlp import NLPWorkspace
+    from lgp_force.translate import KeyframeTranslator
+
+    ctx = planner._context(problem, False)
+    tr = KeyframeTranslator(problem, ctx.robots, ctx.kin)
+    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem,
+                        max_depth=cutting.MAX_DEPTH if problem.domain == "cutting" else 4)
+    checked = 0
+    for skel in tree.iter_skeletons():
+        try:
+            records = tr.build(skel, NLPWorkspace(), np.random.default_rng([0, 0]),
+                               approach=False)
+        except ValueError:  # a skeleton the planner skips
+            continue
+        for draw in (1, 2):
+            rng_a, rng_b = (np.random.default_rng([0, 0, draw]) for _ in range(2))
+            full = tr.build(skel, NLPWorkspace(), rng_a, approach=False)
+            again = tr.reseed(records, rng_b)
+            for a, b in zip(full, again, strict=True):
+                assert a.seeds.keys() == b.seeds.keys()
+                for robot in a.seeds:
+                    for Xa, Xb in zip(a.seeds[robot], b.seeds[robot], strict=True):
+                        np.testing.assert_allclose(Xa.homogeneous, Xb.homogeneous, atol=1e-12)
+            assert rng_a.uniform() == rng_b.uniform()
+        checked += 1
+        if checked == 12:
+            break
+    assert checked == 12
