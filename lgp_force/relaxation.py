@@ -295,6 +295,17 @@ class _Chains:
         self.scales = np.split(np.concatenate(ws.x_scale), self.split)
         self.index = dict(zip(ws.x_names, [0, *self.split.tolist()], strict=True))
 
+    def lifts(self, chains) -> bool:
+        """A row of the terms of ``chains`` has a lifted monomial (a McCormick variable):
+        without the lifting, those terms are not conic."""
+        if self.lifter is None or not self.lifter.z:
+            return False
+        z = ca.vertcat(*self.lifter.z.values())
+        keep = [lb for lb, c in self.chain_of.items() if c in chains]
+        rows = [g for t, g in zip(self.ws.terms, self.ws.g, strict=True)
+                if any(t.name.startswith(lb) for lb in keep)]
+        return bool(rows) and ca.depends_on(ca.vertcat(*rows), z)
+
     def pairs(self, problem) -> frozenset[str]:
         """The uncertain friction table keys the chains' terms depend on."""
         params, ws = problem.scene.params, self.ws
@@ -385,8 +396,13 @@ def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool =
             unit: bool = False, relaxed: bool = False) -> _Chains:
     """The built chains, from ``built`` when there: an unlifted build serves every program
     (bounds fix the scale and move the band), a lifted one is built per scale kind and
-    band bounds (its envelopes come from the bounds)."""
+    band bounds (its envelopes come from the bounds). A lifted build at the scale's
+    bounds that lifted nothing is the unlifted build (the same terms)."""
     key = (lift, unit, relaxed) if lift else (False, False, False)
+    lifted = built.get((True, False, False))
+    if not lift and key not in built and lifted is not None and not lifted.lifts(
+            ("exertion", "fixturing")):
+        built[key] = lifted
     if key not in built:
         t = task
         if relaxed:
@@ -413,15 +429,28 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
         if key not in models:
             models[key] = _Model(_chains(problem, contact, state, task, tool_grasp, built,
                                          lift, unit, relaxed), problem, success)
+            if not lift:  # an unlifted program, if on a lifted build that lifted nothing
+                models[key].lifter = None
         return models[key]
 
     # both chains together; if that is not conic, each chain alone (dropping the other
     # chain's terms only enlarges the feasible set: still an outer bound); last, both
-    # chains with their bilinear monomials lifted (McCormick: an outer bound too)
+    # chains with their bilinear monomials lifted (McCormick: an outer bound too). The
+    # lifted build comes first: the programs over chains it lifted nothing of are the
+    # unlifted ones on its terms (``_chains``), and where it lifted a monomial the
+    # unlifted terms are not conic (measured on the cutting and nut searches: one build
+    # fewer per action, every result the same)
     why = ""
+    try:
+        lifted = _chains(problem, contact, state, task, tool_grasp, built, lift=True)
+    except NotConicError:
+        lifted = None
     for chains, lift in ((("exertion", "fixturing"), False), (("exertion",), False),
                          (("fixturing",), False), (("exertion", "fixturing"), True)):
         try:
+            if not lift and lifted is not None and lifted.lifts(chains):
+                raise NotConicError(f"{'+'.join(chains)}: a bilinear monomial (lifted "
+                                    "below)")
             res = _solve(problem, model, chains, task, lift, success)
         except NotConicError as exc:
             why = str(exc)
