@@ -72,6 +72,21 @@ def _numeric(X) -> pin.SE3:
     return pin.SE3(np.array(ca.DM(X[1])), np.array(ca.DM(X[0])).ravel())
 
 
+def _frame_poses(ws, kin, robot: str, q, frames: tuple[str, ...]) -> dict[str, ca.SX]:
+    """The pose vectors ``vertcat(p, vec(R))`` of ``frames`` of ``robot`` at the SX
+    configuration ``q``: one kinematic chain for all of them (``frames_fk``), kept in
+    ``ws.cache`` per configuration, so every tag placing the arm at the same q (a keyframe
+    and its approach openings) shares its expressions. Measured on the vise cutting
+    keyframes: the stacked source poses had 9377 nodes with one FK per frame and tag,
+    2143 with their common subexpressions merged."""
+    memo = ws.cache.setdefault("frame_poses", {})
+    key = (robot, str(q), frames)
+    if key not in memo:
+        v = kin.frames_fk(frames)(q)
+        memo[key] = {f: v[12 * i:12 * (i + 1)] for i, f in enumerate(frames)}
+    return memo[key]
+
+
 def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[str, ArmConfig],
                   objects: Mapping[str, object], rules: ClearanceRules, margin: float,
                   touch_margin: float = 0.0, moving_objects: frozenset = frozenset()) -> None:
@@ -104,16 +119,19 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
             data = rm.model.createData()
             pin.framesForwardKinematics(rm.model, data, np.asarray(ca.DM(cfg.q), float).ravel())
         fk: dict[str, object] = {}
+        mounts = [rm.capsule_mount(c, cfg.opening) for c in rm.capsules]
+        if cfg.moving and not numeric:
+            fk = _frame_poses(ws, kin[rname], rname, cfg.q,
+                              tuple(dict.fromkeys(f for f, _ in mounts)))
         names = []
-        for c in rm.capsules:
-            frame, X_FC = rm.capsule_mount(c, cfg.opening)
+        for c, (frame, X_FC) in zip(rm.capsules, mounts, strict=True):
             gname = f"{tag}/{c.name}"
             if cfg.moving:
                 src = f"{tag}/{rname}/{frame}"
-                if src not in fk:
-                    fk[src] = se3_to_vector(data.oMf[rm.frame_id(frame)]) if numeric else \
-                        symbolic_pose_vector(*kin[rname].fk(frame)(cfg.q))
-                ws.add_geometry(CollisionObject(gname, c.coal_geometry(), src, X_FC), fk[src])
+                if numeric and frame not in fk:
+                    fk[frame] = se3_to_vector(data.oMf[rm.frame_id(frame)])
+                ws.add_geometry(CollisionObject(gname, c.coal_geometry(), src, X_FC),
+                                fk[frame])
             else:
                 X = data.oMf[rm.frame_id(frame)] * X_FC
                 ws.add_geometry(CollisionObject(gname, c.coal_geometry(), None, X), None)

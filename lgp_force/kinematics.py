@@ -135,6 +135,20 @@ class SymbolicKinematics:
             )
         return self._cache[key]
 
+    def frames_fk(self, frames: tuple[str, ...]) -> ca.Function:
+        """``Function('fk_frames', [q], [poses])``: ``vertcat(p_WF, vec(R_WF))`` of every
+        frame of ``frames``, stacked (12 rows each): one kinematic chain for all of them
+        (``fk`` per frame would repeat the chain's shared joints in every expression)."""
+        key = ("frames", frames)
+        if key not in self._cache:
+            out = []
+            for f in frames:
+                p, R = self.frame_pose_sx(f)
+                out += [p, ca.vec(R)]
+            self._cache[key] = ca.Function("fk_frames", [self.q], [ca.vertcat(*out)], ["q"],
+                                           ["poses"])
+        return self._cache[key]
+
     def function(self, key: tuple, build) -> ca.Function:
         """``build(q)`` (a Function of the configuration symbol ``self.q``), built once and
         kept under ``key`` (hashable): callers' functions of q, such as a carried payload's

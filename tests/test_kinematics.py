@@ -38,6 +38,32 @@ def test_fk_jacobian_gravity_match_pinocchio(base):
     assert err <= 1e-9
 
 
+def test_stacked_frame_poses_match_pinocchio_with_one_chain():
+    """``frames_fk``: every capsule frame's pose at once, equal to Pinocchio's; fewer SX
+    nodes than one ``fk`` per frame (the joints they share are computed once)."""
+    import casadi as ca
+
+    robot = load_panda("arm", BASES[1])
+    kin = SymbolicKinematics(robot)
+    frames = tuple(dict.fromkeys(c.frame for c in robot.capsules))
+    data = robot.model.createData()
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        pin.framesForwardKinematics(robot.model, data, q)
+        v = np.array(kin.frames_fk(frames)(q)).ravel()
+        for i, f in enumerate(frames):
+            X = data.oMf[robot.frame_id(f)]
+            np.testing.assert_allclose(v[12 * i:12 * i + 3], X.translation, atol=1e-12)
+            np.testing.assert_allclose(v[12 * i + 3:12 * i + 12].reshape(3, 3, order="F"),
+                                       X.rotation, atol=1e-12)
+    q = ca.SX.sym("q", robot.nq)
+    one = ca.Function("one", [q], [kin.frames_fk(frames)(q)]).n_nodes()
+    each = ca.Function("each", [q], [ca.vertcat(*(ca.vertcat(p, ca.vec(R)) for p, R in (
+        kin.fk(f)(q) for f in frames)))]).n_nodes()
+    assert one < each / 2
+
+
 def test_base_pose_is_folded_in():
     robot = load_panda("arm", BASES[1])
     data = robot.model.createData()
