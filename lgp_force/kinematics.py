@@ -149,6 +149,18 @@ class SymbolicKinematics:
                                            ["poses"])
         return self._cache[key]
 
+    def ee_statics(self, frame: str) -> ca.Function:
+        """``Function('ee_statics', [q], [p_WF, R_WF, J_WF, g])``: the pose and Jacobian of
+        ``frame`` and the gravity torques from one kinematic chain (a keyframe's TCP
+        constraints and its torque limits share it)."""
+        key = ("ee_statics", frame)
+        if key not in self._cache:
+            p, R = self.frame_pose_sx(frame)
+            self._cache[key] = ca.Function(
+                "ee_statics", [self.q], [p, R, self.frame_jacobian_sx(frame), self.gravity_sx()],
+                ["q"], ["p_WF", "R_WF", "J_WF", "g"])
+        return self._cache[key]
+
     def function(self, key: tuple, build) -> ca.Function:
         """``build(q)`` (a Function of the configuration symbol ``self.q``), built once and
         kept under ``key`` (hashable): callers' functions of q, such as a carried payload's

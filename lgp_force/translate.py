@@ -198,6 +198,7 @@ class KeyframeTranslator:
         self.robots = robots
         self.kin = kin
         self.chance = chance
+        self._ee_memo: dict = {}  # (robot, id(q)) -> (q, its TCP and statics), per build
 
     def friction(self, ws: NLPWorkspace) -> Friction:
         """The one friction factory of this translator's programs."""
@@ -223,8 +224,17 @@ class KeyframeTranslator:
             ws.add_objective("chance/log_success", -log_p, self.chance.weight)
 
     # -- small helpers -------------------------------------------------------------
+    def _ee(self, robot: str, q) -> tuple:
+        """(p_WT, R_WT, J_WT, g) of ``robot`` at ``q``, once per configuration of a build
+        (``SymbolicKinematics.ee_statics``: one chain for the TCP and the torques)."""
+        hit = self._ee_memo.get((robot, id(q)))
+        if hit is None or hit[0] is not q:
+            hit = self._ee_memo[(robot, id(q))] = (
+                q, self.kin[robot].ee_statics(self.robots[robot].ee_frame)(q))
+        return hit[1]
+
     def tcp(self, robot: str, q) -> Pose:
-        p, R = self.kin[robot].fk(self.robots[robot].ee_frame)(q)
+        p, R, _, _ = self._ee(robot, q)
         return p, R
 
     def grasp_geometry(self, ws, k, name, spec: GraspSpec, X_WO: Pose, X_WT: Pose, hvar):
@@ -322,9 +332,7 @@ class KeyframeTranslator:
         return pin.SE3(np.column_stack([x_T, y_T, z_T]), p - spec.depth * z_T)
 
     def torque_terms(self, ws, k, name, robot, q, w_ee_W):
-        kin = self.kin[robot]
-        g = kin.gravity(q)
-        J = kin.jacobian(self.robots[robot].ee_frame)(q)
+        _, _, J, g = self._ee(robot, q)
         m = mech.joint_torque_margins(g, J, w_ee_W, ca.DM(self.robots[robot].tau_max))
         tm = ca.DM(self.robots[robot].tau_max)
         with ws.statics():
@@ -389,6 +397,7 @@ class KeyframeTranslator:
         P = self.problem
         scene = P.scene
         data = P.data
+        self._ee_memo = {}
         q_cur: dict[str, ca.SX] = {r: ca.SX(ca.DM(self.robots[r].q_home)) for r in self.robots}
         opening = {r: MAX_OPENING_M for r in self.robots}
         objects = {m.name: ObjState(const(m.X_W_init),
