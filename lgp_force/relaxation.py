@@ -96,11 +96,20 @@ def _pose_offset(ws, name: str, X_WF: pin.SE3, spec, shift=None) -> Pose:
 
 class _Lifter:
     """McCormick lifting of the bilinear monomials of joints' wrenches (one variable per
-    pair of decision variables, shared by every joint of the program)."""
+    pair of decision variables, shared by every joint of the program). The envelopes'
+    bounds are symbols (``bounds``: variable index -> its lower and upper bound), given
+    values by each ``_Model``: one build serves the programs at the scale's bounds, at
+    scale 1 and with the band's lower bound dropped."""
 
     def __init__(self):
         self.z: dict[tuple[int, int], ca.SX] = {}
         self.lifted: dict[str, tuple[object, ca.SX]] = {}  # label -> (model, lifted w)
+        self.bounds: dict[int, tuple[ca.SX, ca.SX]] = {}
+
+    def bound(self, i: int) -> tuple[ca.SX, ca.SX]:
+        if i not in self.bounds:
+            self.bounds[i] = (ca.SX.sym(f"lo_{i}"), ca.SX.sym(f"hi_{i}"))
+        return self.bounds[i]
 
     def lift(self, ws: NLPWorkspace, k: int, label: str, w) -> ca.SX:
         """``w`` with every bilinear monomial ``c x_i x_j`` replaced by ``c z_ij`` (in the
@@ -137,11 +146,13 @@ class _Lifter:
     def _z(self, ws, k, label, i, j, lb, ub, x0, X) -> ca.SX:
         if (i, j) in self.z:
             return self.z[(i, j)]
-        aL, aU, bL, bU = lb[i], ub[i], lb[j], ub[j]
-        if not np.all(np.isfinite([aL, aU, bL, bU])):
+        if not np.all(np.isfinite([lb[i], ub[i], lb[j], ub[j]])):
             raise NotConicError(f"{label}: a bilinear factor is unbounded")
-        corners = [aL * bL, aL * bU, aU * bL, aU * bU]
-        z = ws.var(f"mccormick_{i}_{j}", 1, min(corners), max(corners), x0[i] * x0[j])
+        # the rows' scale from the build's bounds (the envelope itself bounds z: the
+        # McCormick hull over the box lies within the box's corner products)
+        corners = [lb[i] * lb[j], lb[i] * ub[j], ub[i] * lb[j], ub[i] * ub[j]]
+        z = ws.var(f"mccormick_{i}_{j}", 1, -np.inf, np.inf, x0[i] * x0[j])
+        (aL, aU), (bL, bU) = self.bound(i), self.bound(j)
         a, b = X[i], X[j]
         env = ca.vertcat(z - (aL * b + a * bL - aL * bL), z - (aU * b + a * bU - aU * bU),
                          (aU * b + a * bL - aU * bL) - z, (aL * b + a * bU - aL * bU) - z)
@@ -273,21 +284,24 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
 
 class _Chains:
     """The chains of one action built once (``_build``), independent of the friction
-    values: every program of ``check_action`` and every friction value of
-    ``success_bound``'s bisection is a ``_Model`` of them. ``unit``: the scale is the
-    constant 1 (a lifted model's McCormick envelopes must see the scale's true bounds);
-    otherwise it is a variable within [0, ``SCALE_MAX``] that band programs fix at 1 by its
-    bounds."""
+    values and, lifted, of the envelopes' bounds: every program of ``check_action`` and
+    every friction value of ``success_bound``'s bisection is a ``_Model`` of them. The
+    scale is a variable within [0, ``SCALE_MAX``] that band programs fix at 1 by its
+    bounds (and a lifted model's envelopes with it)."""
 
-    def __init__(self, problem, contact, state, task, tool_grasp, lift, unit):
+    def __init__(self, problem, contact, state, task, tool_grasp, lift):
         self.ws = ws = NLPWorkspace()
         self.band = task.stage.band
         self.lifter = _Lifter() if lift else None
-        scale = 1.0 if unit else ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
+        scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
         _, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, self.lifter)
         self.chain_of, self.what = rec.chain_of, rec.what
         self.X = ca.vertcat(*ws.x)
         self.P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        bounds = self.lifter.bounds if self.lifter is not None else {}
+        self.bound_index = list(bounds)
+        self.B = ca.vertcat(*(v for i in self.bound_index for v in bounds[i])) if bounds \
+            else ca.SX(0, 1)
         self.g, self.g_scale = ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)
         self.x0 = np.concatenate(ws.x0)
         self.lbx, self.ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
@@ -320,19 +334,29 @@ class _Model:
     """``_Chains`` at one set of friction values (``success``): the friction substituted
     and every row analysed (``conic.conic_rows``), so each program (the largest scale, the
     band's ends; over both chains or one) is a linear objective and a subset of these rows,
-    solved without building anything again."""
+    solved without building anything again. A lifted model's envelopes at the build's
+    bounds, with ``unit`` the scale's at 1, with ``relaxed`` the band's lower bound at 0
+    (the programs' variable bounds as well: ``program``)."""
 
-    def __init__(self, chains: _Chains, problem, success):
+    def __init__(self, chains: _Chains, problem, success, *, unit: bool = False,
+                 relaxed: bool = False):
         self.chains = ch = chains
         self.ws, self.lifter, self.what = ch.ws, ch.lifter, ch.what
         self.p = mu_values(problem, ch.ws, success=success)
-        g = ca.substitute(ch.g, ch.P, ca.DM(self.p))
+        lb, ub = ch.lbx.copy(), ch.ubx.copy()
+        if unit:
+            lb[ch.index["scale"]] = ub[ch.index["scale"]] = 1.0
+        if relaxed:
+            lb[ch.index[f"{ch.band}_k0"]] = 0.0
+        values = ca.DM([*self.p, *(v for i in ch.bound_index for v in (lb[i], ub[i]))])
+        PB = ca.vertcat(ch.P, ch.B)
+        g = ca.substitute(ch.g, PB, values)
         sizes = np.cumsum([0] + [t.size for t in ch.ws.terms])
         self.rows = conic_rows(ch.X, ch.x0, [
             (t.name, g[int(sizes[i]):int(sizes[i + 1])], t.kind is TermKind.EQ)
             for i, t in enumerate(ch.ws.terms)])
-        self._margin_fn = ca.Function("m", [ch.X], [g, ca.substitute(ch.g_scale, ch.P,
-                                                                      ca.DM(self.p))])
+        self._margin_fn = ca.Function("m", [ch.X], [g, ca.substitute(ch.g_scale, PB,
+                                                                      values)])
 
     def program(self, chains, mode: str, band_lo: float | None = None):
         """``mode`` max_scale | min_band | max_band over the terms of ``chains``;
@@ -392,25 +416,19 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
                          success, {})
 
 
-def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool = False,
-            unit: bool = False, relaxed: bool = False) -> _Chains:
-    """The built chains, from ``built`` when there: an unlifted build serves every program
-    (bounds fix the scale and move the band), a lifted one is built per scale kind and
-    band bounds (its envelopes come from the bounds). A lifted build at the scale's
-    bounds that lifted nothing is the unlifted build (the same terms)."""
-    key = (lift, unit, relaxed) if lift else (False, False, False)
-    lifted = built.get((True, False, False))
+def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool = False
+            ) -> _Chains:
+    """The built chains, from ``built`` when there: one unlifted and one lifted build serve
+    every program (bounds fix the scale and move the band; a lifted model gives its
+    envelopes their bounds). A lifted build that lifted nothing is the unlifted build
+    (the same terms)."""
+    key = lift
+    lifted = built.get(True)
     if not lift and key not in built and lifted is not None and not lifted.lifts(
             ("exertion", "fixturing")):
         built[key] = lifted
     if key not in built:
-        t = task
-        if relaxed:
-            stage = task.stage
-            i = stage.params.index(stage.band)
-            bounds = tuple((0.0, b[1]) if j == i else b for j, b in enumerate(stage.bounds))
-            t = replace(task, stage=replace(stage, bounds=bounds))
-        built[key] = _Chains(problem, contact, state, t, tool_grasp, lift, key[1])
+        built[key] = _Chains(problem, contact, state, task, tool_grasp, lift)
     return built[key]
 
 
@@ -428,7 +446,8 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
         key = (lift, unit, relaxed) if lift else (False, False, False)
         if key not in models:
             models[key] = _Model(_chains(problem, contact, state, task, tool_grasp, built,
-                                         lift, unit, relaxed), problem, success)
+                                         lift), problem, success, unit=lift and unit,
+                                 relaxed=lift and relaxed)
             if not lift:  # an unlifted program, if on a lifted build that lifted nothing
                 models[key].lifter = None
         return models[key]

@@ -58,16 +58,26 @@ def test_mccormick_lifting_replaces_bilinear_monomials_and_refuses_the_rest():
     ws = NLPWorkspace()
     x = ws.var("x", 1, -1.0, 2.0, 0.5)
     y = ws.var("y", 1, 0.5, 3.0, 1.0)
-    lifted = _Lifter().lift(ws, 0, "joint", ca.vertcat(3.0 * x * y + x, 2.0 * y))
+    lifter = _Lifter()
+    lifted = lifter.lift(ws, 0, "joint", ca.vertcat(3.0 * x * y + x, 2.0 * y))
     assert ws.x_names[-1].startswith("mccormick_") and len(ws.x) == 3
     z = ws.x[-1]
     X = ca.vertcat(*ws.x)
-    f = ca.Function("f", [X], [lifted, ws.g[-1]])
+    # the envelope's bounds are symbols (one build serves every bound a program sets)
+    B = ca.vertcat(*(v for i in sorted(lifter.bounds) for v in lifter.bounds[i]))
+    f = ca.Function("f", [X, B], [lifted, ws.g[-1]])
+    box = [-1.0, 2.0, 0.5, 3.0]  # x's bounds, then y's
     for xv, yv in [(-1.0, 0.5), (-1.0, 3.0), (2.0, 0.5), (2.0, 3.0)]:
-        w, env = (np.array(v).ravel() for v in f([xv, yv, xv * yv]))
+        w, env = (np.array(v).ravel() for v in f([xv, yv, xv * yv], box))
         np.testing.assert_allclose(w, [3.0 * xv * yv + xv, 2.0 * yv], atol=1e-12)
         assert np.all(env >= -1e-12)  # z = x y lies in the envelope at the corners
     assert ca.depends_on(lifted[0], z) and not ca.depends_on(lifted[1], z)
+    # with x's bounds at x = 2 the envelope is exact: z = 2 y, and nothing else
+    pinned = [2.0, 2.0, 0.5, 3.0]
+    for yv in (0.5, 1.7, 3.0):
+        assert np.all(np.array(f([2.0, yv, 2.0 * yv], pinned)[1]) >= -1e-12)
+        assert np.min(np.array(f([2.0, yv, 2.0 * yv + 1e-3], pinned)[1])) < 0.0
+        assert np.min(np.array(f([2.0, yv, 2.0 * yv - 1e-3], pinned)[1])) < 0.0
     with pytest.raises(NotConicError, match="row 1 has a square"):
         _Lifter().lift(ws, 0, "joint", ca.vertcat(x, x * x))
     with pytest.raises(NotConicError, match="row 0 is not quadratic"):
