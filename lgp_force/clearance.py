@@ -157,54 +157,85 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
             names.append((gname, part.name))
         parts[oname] = names
 
+    # -- the pairs: which slots (world body, arm capsule, object part) and margins depend
+    # on the arms' and objects' kinds and the rules, not on the configuration: one layout
+    # per kind of configuration (a motion's waypoints share it), kept in ``ws.cache``
+    key = (id(rules), tuple((r, cfg.moving) for r, cfg in arms.items()),
+           tuple((o, o in moving_obj) for o in parts), tuple(w for w, _ in world), margin,
+           touch_margin)
+    layouts = ws.cache.setdefault("pair_layouts", {})
+    hit = layouts.get(key)
+    if hit is None or hit[0] is not rules:
+        hit = layouts[key] = (rules, _pair_layout(
+            robots, pedestal, arms, world, caps, parts, moving_obj, rules, margin,
+            touch_margin))
+    slots = {"w": [w for w, _ in world]}
+    for r, names in caps.items():
+        slots[("c", r)] = [g for g, _ in names]
+    for o, names in parts.items():
+        slots[("p", o)] = [g for g, _ in names]
+    ws.pairs.extend((slots[sa][ia], slots[sb][ib], m, k) for sa, ia, sb, ib, m in hit[1])
+
+
+def _pair_layout(robots, pedestal, arms, world, caps, parts, moving_obj, rules, margin,
+                 touch_margin) -> list[tuple]:
+    """The distance pairs of ``add_clearance`` as slots ``(slot_a, i_a, slot_b, i_b,
+    margin)``: slot ``"w"`` (the world bodies), ``("c", robot)`` (its capsules),
+    ``("p", object)`` (its parts), each indexed in its list (see the module docstring for
+    the rules)."""
+    out = []
     rnames = list(arms)
     for i, ra in enumerate(rnames):
         if not arms[ra].moving:
             continue
         rm = robots[ra]
-        for g, link in caps[ra]:
-            for w, wname in world:
+        ca_ = ("c", ra)
+        for ig, (_, link) in enumerate(caps[ra]):
+            for iw, (_, wname) in enumerate(world):
                 if link in BASE_LINKS and wname == pedestal.get(ra):
                     continue
-                ws.distance(g, w, margin, k)
+                out.append((ca_, ig, "w", iw, margin))
             for oname, plist in parts.items():
                 hand = link in HAND_LINKS
-                for p, pname in plist:
+                for ip, (_, pname) in enumerate(plist):
                     if rules.carried.get(oname) == ra and hand:
                         continue
                     if (ra, oname) in rules.touch and hand:
                         if (ra, pname) in rules.exempt:
                             continue
-                        ws.distance(g, p, touch_margin, k)
+                        out.append((ca_, ig, ("p", oname), ip, touch_margin))
                         continue
-                    ws.distance(g, p, margin, k)
+                    out.append((ca_, ig, ("p", oname), ip, margin))
+        index = {c.name: j for j, c in enumerate(rm.capsules)}
         for a, b in self_collision_link_pairs(rm):
-            ws.distance(f"{tag}/{a.name}", f"{tag}/{b.name}", margin, k)
+            out.append((ca_, index[a.name], ca_, index[b.name], margin))
         for rb in rnames:
             if rb == ra or (arms[rb].moving and rnames.index(rb) < i):
                 continue
-            for ga, _ in caps[ra]:
-                for gb, _ in caps[rb]:
-                    ws.distance(ga, gb, margin, k)
+            for ia in range(len(caps[ra])):
+                for ib in range(len(caps[rb])):
+                    out.append((ca_, ia, ("c", rb), ib, margin))
     for oname in moving_obj:
-        for p, pname in parts[oname]:
-            for w, wname in world:
+        po = ("p", oname)
+        for ip, (_, pname) in enumerate(parts[oname]):
+            for iw, (_, wname) in enumerate(world):
                 if (oname, wname) in rules.resting:
                     continue
-                ws.distance(p, w, margin, k)
+                out.append((po, ip, "w", iw, margin))
             for rb in rnames:
                 if arms[rb].moving and rules.carried.get(oname) == rb:
                     continue  # its own carrier: the hand is exempt, the arm checked above
                 if arms[rb].moving:
                     continue  # moving arms vs this object were added above
-                for gb, _ in caps[rb]:
-                    ws.distance(p, gb, margin, k)
+                for ib in range(len(caps[rb])):
+                    out.append((po, ip, ("c", rb), ib, margin))
             for other, plist in parts.items():
                 if other == oname or (other in moving_obj and other < oname):
                     continue
-                for q_, qname in plist:
+                for iq, (_, qname) in enumerate(plist):
                     if frozenset((pname, qname)) in rules.exempt_parts:
                         continue
                     m = touch_margin if frozenset((oname, other)) in rules.touching_objects \
                         else margin
-                    ws.distance(p, q_, m, k)
+                    out.append((po, ip, ("p", other), iq, m))
+    return out
