@@ -24,7 +24,7 @@ squared joint steps (smoothness, path length). All motions of a plan are ONE NLP
 batched distance Callback; pairs farther than ``ACTIVE_DISTANCE`` at the warm start join
 only if the solution brings them close (``PairScreen``). A motion whose warm start (the
 straight joint line; on approach / retreat, IK waypoints on the TCP line) already satisfies
-every one of its terms is settled and stays out of the NLP (``_settled``).
+every one of its terms is settled and stays out of the NLP (``_numeric_check``).
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ import pinocchio as pin
 
 from lgp_force import mechanics as mech
 from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
+from lgp_force.collision import se3_to_vector
 from lgp_force.frames import compose, const, in_frame, move_wrench
 from lgp_force.ik import solve_ik
 from lgp_force.kinematics import GRAVITY_W
@@ -45,9 +46,7 @@ from lgp_force.nlp import (
     NLPWorkspace,
     PairScreen,
     SolveOptions,
-    TermKind,
     compile_nlp,
-    smooth_margins,
 )
 
 MOTION_MARGIN = 0.005  # [m]
@@ -198,12 +197,10 @@ def _tcp(rm, q) -> pin.SE3:
 
 @dataclass(frozen=True)
 class _Span:
-    """One motion in a workspace: ``[start, stop)`` of its variables (none in a numeric
-    workspace) and the interior waypoints it was built from (its warm start); its terms
-    and distance pairs carry its index as their keyframe."""
+    """One motion in a workspace: ``[start, stop)`` of its variables; its terms and
+    distance pairs carry its index as their keyframe."""
 
     x: tuple[int, int]
-    waypoints: tuple
 
 
 def _straight_start(rm, spec: MotionSpec, n: int) -> list[np.ndarray]:
@@ -222,16 +219,27 @@ def _straight_start(rm, spec: MotionSpec, n: int) -> list[np.ndarray]:
     return out
 
 
+def _place(ws, tag, m_i, problem, robots, kin, spec: MotionSpec, qv) -> None:
+    """The clearance of motion ``spec`` with its arm at ``qv`` (SX or numeric; the moving
+    arm and what it carries count as moving either way), named ``tag``."""
+    rm = robots[spec.robot]
+    objects = {o: X for o, X in spec.bodies.items() if o != spec.carried}
+    if spec.carried is not None:
+        objects[spec.carried] = compose(kin[spec.robot].fk(rm.ee_frame)(qv), const(spec.X_TO))
+    others = {r: ArmConfig(q, op, False) for r, (q, op) in spec.others.items()}
+    add_clearance(ws, tag, m_i, problem=problem, robots=robots, kin=kin,
+                  arms={spec.robot: ArmConfig(qv, spec.opening, True), **others},
+                  objects=objects, rules=spec.rules(), margin=MOTION_MARGIN,
+                  moving_objects=frozenset({spec.carried} if spec.carried else ()))
+
+
 def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
-                   deadline: float, *, only=None, starts: dict | None = None,
-                   numeric: bool = False) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
+                   deadline: float, *, only=None, starts: dict | None = None
+                   ) -> tuple[NLPWorkspace, dict[int, _Span]] | None:
     """The terms of the motions ``only`` (default: all; tags and keyframe fields: the
     motion index) in a new workspace, and each one's span in it; None when ``deadline``
     passes. ``starts``: motion index -> its interior waypoints (their count sets its
-    segments), instead of ``_straight_start``. ``numeric``: the waypoints are those values,
-    not variables: every term is a number, and the distance pairs are those the variables'
-    workspace would have (the moving arm and what it carries count as moving), so
-    ``_settled`` checks a warm start without building any expression of the variables."""
+    segments), instead of ``_straight_start``."""
     ws = NLPWorkspace()
     spans = {}
     for m_i in (range(len(specs)) if only is None else only):
@@ -245,43 +253,25 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
             inner = _straight_start(rm, spec, segment_count(spec, split.get(m_i, 0)))
         n = len(inner) + 1
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
-        qs = [ca.DM(q0) if numeric else
-              ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3, q0)
+        qs = [ws.var(f"q_m{m_i}_t{t}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3, q0)
               for t, q0 in enumerate(inner, start=1)]
         path = [ca.DM(spec.q_start), *qs, ca.DM(spec.q_end)]
-        rules = spec.rules()
-        others = {r: ArmConfig(q, op, False) for r, (q, op) in spec.others.items()}
-        bodies_static = {o: X for o, X in spec.bodies.items() if o != spec.carried}
-
-        def place(tag, qv, *, spec=spec, rm=rm, m_i=m_i, others=others, rules=rules,
-                  bodies_static=bodies_static):
-            objects = dict(bodies_static)
-            if spec.carried is not None:
-                objects[spec.carried] = compose(kin[spec.robot].fk(rm.ee_frame)(qv),
-                                                const(spec.X_TO))
-            add_clearance(ws, tag, m_i, problem=problem, robots=robots, kin=kin,
-                          arms={spec.robot: ArmConfig(qv, spec.opening, True), **others},
-                          objects=objects, rules=rules, margin=MOTION_MARGIN,
-                          moving_objects=frozenset({spec.carried} if spec.carried else ()))
-
         for t, qv in enumerate(qs, start=1):
             if time.perf_counter() > deadline:
                 return None
-            place(f"m{m_i}/t{t}", qv)
+            _place(ws, f"m{m_i}/t{t}", m_i, problem, robots, kin, spec, qv)
             if spec.line:
                 _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
             if spec.payload is not None:
                 _payload_terms(ws, m_i, t, rm, kin[spec.robot], qv, spec.payload)
-            if numeric:  # the variables' bounds, as a term
-                ws.ineq(f"m{m_i}/t{t}/joint_bounds", ca.vertcat(
-                    qv - ca.DM(rm.q_lower + 1e-3), ca.DM(rm.q_upper - 1e-3) - qv), m_i)
         for t in range(n):
-            place(f"m{m_i}/t{t}h", 0.5 * (path[t] + path[t + 1]))
+            _place(ws, f"m{m_i}/t{t}h", m_i, problem, robots, kin, spec,
+                   0.5 * (path[t] + path[t + 1]))
             step = path[t + 1] - path[t]
             ws.ineq(f"m{m_i}/s{t}/step", ca.vertcat(MAX_STEP - step, MAX_STEP + step), m_i,
                     scale=MAX_STEP)
             ws.add_cost(f"m{m_i}/smooth_{t}", step, 1.0)
-        spans[m_i] = _Span((x0_, len(ws.x)), tuple(inner))
+        spans[m_i] = _Span((x0_, len(ws.x)))
     return ws, spans
 
 
@@ -331,42 +321,91 @@ def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline
     """A settled lifted path for motion ``m`` (its straight joint line is not settled),
     with its least clearance beyond the margin; None if no lift of ``LIFTS`` settles it.
     Each lift is straight joint lines, checked numerically with the motion's own terms
-    (``_build_motions(numeric=True)``) at enough segments for ``MAX_STEP``."""
+    (``_numeric_check``) at enough segments for ``MAX_STEP``."""
     spec = specs[m]
     rm = robots[spec.robot]
     for lift in LIFTS:
+        if time.perf_counter() > deadline:
+            return None
         Q = _lifted_corners(rm, spec, lift)
         if Q is None:
             continue
         total = float(np.sum(_maxnorm_segments(Q)))
         n = max(segment_count(spec), int(np.ceil(total / (MAX_STEP * 0.98))))
         inner = _on_polyline(Q, n)
-        built = _build_motions(problem, robots, kin, specs, {}, deadline, only=[m],
-                               starts={m: inner}, numeric=True)
-        if built is None:
-            return None
-        ws, spans = built
-        screen = PairScreen(ws)
-        if _settled(ws, spans, screen):
-            return np.vstack([spec.q_start, *inner, spec.q_end]), screen.least_clearance(
-                np.zeros(0), ACTIVE_DISTANCE)
+        d = _numeric_check(problem, robots, kin, spec, inner)
+        if d is not None:
+            return np.vstack([spec.q_start, *inner, spec.q_end]), d
     return None
 
 
-def _settled(ws: NLPWorkspace, spans: dict[int, _Span], screen: PairScreen) -> set[int]:
-    """The motions of a numeric workspace (``_build_motions(numeric=True)``) whose warm
-    start satisfies every one of their terms: each inequality >= 0 (the joint bounds
-    among them), each equality within 1e-9, every distance pair at its margin. Such a
-    motion needs no NLP: a straight joint line between fixed ends minimises the sum of
-    squared steps exactly (the NLP would only return it); a lifted one is a valid path,
-    not the shortest."""
-    gv = np.array(ca.evalf(ca.vertcat(*ws.g))).ravel() if ws.g else np.zeros(0)
-    sv = np.array(ca.evalf(ca.vertcat(*ws.g_scale))).ravel() if ws.g_scale else np.zeros(0)
-    bad: set[int] = {k for _, _, _, k in screen.violated(np.zeros(0), tol=0.0)}
-    for t, m in smooth_margins(ws.terms, gv, sv):
-        if np.min(m) < (-1e-9 if t.kind is TermKind.EQ else 0.0):
-            bad.add(t.keyframe)
-    return set(spans) - bad
+def _numeric_check(problem, robots, kin, spec: MotionSpec, inner: list) -> float | None:
+    """Whether the motion through the interior waypoints ``inner`` satisfies every term
+    its NLP (``_build_motions``) would have there, with numbers: at each waypoint the
+    joint bounds (1e-3 inside), the TCP on its line with the end's orientation (approach /
+    retreat, to 1e-9) and the payload's grasp limit surface and torques; every step within
+    ``MAX_STEP``; every distance pair of the motion's clearance at each waypoint and each
+    segment's midpoint at its margin. Returns the least clearance beyond the margin over
+    those points, or None when a term fails. Such a motion needs no NLP: a straight joint
+    line between fixed ends minimises the sum of squared steps exactly (the NLP would only
+    return it); a lifted one is a valid path, not the shortest.
+
+    The pairs are those of one ``add_clearance`` (the moving arm and what it carries
+    moving), screened at each point with its poses by one Pinocchio forward kinematics
+    (``PairScreen`` with a pose function): no workspace per point."""
+    rm = robots[spec.robot]
+    path = np.vstack([spec.q_start, *inner, spec.q_end])
+    n = len(path) - 1
+    step = np.diff(path, axis=0)
+    if np.any(MAX_STEP - step < 0.0) or np.any(MAX_STEP + step < 0.0):
+        return None
+    Q = path[1:-1]
+    if np.any(Q - (rm.q_lower + 1e-3) < 0.0) or np.any((rm.q_upper - 1e-3) - Q < 0.0):
+        return None
+    data = rm.model.createData()
+    ee = rm.frame_id(rm.ee_frame)
+    if spec.line:
+        X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
+        for t, q in enumerate(Q, start=1):
+            pin.framesForwardKinematics(rm.model, data, q)
+            X = data.oMf[ee]
+            s_ = t / n
+            E = X.rotation.T @ X_b.rotation
+            if np.max(np.abs(X.translation - ((1 - s_) * X_a.translation +
+                                              s_ * X_b.translation))) > 1e-9 or \
+                    np.max(np.abs([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0],
+                                   E[1, 0] - E[0, 1]])) > 1e-9:
+                return None
+    if spec.payload is not None:
+        fn = _payload_function(rm, kin[spec.robot], spec.payload)
+        for q in Q:
+            if min(float(np.min(np.array(v))) for v in fn(q)) < 0.0:
+                return None
+    # the clearance: one layout, the moving arm's frames and the carried object as sources
+    ws = NLPWorkspace()
+    _place(ws, "w", 0, problem, robots, kin, spec, path[1] if n > 1 else path[0])
+    frames = list(dict.fromkeys(rm.capsule_mount(c, spec.opening)[0] for c in rm.capsules))
+    expected = [f"w/{spec.robot}/{f}" for f in frames] + (
+        [f"w/{spec.carried}"] if spec.carried is not None else [])
+    if list(ws.source_exprs) != expected:
+        raise AssertionError(f"motion clearance sources {list(ws.source_exprs)} are not "
+                             f"{expected}")
+    fids = [rm.frame_id(f) for f in frames]
+
+    def poses(q):
+        pin.framesForwardKinematics(rm.model, data, q)
+        out = [se3_to_vector(data.oMf[i]) for i in fids]
+        if spec.carried is not None:
+            out.append(se3_to_vector(data.oMf[ee] * spec.X_TO))
+        return np.concatenate(out)
+
+    screen = PairScreen(ws, pose_fn=poses)
+    least = np.inf
+    for q in [*Q, *(0.5 * (path[:-1] + path[1:]))]:
+        if screen.violated_indices(q, tol=0.0).size:
+            return None
+        least = min(least, screen.least_clearance(q, ACTIVE_DISTANCE))
+    return least
 
 
 def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
@@ -378,7 +417,8 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     ``deadline`` (``time.perf_counter()`` seconds) passes; IPOPT gets ``options``'s
     ``max_wall_time``.
 
-    A motion whose straight joint line already satisfies all its terms (``_settled``) stays
+    A motion whose straight joint line already satisfies all its terms (``_numeric_check``)
+    stays
     out of the NLP, unless the dense check has split it (a collision between its check
     points: the NLP must move it). Measured on the nut's one-arm plans: 3 or 4 of the 4
     transits were settled, a third to two thirds of the waypoints."""
@@ -388,19 +428,20 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     split = split or {}
     timeout = MotionResult(False, [], np.inf, 0, 0.0, 0.0, TIME_LIMIT_REASON)
     # every motion's warm start checked numerically first: only the motions it does not
-    # settle get variables, terms and an NLP
-    built = _build_motions(problem, robots, kin, specs, split, deadline, numeric=True)
-    if built is None:
-        return replace(timeout, build_s=time.perf_counter() - t0)
-    ws_n, spans_n = built
-    screen_n = PairScreen(ws_n)
-    settled = {m for m in _settled(ws_n, spans_n, screen_n) if not split.get(m, 0)}
-    fixed_paths = {m: np.vstack([specs[m].q_start, *spans_n[m].waypoints, specs[m].q_end])
-                   for m in settled}
+    # settle get variables, terms and an NLP (a motion the dense check split must move)
+    starts, fixed_paths, settled = {}, {}, set()
     d_settled = np.inf  # the settled motions' least clearance beyond the margin
-    if settled and screen_n.pairs:
-        d_settled = screen_n.least_clearance(np.zeros(0), ACTIVE_DISTANCE, np.array(
-            [k in settled for _, _, _, k in screen_n.pairs]))
+    for m, spec in enumerate(specs):
+        if time.perf_counter() > deadline:
+            return replace(timeout, build_s=time.perf_counter() - t0)
+        starts[m] = _straight_start(robots[spec.robot], spec,
+                                    segment_count(spec, split.get(m, 0)))
+        d = None if split.get(m, 0) else _numeric_check(problem, robots, kin, spec,
+                                                         starts[m])
+        if d is not None:
+            settled.add(m)
+            fixed_paths[m] = np.vstack([spec.q_start, *starts[m], spec.q_end])
+            d_settled = min(d_settled, d)
     # a transit / transfer whose straight joint line is not settled is tried lifted
     # (measured on the vise cutting plans: the hand, or what it carries, swept through the
     # object it had just released or lifted out of the vise); settled, it needs no NLP
@@ -416,7 +457,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         return MotionResult(True, [fixed_paths[m] for m in range(len(specs))], d_settled, 0,
                             time.perf_counter() - t0, 0.0)
     built = _build_motions(problem, robots, kin, specs, split, deadline, only=rest,
-                           starts={m: list(spans_n[m].waypoints) for m in rest})
+                           starts={m: list(starts[m]) for m in rest})
     if built is None or time.perf_counter() > deadline:
         return replace(timeout, build_s=time.perf_counter() - t0)
     ws, spans = built

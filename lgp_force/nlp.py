@@ -698,10 +698,13 @@ class PairScreen:
     is below ``cutoff``: a bounding-sphere lower bound ``|c_a - c_b| - r_a - r_b`` first
     (vectorised), coal only for the pairs that bound does not clear. ``violated(x)`` lists
     the pairs below their margin (every candidate, not only the active ones). Built once
-    per workspace; the source-pose Function is built once.
+    per workspace; the source-pose Function is built once. ``pose_fn``: ``x -> poses`` of
+    the workspace's sources instead of that Function (a numeric check's poses by
+    Pinocchio at each point); its pairs are kept as they are (duplicates only repeat a
+    distance: the least margin they leave is the same).
     """
 
-    def __init__(self, ws: NLPWorkspace):
+    def __init__(self, ws: NLPWorkspace, *, pose_fn=None):
         self.ws = ws
         self.pairs = list(ws.pairs)
         self.sources = list(ws.source_exprs)
@@ -715,14 +718,15 @@ class PairScreen:
         self._ga = np.array([gindex[a] for a, _, _, _ in self.pairs], dtype=int)
         self._gb = np.array([gindex[b] for _, b, _, _ in self.pairs], dtype=int)
         self.margins = np.array([m for _, _, m, _ in self.pairs])
-        self._pose = source_poses(ws)[0]
+        self._pose = source_poses(ws)[0] if pose_fn is None else pose_fn
         self._R_SG = np.array([g.X_SG.rotation for g in geoms]).reshape(-1, 3, 3)
         self._cg = [g.coal_geometry() for g in geoms]
         self._coal: dict[int, object] = {}  # pair index -> its coal distance functor
         self._req = coal.DistanceRequest()
         self._req.enable_signed_distance = True
         self._res = coal.DistanceResult()
-        self._dedupe()
+        if pose_fn is None:
+            self._dedupe()
 
     def _dedupe(self) -> None:
         """Keep one pair of every set of pairs between the same two bodies: the same shape

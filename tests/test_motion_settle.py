@@ -1,4 +1,4 @@
-"""Motions that stay out of the motion NLP (``lgp_force.motion._settled``): a transit whose
+"""Motions that stay out of the motion NLP (``lgp_force.motion._numeric_check``): a transit whose
 straight joint line already satisfies every term is returned as that line, an approach
 line seeded by IK is on its TCP line; a motion in collision, or one the dense check split,
 goes through the NLP."""
@@ -143,3 +143,64 @@ def test_vise_cutting_transits_are_lifted_instead_of_solved(monkeypatch):
         z = [_tcp(rm, qi).translation[2] for qi in np.array(m["q"])]
         rises.append(max(z) - max(z[0], z[-1]))
     assert max(rises) >= 0.08 - 1e-3
+
+
+def test_the_numeric_check_is_the_motion_nlp_at_its_warm_start(monkeypatch):
+    """``motion._numeric_check`` (numbers, one Pinocchio FK per point) against the motion
+    NLP itself: every motion of the vise cutting plan (seed 1) and the bottle's (one arm,
+    seed 0), built as variables (``_build_motions``) and evaluated at the same waypoints:
+    settled exactly when every term, bound and distance pair of that NLP holds there, with
+    the same least clearance beyond the margin."""
+    import casadi as ca
+
+    import domains.cutting as cutting
+    from lgp_force.nlp import PairScreen, TermKind, smooth_margins
+
+    seen = []
+    orig = motion.solve_motions
+
+    def capture(problem, robots, kin, specs, **kw):
+        seen.append((problem, robots, kin, specs))
+        return orig(problem, robots, kin, specs, **kw)
+
+    monkeypatch.setattr(planner, "solve_motions", capture)
+    for problem, kw in [(cutting.problem("vise", seed=1), {"max_depth": cutting.MAX_DEPTH}),
+                        (bottle.problem("fixturing", without=("second_arm",), seed=0), {})]:
+        assert planner.solve(problem, seed=0, **kw).solved
+    settled_any = unsettled_any = False
+    for problem, robots, kin, specs in seen[:2]:
+        starts = {m: motion._straight_start(robots[s.robot], s, motion.segment_count(s))
+                  for m, s in enumerate(specs)}
+        ws, spans = motion._build_motions(problem, robots, kin, specs, {}, np.inf,
+                                          starts=starts)
+        x0 = np.concatenate(ws.x0)
+        X = ca.vertcat(*ws.x)
+        gv, sv = (np.array(v).ravel() for v in ca.Function(
+            "t", [X], [ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)])(x0))
+        screen = PairScreen(ws)
+        bad = {k for _, _, _, k in screen.violated(x0, tol=0.0)}
+        for t, m in smooth_margins(ws.terms, gv, sv):
+            if np.min(m) < (-1e-9 if t.kind is TermKind.EQ else 0.0):
+                bad.add(t.keyframe)
+        lbx, ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
+        for m in spans:
+            r = slice(*_rows(ws, spans[m]))
+            if np.any(x0[r] < lbx[r]) or np.any(x0[r] > ubx[r]):
+                bad.add(m)
+        d = screen.distances(x0, motion.ACTIVE_DISTANCE) - screen.margins
+        for m, spec in enumerate(specs):
+            got = motion._numeric_check(problem, robots, kin, spec, starts[m])
+            assert (got is not None) == (m not in bad), m
+            if got is not None:
+                settled_any = True
+                mine = np.array([k == m for _, _, _, k in screen.pairs])
+                assert got == pytest.approx(float(np.min(d[mine], initial=np.inf)), abs=1e-12)
+            else:
+                unsettled_any = True
+    assert settled_any and unsettled_any
+
+
+def _rows(ws, span):
+    """The rows of x of a motion's variables."""
+    off = np.cumsum([0] + [v.numel() for v in ws.x])
+    return int(off[span.x[0]]), int(off[span.x[1]])
