@@ -174,8 +174,8 @@ class _Stopper(ca.Callback):
       every term answers it), at the first iterate with every constraint and bound within
       ``FEASIBLE_ABS``; ``returned_x`` gives it.
 
-    ``arm(deadline, lbx, ubx, lbg, ubg, feasible_only=False)`` is called before each
-    solve."""
+    ``arm(deadline, lbx, ubx, lbg, ubg, feasible_only=False, stall_window=None)`` is called
+    before each solve (``stall_window``: this solve's window, default ``STALL_WINDOW``)."""
 
     STALL_WINDOW = 10
     STALL_RTOL = 1e-3
@@ -195,11 +195,14 @@ class _Stopper(ca.Callback):
         self.best_f, self.best_x = np.inf, None  # the best feasible iterate
         self.stalled = self.stuck = self.found = False
         self.feasible_only = False
+        self.stall_window = self.STALL_WINDOW
         self.construct("stopper", {})
 
-    def arm(self, deadline, lbx, ubx, lbg, ubg, feasible_only: bool = False):
+    def arm(self, deadline, lbx, ubx, lbg, ubg, feasible_only: bool = False,
+            stall_window: int | None = None):
         self.deadline = deadline
         self.feasible_only = feasible_only
+        self.stall_window = self.STALL_WINDOW if stall_window is None else stall_window
         self.bounds = (np.asarray(lbx, float), np.asarray(ubx, float),
                        np.asarray(lbg, float), np.asarray(ubg, float))
         self.history = []
@@ -255,7 +258,7 @@ class _Stopper(ca.Callback):
                 self.found = True
                 return [1.0]
         self.history.append(self.best_f)
-        w = self.STALL_WINDOW
+        w = self.stall_window
         h = self.history
         if len(h) > w and h[-w - 1] < np.inf and \
                 h[-w - 1] - h[-1] < self.STALL_RTOL * (abs(h[-1]) + 1e-2):
@@ -373,15 +376,18 @@ class CompiledNLP:
         return self.solver_parts.options
 
     def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None, lbg=None,
-              ubg=None, deadline: float = np.inf, near: bool = False):
+              ubg=None, deadline: float = np.inf, near: bool = False,
+              stall_window: int | None = None):
         """Solve from ``x0``; IPOPT stops at ``deadline`` (``time.perf_counter()`` s).
         ``near``: the start nearly holds every term, so the barrier starts small
-        (``NEAR_MU_INIT``, monotone) instead of IPOPT's adaptive 0.1."""
+        (``NEAR_MU_INIT``, monotone) instead of IPOPT's adaptive 0.1. ``stall_window``:
+        the iterations over which a stalled feasible objective stops the solve (default
+        ``_Stopper.STALL_WINDOW``)."""
         lbx = self.lbx if lbx is None else lbx
         ubx = self.ubx if ubx is None else ubx
         lbg = self.lbg if lbg is None else lbg
         ubg = self.ubg if ubg is None else ubg
-        self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg)
+        self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg, stall_window=stall_window)
         solver = self.solver
         if near:
             if not self._near:

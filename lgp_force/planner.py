@@ -149,6 +149,9 @@ class _Phase1:
 #: from IK seeds (phase 1: the solution may move far; measured on the vise skeleton, 0.1 m
 #: solved 3 of 12 restarts, 0.3 m 8 of 12), tight from phase 1's solution (phase 2)
 KF_ACTIVE_DISTANCE = 0.30
+#: a nominal phase 1's stall window (``_solve_phase``): iterations of a feasible objective
+#: changing by less than ``_Stopper.STALL_RTOL`` that end it
+PHASE1_STALL = 3
 KF_ACTIVE_DISTANCE_WARM = 0.10
 #: a solve out of iterations whose worst normalised margin is above -this continues once
 CONTINUE_MARGIN = 0.05
@@ -244,11 +247,12 @@ class PhaseResult:
 
 
 def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE,
-                 frozen: np.ndarray | None = None) -> PhaseResult:
+                 frozen: np.ndarray | None = None, stall_window: int | None = None
+                 ) -> PhaseResult:
     """One broad-phase solve: the pairs near ``x0``; when the solution brings another pair
     below its margin, the pairs near the solution join and it is solved again from there
     (at most twice). ``frozen`` (a mask over x) fixes those variables at their ``x0``
-    values (``CompiledNLP.frozen_bounds``)."""
+    values (``CompiledNLP.frozen_bounds``); ``stall_window``: ``CompiledNLP.solve``'s."""
     active = frozenset(comp.near(x0, active_distance))
     x, stats, n = x0, {}, 0
     nlp = None
@@ -281,7 +285,8 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
             # restarts; with it none failed, 465 -> 318 phase-1 iterations)
             worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
             near = worst >= -NEAR_START and not comp.screen.violated_indices(x).size
-        x, stats = nlp.solve(x, p, deadline=deadline, near=near, **bounds)
+        x, stats = nlp.solve(x, p, deadline=deadline, near=near, stall_window=stall_window,
+                             **bounds)
         comp.cost(active)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())
@@ -476,7 +481,12 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         if kin_start:  # every IK start failed: restart 0's seed, solved kinematically first
             x0 = _kinematic_start(comp1, x0, p1, deadline)
             nlps += 1
-        res = _solve_phase(comp1, x0, p1, deadline)
+        # nominal (a regulariser for objective), phase 1 stops once its feasible objective
+        # stalls for PHASE1_STALL iterations (measured on the vise cutting plans: feasible
+        # from iteration 19-41, the objective then flat to 4 digits while IPOPT went on 6-11
+        # iterations); robustly the objective is the success probability, solved in full
+        res = _solve_phase(comp1, x0, p1, deadline,
+                           stall_window=PHASE1_STALL if ctx.chance is None else None)
         if res.nlp is None:  # its solver could not be built in time: a time limit
             return None
         phase, comp, p, records = 1, comp1, p1, records_r
