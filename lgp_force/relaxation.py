@@ -302,6 +302,10 @@ class _Chains:
         self.bound_index = list(bounds)
         self.B = ca.vertcat(*(v for i in self.bound_index for v in bounds[i])) if bounds \
             else ca.SX(0, 1)
+        # per term: whether an envelope bound enters it; the analysed rows of the others
+        # per friction values (``_Model``)
+        self.bounded = [bool(bounds) and ca.depends_on(gt, self.B) for gt in ws.g]
+        self.analysed: dict[tuple, dict[int, list]] = {}
         self.g, self.g_scale = ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)
         self.x0 = np.concatenate(ws.x0)
         self.lbx, self.ubx = np.concatenate(ws.lbx), np.concatenate(ws.ubx)
@@ -352,9 +356,15 @@ class _Model:
         PB = ca.vertcat(ch.P, ch.B)
         g = ca.substitute(ch.g, PB, values)
         sizes = np.cumsum([0] + [t.size for t in ch.ws.terms])
-        self.rows = conic_rows(ch.X, ch.x0, [
-            (t.name, g[int(sizes[i]):int(sizes[i + 1])], t.kind is TermKind.EQ)
-            for i, t in enumerate(ch.ws.terms)])
+        # a term without an envelope bound is the same at every bound set: analysed once
+        # per friction values (``_Chains.analysed``), the envelopes per model
+        done = ch.analysed.setdefault(tuple(self.p.tolist()), {})
+        todo = [i for i in range(len(ch.ws.terms)) if ch.bounded[i] or i not in done]
+        new = dict(zip(todo, conic_rows(ch.X, ch.x0, [
+            (ch.ws.terms[i].name, g[int(sizes[i]):int(sizes[i + 1])],
+             ch.ws.terms[i].kind is TermKind.EQ) for i in todo]), strict=True))
+        done.update({i: r for i, r in new.items() if not ch.bounded[i]})
+        self.rows = [new[i] if ch.bounded[i] else done[i] for i in range(len(ch.ws.terms))]
         self._margin_fn = ca.Function("m", [ch.X], [g, ca.substitute(ch.g_scale, PB,
                                                                       values)])
 
