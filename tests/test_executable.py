@@ -133,19 +133,35 @@ def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_pat
     assert r.returncode == 2
 
 
-@pytest.mark.parametrize("limit", [0.6, 1.2])
-def test_time_limit_is_honoured_within_ten_percent(limit):
-    """Every solve stops at the deadline (an IPOPT iteration callback) and no solver is
-    built that would end past it: the vise cutting problem (8 actions, 58 skeletons) needs
-    1.7-2.5 s here; with a shorter limit the planner returns TIMEOUT (never a false
-    INFEASIBLE) within 10 % of it."""
+@pytest.fixture(scope="module")
+def vise_solve_s():
+    """The vise cutting problem's (seed 0; 8 actions, 58 skeletons) full solve time here,
+    measured after a warm-up solve: the time limits below are fractions of it, so they
+    fall inside the search whatever this machine's speed (and the planner's)."""
     import domains.cutting as cutting
 
+    lgp_force.solve(cutting.problem("vise", seed=1), seed=1, max_depth=cutting.MAX_DEPTH)
+    t0 = time.perf_counter()
+    plan = lgp_force.solve(cutting.problem("vise", seed=0), seed=0,
+                           max_depth=cutting.MAX_DEPTH)
+    assert plan.solved
+    return time.perf_counter() - t0
+
+
+@pytest.mark.parametrize("fraction", [0.35, 0.7])
+def test_time_limit_is_honoured_within_ten_percent(fraction, vise_solve_s):
+    """Every solve stops at the deadline (an IPOPT iteration callback) and no solver is
+    built that would end past it: with a limit short of the vise cutting problem's solve
+    time (during the keyframe NLP, then during the motions) the planner returns TIMEOUT
+    (never a false INFEASIBLE) within 10 % of it."""
+    import domains.cutting as cutting
+
+    limit = fraction * vise_solve_s
     problem = cutting.problem("vise", seed=0)
     t0 = time.perf_counter()
     plan = lgp_force.solve(problem, seed=0, time_limit_s=limit, max_depth=cutting.MAX_DEPTH)
     elapsed = time.perf_counter() - t0
-    assert plan.status is Status.TIMEOUT and elapsed <= 1.1 * limit, elapsed
+    assert plan.status is Status.TIMEOUT and elapsed <= 1.1 * limit, (elapsed, limit)
 
 
 def test_clutter_keeps_the_strategy(two_arm_plan):
