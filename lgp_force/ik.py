@@ -35,12 +35,21 @@ def solve_ik(robot: RobotModel, X_target: pin.SE3, q0: np.ndarray, *, iters: int
     return q, err
 
 
-def best_ik(robot: RobotModel, X_target: pin.SE3, starts: list[np.ndarray], **kw):
+def best_ik(robot: RobotModel, X_target: pin.SE3, starts: list[np.ndarray], *,
+            memo: dict | None = None, **kw):
     """Run ``solve_ik`` (options ``kw``) from several starts and keep the best (lowest
-    error); stops at the first start that reaches 1e-4."""
+    error); stops at the first start that reaches 1e-4. ``memo``: a dict keeping each
+    (robot, target, start) solve, so a repeated one is not run again (the result is
+    the same: the solve is deterministic)."""
     best = None
     for q0 in starts:
-        q, e = solve_ik(robot, X_target, q0, **kw)
+        key = None if memo is None else (
+            robot.name, X_target.homogeneous.tobytes(), np.asarray(q0, float).tobytes(),
+            tuple(sorted(kw.items())))
+        hit = None if key is None else memo.get(key)
+        q, e = hit if hit is not None else solve_ik(robot, X_target, q0, **kw)
+        if key is not None and hit is None:
+            memo[key] = (q, e)
         if best is None or e < best[1]:
             best = (q, e)
         if e < 1e-4:

@@ -58,6 +58,9 @@ class Context:
     progress: object
     chance: Chance | None = None  # robust planning (``translate.Chance``)
     bounds: dict = field(default_factory=dict)  # forceful action -> ``SuccessBound``
+    #: the IK seeds' solves (``best_ik(memo=)``): a restart's draws repeat many (measured
+    #: on the two-arm cutting board: 24 of 62)
+    ik: dict = field(default_factory=dict)
 
 
 def _context(problem, progress, chance=None) -> Context:
@@ -352,7 +355,7 @@ def _seed_x0(ctx, ws, records, rng, slices) -> tuple[np.ndarray, float]:
             starts = [q_prev[robot], rm.q_home] + [
                 np.clip(rm.q_home + rng.normal(0, 0.5, rm.nq), rm.q_lower, rm.q_upper)
                 for _ in range(3)]
-            q, err = best_ik(rm, targets[0], starts)
+            q, err = best_ik(rm, targets[0], starts, memo=ctx.ik)
             ik_error += err
             key = f"q_{robot}_k{rec.index}"
             if key in slices:
