@@ -61,6 +61,9 @@ class Context:
     #: the IK seeds' solves (``best_ik(memo=)``): a restart's draws repeat many (measured
     #: on the two-arm cutting board: 24 of 62)
     ik: dict = field(default_factory=dict)
+    #: actions whose exertion chain alone is infeasible, for every fixture
+    #: (``check_action(exertion=)``)
+    exertion: dict = field(default_factory=dict)
 
 
 def _context(problem, progress, chance=None) -> Context:
@@ -1076,7 +1079,8 @@ def _relax(ctx, contact: str, state: FixtureState, schema: str | None = None,
         success = None if ctx.chance is None else (
             ctx.chance.min_success if ctx.chance.min_success is not None else 1e-9)
         ctx.relax[key] = check_action(ctx.problem, contact, state, task=task,
-                                      tool_grasp=tool_grasp, success=success)
+                                      tool_grasp=tool_grasp, success=success,
+                                      exertion=ctx.exertion)
     return ctx.relax[key]
 
 

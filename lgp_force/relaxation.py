@@ -408,7 +408,8 @@ def _abstain(task, why: str) -> RelaxationResult:
 
 
 def check_action(problem, contact: str, state: FixtureState, *, task=None,
-                 tool_grasp=None, success: float | None = None) -> RelaxationResult:
+                 tool_grasp=None, success: float | None = None,
+                 exertion: dict | None = None) -> RelaxationResult:
     """Solve ``max s`` s.t. both chains hold ``s w0 + sum F_i b_i``; then, at ``s = 1``,
     the band parameter's least and largest feasible value. Each is a second-order-cone
     program solved by Clarabel (``conic.solve_conic``). Only a certified optimum below 1
@@ -421,9 +422,14 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
     succeeds with probability >= P needs every pair's friction m_k with P(mu >= m_k) >= P
     (the product of the pairs' probabilities is at most each one), and every term is
     monotone in mu: so ``success = P`` keeps pruning sound for ``min_success = P``, and
-    ``success = 1e-9`` (the most favourable value) for the most robust plan."""
+    ``success = 1e-9`` (the most favourable value) for the most robust plan.
+
+    ``exertion``: a dict of the actions whose exertion chain alone is certified infeasible,
+    by (contact, task, tool grasp, success): that chain is built on the task's nominal
+    frame whatever the fixture (``_build``), so such an action is pruned for every fixture
+    state with that result, without a build."""
     return _check_action(problem, contact, state, task or problem.data.task, tool_grasp,
-                         success, {})
+                         success, {}, exertion)
 
 
 def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool = False
@@ -442,14 +448,17 @@ def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool =
     return built[key]
 
 
-def _check_action(problem, contact, state, task, tool_grasp, success, built: dict
-                  ) -> RelaxationResult:
+def _check_action(problem, contact, state, task, tool_grasp, success, built: dict,
+                  exertion: dict | None = None) -> RelaxationResult:
     """``check_action`` with the chains' builds kept in ``built`` (``success_bound`` calls
     it at many friction values; the builds do not depend on them)."""
     stage = task.stage
     if not _symmetric(stage) and not task.aligned:
         return _abstain(task, f"the {stage.name} stage is not symmetric about the task axis "
                               "(the exerter's free angle would have to be fixed)")
+    ex_key = (contact, task, tool_grasp, success)
+    if exertion is not None and ex_key in exertion:
+        return exertion[ex_key]
     models: dict[tuple, _Model] = {}
 
     def model(lift: bool, unit: bool = False, relaxed: bool = False) -> _Model:
@@ -463,19 +472,22 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
         return models[key]
 
     # both chains together; if that is not conic, each chain alone (dropping the other
-    # chain's terms only enlarges the feasible set: still an outer bound); last, both
-    # chains with their bilinear monomials lifted (McCormick: an outer bound too). The
-    # lifted build comes first: the programs over chains it lifted nothing of are the
-    # unlifted ones on its terms (``_chains``), and where it lifted a monomial the
-    # unlifted terms are not conic (measured on the cutting and nut searches: one build
-    # fewer per action, every result the same)
+    # chain's terms only enlarges the feasible set: still an outer bound), unlifted, then
+    # lifted where it has bilinear monomials (McCormick: an outer bound too); last, both
+    # chains lifted. The lifted build comes first: the programs over chains it lifted
+    # nothing of are the unlifted ones on its terms (``_chains``), and where it lifted a
+    # monomial the unlifted terms are not conic (measured on the cutting and nut searches:
+    # one build fewer per action, every result the same)
     why = ""
     try:
         lifted = _chains(problem, contact, state, task, tool_grasp, built, lift=True)
     except NotConicError:
         lifted = None
     for chains, lift in ((("exertion", "fixturing"), False), (("exertion",), False),
-                         (("fixturing",), False), (("exertion", "fixturing"), True)):
+                         (("fixturing",), False), (("exertion",), True), (("fixturing",), True),
+                         (("exertion", "fixturing"), True)):
+        if lift and len(chains) == 1 and (lifted is None or not lifted.lifts(chains)):
+            continue  # unlifted above (the same terms), or no lifted build
         try:
             if not lift and lifted is not None and lifted.lifts(chains):
                 raise NotConicError(f"{'+'.join(chains)}: a bilinear monomial (lifted "
@@ -485,6 +497,9 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
             why = str(exc)
             continue
         if len(chains) == 2 or not res.feasible:
+            if chains == ("exertion",) and not res.feasible and res.proven and \
+                    exertion is not None:
+                exertion[ex_key] = res
             return res
     return _abstain(task, f"{why} (an object-relative frame multiplies a variable force; no "
                           "convex outer bound of both chains is claimed, and neither chain "

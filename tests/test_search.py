@@ -188,3 +188,43 @@ def test_a_new_draw_replays_the_seed_steps_a_build_would_take(problem):
         if checked == 12:
             break
     assert checked == 12
+
+
+def test_an_infeasible_exertion_chain_prunes_every_fixture_without_a_build(monkeypatch):
+    """The exertion chain is built on the task's nominal frame whatever the fixture, so
+    once it alone is certified infeasible (the top grasp on the knife pivots under the
+    hard cut's press) the action is pruned for every other fixture from that result
+    (``check_action(exertion=)``): the same result as a full check, and no build."""
+    import lgp_force.relaxation as relaxation
+
+    problem = cutting.problem("vise", seed=0)
+    calls = []
+    orig = planner.check_action
+
+    def record(*args, **kwargs):
+        calls.append((args, kwargs))
+        return orig(*args, **kwargs)
+
+    monkeypatch.setattr(planner, "check_action", record)
+    assert planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH).solved
+    cache: dict = {}
+    pivots = []
+    for args, kwargs in calls:
+        kw = dict(kwargs, exertion=None)
+        fresh = orig(*args, **kw)
+        built = []
+        init = relaxation._Chains.__init__
+
+        def counting(self, *a, init=init, built=built, **k):
+            built.append(1)
+            init(self, *a, **k)
+
+        monkeypatch.setattr(relaxation._Chains, "__init__", counting)
+        got = orig(*args, **dict(kwargs, exertion=cache))
+        monkeypatch.setattr(relaxation._Chains, "__init__", init)
+        assert (got.feasible, got.proven, got.reason) == \
+            (fresh.feasible, fresh.proven, fresh.reason)
+        if not got.feasible and "pivot torque" in got.reason:
+            pivots.append(bool(built))
+    # the top grasp's press is pruned for table, tray and vise: built once, then cached
+    assert pivots.count(True) == 1 and pivots.count(False) >= 2, pivots
