@@ -283,8 +283,12 @@ class _Stopper(ca.Callback):
         return x
 
 
-#: initial barrier of a solve from a start that nearly holds every term (``CompiledNLP.solve``)
-NEAR_MU_INIT = 1e-3
+#: initial barrier of a solve from a start that nearly holds every term (``CompiledNLP.solve``).
+#: Measured on the vise cutting keyframes (6 seeds): phase-1 iterations 142 at 1e-3, 132 at
+#: 3e-4, 119 at 1e-4 (the first barrier level took 14 of 26 iterations at 1e-3); same-run
+#: medians against 1e-3 (8 seeds): vise 0.81, nut 0.85-0.89, the bottle on a mat 0.95 ->
+#: 0.52 s, the others unchanged; no restart failed more
+NEAR_MU_INIT = 1e-4
 #: solver construction per structural nonzero of the constraint Jacobian [s]: measured over
 #: the first keyframe NLP of 9 cutting, nut and bottle plans, 14-66 us (the SX Hessian
 #: dominates); the largest, so the estimate is an upper one
