@@ -485,7 +485,9 @@ class KeyframeTranslator:
                                 m.arg("obj") == oname for m in action.modes):
                     st.pose = compose(self.tcp(st.carried_by, q_cur[st.carried_by]), st.X_TO)
             rec.opening = dict(opening)
-            for r, o in kf.contacts:
+            # sorted: a set's order is the process's string hash seed's, and the plan JSON
+            # lists these contacts
+            for r, o in sorted(kf.contacts):
                 if (r, o) not in rec.contacts:
                     rec.contacts.append((r, o))
             rules = self._rules(objects, kf.contacts, kf.exempt, kf.exempt_parts, kf.touching,
