@@ -77,8 +77,8 @@ def _frame_poses(ws, kin, robot: str, q, frames: tuple[str, ...]) -> dict[str, c
     configuration ``q``: one kinematic chain for all of them (``frames_fk``), kept in
     ``ws.cache`` per configuration, so every tag placing the arm at the same q (a keyframe
     and its approach openings) shares its expressions. Measured on the vise cutting
-    keyframes: the stacked source poses had 9377 nodes with one FK per frame and tag,
-    2143 with their common subexpressions merged."""
+    keyframes: the stacked source poses had 9377 nodes with one FK per frame and tag, 3725
+    with this."""
     memo = ws.cache.setdefault("frame_poses", {})
     key = (robot, str(q), frames)
     if key not in memo:

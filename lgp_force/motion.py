@@ -178,15 +178,22 @@ def _payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
     ws.ineq(f"m{m_i}/t{t}/torque_lower", lower, m_i, scale=ca.DM(rm.tau_max))
 
 
+def _line_residuals(p, R, t: int, n: int, X_a: pin.SE3, X_b: pin.SE3) -> tuple:
+    """The TCP ``(p, R)`` (SX or numbers) against fraction t/n of the straight line
+    X_a -> X_b with the orientation of X_b: the position residual and the skew part of
+    ``R^T R_b`` (three entries), both zero on the line."""
+    s = t / n
+    E = R.T @ ca.DM(X_b.rotation) if isinstance(R, ca.SX) else R.T @ X_b.rotation
+    return (p - ca.DM((1 - s) * X_a.translation + s * X_b.translation) if isinstance(
+        p, ca.SX) else p - ((1 - s) * X_a.translation + s * X_b.translation),
+        [E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+
 def _line_terms(ws, m_i, t, n, rm, kin, qv, X_a: pin.SE3, X_b: pin.SE3):
     """TCP at fraction t/n of the straight line X_a -> X_b, orientation of X_b."""
-    p, R = kin.fk(rm.ee_frame)(qv)
-    s = t / n
-    target = (1 - s) * X_a.translation + s * X_b.translation
-    ws.eq(f"m{m_i}/t{t}/line", p - ca.DM(target), m_i)
-    E = R.T @ ca.DM(X_b.rotation)
-    ws.eq(f"m{m_i}/t{t}/orientation",
-          ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]), m_i)
+    dp, skew = _line_residuals(*kin.fk(rm.ee_frame)(qv), t, n, X_a, X_b)
+    ws.eq(f"m{m_i}/t{t}/line", dp, m_i)
+    ws.eq(f"m{m_i}/t{t}/orientation", ca.vertcat(*skew), m_i)
 
 
 def _tcp(rm, q) -> pin.SE3:
@@ -368,13 +375,9 @@ def _numeric_check(problem, robots, kin, spec: MotionSpec, inner: list) -> float
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
         for t, q in enumerate(Q, start=1):
             pin.framesForwardKinematics(rm.model, data, q)
-            X = data.oMf[ee]
-            s_ = t / n
-            E = X.rotation.T @ X_b.rotation
-            if np.max(np.abs(X.translation - ((1 - s_) * X_a.translation +
-                                              s_ * X_b.translation))) > 1e-9 or \
-                    np.max(np.abs([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0],
-                                   E[1, 0] - E[0, 1]])) > 1e-9:
+            dp, skew = _line_residuals(data.oMf[ee].translation, data.oMf[ee].rotation, t,
+                                       n, X_a, X_b)
+            if np.max(np.abs(dp)) > 1e-9 or np.max(np.abs(skew)) > 1e-9:
                 return None
     if spec.payload is not None:
         fn = _payload_function(rm, kin[spec.robot], spec.payload)

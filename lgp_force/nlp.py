@@ -514,18 +514,10 @@ def smooth_margins(terms: list[TermInfo], g: np.ndarray, scale: np.ndarray
 def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
     """The stacked poses of every collision source of ``ws``: the Function ``x -> poses``
     and its SX expression, built once per set of sources (cached in ``ws.cache``; shared by
-    the pair screen and every compile). A numeric workspace (no variables) gets a
-    callable returning the stacked numbers, and no expression."""
+    the pair screen and every compile)."""
     sources = list(ws.source_exprs)
-    x_sx = ca.vertcat(*ws.x) if ws.x else ca.SX(0, 1)  # a numeric workspace has none
+    x_sx = ca.vertcat(*ws.x) if ws.x else ca.SX(0, 1)
     key = ("poses", len(sources), x_sx.numel())
-    if ws.cache.get("poses_key") != key and not ws.x:
-        # every pose a number: the stacked numbers, and no expression
-        poses = np.concatenate([np.ravel(v) if isinstance(v, np.ndarray) else
-                                np.asarray(ca.DM(v), float).ravel(order="F")
-                                for v in ws.source_exprs.values()]) if sources else np.zeros(0)
-        ws.cache.update(poses_key=key, jac_poses=None,
-                        poses=(lambda x, poses=poses: poses, None))
     if ws.cache.get("poses_key") != key:
         pose_sx = ca.vertcat(*[ca.SX(ws.source_exprs[s]) for s in sources]) if sources \
             else ca.SX(0, 1)

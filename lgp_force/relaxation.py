@@ -535,7 +535,11 @@ def success_bound(problem, contact: str, state: FixtureState, *, task=None,
     relaxation holds at S = 1 - 1e-9 (or proves nothing)."""
     task = task or problem.data.task
     built: dict = {}  # the chains are built once for every friction value below
-    pairs = _chains(problem, contact, state, task, tool_grasp, built).pairs(problem)
+    try:  # the build ``_check_action`` makes first (both builds have the same terms)
+        chains = _chains(problem, contact, state, task, tool_grasp, built, lift=True)
+    except NotConicError:
+        chains = _chains(problem, contact, state, task, tool_grasp, built)
+    pairs = chains.pairs(problem)
     if not pairs:
         return SuccessBound(1.0, pairs)
 

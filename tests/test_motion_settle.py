@@ -164,11 +164,14 @@ def test_the_numeric_check_is_the_motion_nlp_at_its_warm_start(monkeypatch):
         return orig(problem, robots, kin, specs, **kw)
 
     monkeypatch.setattr(planner, "solve_motions", capture)
+    firsts = []  # each plan's first motion solve (a repaired plan makes more)
     for problem, kw in [(cutting.problem("vise", seed=1), {"max_depth": cutting.MAX_DEPTH}),
                         (bottle.problem("fixturing", without=("second_arm",), seed=0), {})]:
+        seen.clear()
         assert planner.solve(problem, seed=0, **kw).solved
+        firsts.append(seen[0])
     settled_any = unsettled_any = False
-    for problem, robots, kin, specs in seen[:2]:
+    for problem, robots, kin, specs in firsts:
         starts = {m: motion._straight_start(robots[s.robot], s, motion.segment_count(s))
                   for m, s in enumerate(specs)}
         ws, spans = motion._build_motions(problem, robots, kin, specs, {}, np.inf,

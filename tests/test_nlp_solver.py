@@ -191,8 +191,8 @@ def test_pair_screen_keeps_one_pair_per_body_pair_with_the_largest_margin():
 
 
 def _ball_screen(numeric: bool):
-    """Three balls of one source and two walls and a box; ``numeric``: the balls at a fixed
-    pose (no variables), as a motion's numeric check builds them."""
+    """Three balls of one source and two walls and a box; ``numeric``: no variables, the
+    balls' source pose given by a pose function (as a motion's numeric check screens)."""
     ws = NLPWorkspace()
     if numeric:
         pose = np.concatenate([[0.1, -0.2, 0.3], np.eye(3).ravel(order="F")])
@@ -210,7 +210,7 @@ def _ball_screen(numeric: bool):
     for i in range(3):
         for j, (name, _, _) in enumerate(walls):
             ws.distance(f"ball{i}", name, 0.01 * (i + j), 0)
-    return PairScreen(ws)
+    return PairScreen(ws, pose_fn=(lambda x: pose) if numeric else None)
 
 
 @settings(max_examples=40, deadline=None)
@@ -229,8 +229,9 @@ def test_least_clearance_is_the_least_screened_distance_minus_margin(x, cutoff, 
 
 
 def test_a_numeric_workspace_screens_the_poses_it_was_given():
-    """A workspace without variables (a motion's numeric check) keeps its poses as numbers:
-    its distances are those of the same shapes with the variables at those values."""
+    """A screen of a workspace without variables whose pose function gives the sources'
+    poses (a motion's numeric check): its distances are those of the same shapes with the
+    variables at those values."""
     numeric, symbolic = _ball_screen(numeric=True), _ball_screen(numeric=False)
     np.testing.assert_allclose(numeric.distances(np.zeros(0), 10.0),
                                symbolic.distances(np.array([0.1, -0.2, 0.3]), 10.0),
