@@ -9,8 +9,9 @@ For each case and seed the two trees are run alternately, each in a fresh proces
 first solves a warm-up problem (seed + 100: imports, robot models) and then times
 ``lgp_force.solve`` on the seed. Alternating keeps
 the machine's drift out of the ratio. Cases: ``cutting:<setting>`` (vise, board,
-board-two-arm) and ``nut:<removed>`` (``second_arm`` for one arm, ``weights`` for two; as
-``--without``). Prints a Markdown table of the medians and their ratio (this tree /
+board-two-arm), ``nut:<removed>`` (``second_arm`` for one arm, ``weights`` for two; as
+``--without``) and ``bottle:<setting>[:<removed>,...]`` (e.g. ``bottle:fixturing:second_arm``;
+the baseline commit must know the setting). Prints a Markdown table of the medians and their ratio (this tree /
 baseline) with the machine, and writes ``<out>.json`` / ``<out>.md``. Not a test.
 """
 
@@ -38,9 +39,14 @@ domain, setting, seed = sys.argv[2], sys.argv[3], int(sys.argv[4])
 if domain == "cutting":
     import domains.cutting as d
     make = lambda s: (d.problem(setting, seed=s), {"max_depth": d.MAX_DEPTH})
-else:
+elif domain == "nut":
     import domains.nut as d
     make = lambda s: (d.problem("fixturing", without=tuple(w for w in setting.split(",") if w),
+                                seed=s), {})
+else:
+    import domains.bottle as d
+    name, _, removed = setting.partition(":")
+    make = lambda s: (d.problem(name, without=tuple(w for w in removed.split(",") if w),
                                 seed=s), {})
 problem, kw = make(seed + 100)
 lgp_force.solve(problem, seed=seed + 100, **kw)
@@ -79,8 +85,8 @@ def main() -> None:
     rows = []
     for case in args.case or DEFAULT_CASES:
         domain, setting = case.split(":", 1)
-        if domain not in ("cutting", "nut"):
-            raise SystemExit(f"--case {case!r}: the domain must be cutting or nut")
+        if domain not in ("cutting", "nut", "bottle"):
+            raise SystemExit(f"--case {case!r}: the domain must be cutting, nut or bottle")
         t_base, t_here, solved = [], [], 0
         for seed in range(args.seeds):
             for tree, out in ((base, t_base), (ROOT, t_here)):

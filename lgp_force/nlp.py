@@ -174,11 +174,20 @@ class _Stopper(ca.Callback):
       every term answers it), at the first iterate with every constraint and bound within
       ``FEASIBLE_ABS``; ``returned_x`` gives it.
 
-    ``arm(deadline, lbx, ubx, lbg, ubg, feasible_only=False, stall_window=None)`` is called
-    before each solve (``stall_window``: this solve's window, default ``STALL_WINDOW``)."""
+    With ``objective_is_result`` (the objective is what the plan reports, robustly its
+    success probability) a window is not a stall while any of its iterates, feasible or
+    not, has an objective ``PROGRESS_RTOL * (|f| + 1e-2)`` below the best feasible one:
+    IPOPT is still on its way (measured on the nut's robust medium-weight keyframes: no
+    iterate between 17 and 27 was feasible to 1e-7 while the objective fell from 1.434 to
+    1.287; the stall rule returned iteration 17's point, P 0.978 of a bound of 0.996).
+
+    ``arm(deadline, lbx, ubx, lbg, ubg, feasible_only=False, stall_window=None,
+    objective_is_result=False)`` is called before each solve (``stall_window``: this
+    solve's window, default ``STALL_WINDOW``)."""
 
     STALL_WINDOW = 10
     STALL_RTOL = 1e-3
+    PROGRESS_RTOL = 1e-2
     FEASIBLE_ABS = 1e-7  # IPOPT's constr_viol_tol
     STUCK_WINDOW = 30
     STUCK_FACTOR = 0.5
@@ -191,6 +200,8 @@ class _Stopper(ca.Callback):
         self.bounds = (np.full(nx, -np.inf), np.full(nx, np.inf), np.full(ng, -np.inf),
                        np.full(ng, np.inf))
         self.history: list[float] = []  # best feasible objective so far, at every iterate
+        self.objectives: list[float] = []  # the objective at every iterate
+        self.objective_is_result = False
         self.violations: list[float] = []  # constraint violation at every iterate
         self.best_f, self.best_x = np.inf, None  # the best feasible iterate
         self.stalled = self.stuck = self.found = False
@@ -199,13 +210,15 @@ class _Stopper(ca.Callback):
         self.construct("stopper", {})
 
     def arm(self, deadline, lbx, ubx, lbg, ubg, feasible_only: bool = False,
-            stall_window: int | None = None):
+            stall_window: int | None = None, objective_is_result: bool = False):
         self.deadline = deadline
         self.feasible_only = feasible_only
+        self.objective_is_result = objective_is_result
         self.stall_window = self.STALL_WINDOW if stall_window is None else stall_window
         self.bounds = (np.asarray(lbx, float), np.asarray(ubx, float),
                        np.asarray(lbg, float), np.asarray(ubg, float))
         self.history = []
+        self.objectives = []
         self.violations = []
         self.best_f, self.best_x = np.inf, None
         self.stalled = self.stuck = self.found = False
@@ -258,10 +271,13 @@ class _Stopper(ca.Callback):
                 self.found = True
                 return [1.0]
         self.history.append(self.best_f)
+        self.objectives.append(f if f == f else np.inf)
         w = self.stall_window
         h = self.history
         if len(h) > w and h[-w - 1] < np.inf and \
-                h[-w - 1] - h[-1] < self.STALL_RTOL * (abs(h[-1]) + 1e-2):
+                h[-w - 1] - h[-1] < self.STALL_RTOL * (abs(h[-1]) + 1e-2) and not (
+                    self.objective_is_result and min(self.objectives[-w:]) <
+                    h[-1] - self.PROGRESS_RTOL * (abs(h[-1]) + 1e-2)):
             self.stalled = True
             return [1.0]
         if not viol <= self.FEASIBLE_ABS:  # also NaN
@@ -381,17 +397,19 @@ class CompiledNLP:
 
     def solve(self, x0: np.ndarray, p: np.ndarray, *, lbx=None, ubx=None, lbg=None,
               ubg=None, deadline: float = np.inf, near: bool = False,
-              stall_window: int | None = None):
+              stall_window: int | None = None, objective_is_result: bool = False):
         """Solve from ``x0``; IPOPT stops at ``deadline`` (``time.perf_counter()`` s).
         ``near``: the start nearly holds every term, so the barrier starts small
         (``NEAR_MU_INIT``, monotone) instead of IPOPT's adaptive 0.1. ``stall_window``:
         the iterations over which a stalled feasible objective stops the solve (default
-        ``_Stopper.STALL_WINDOW``)."""
+        ``_Stopper.STALL_WINDOW``); ``objective_is_result``: the objective is the result (robust
+        planning), so a window of lower infeasible iterates is no stall (``_Stopper``)."""
         lbx = self.lbx if lbx is None else lbx
         ubx = self.ubx if ubx is None else ubx
         lbg = self.lbg if lbg is None else lbg
         ubg = self.ubg if ubg is None else ubg
-        self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg, stall_window=stall_window)
+        self.callbacks[-1].arm(deadline, lbx, ubx, lbg, ubg, stall_window=stall_window,
+                               objective_is_result=objective_is_result)
         solver = self.solver
         if near:
             if not self._near:

@@ -151,10 +151,14 @@ class _Phase1:
     screen2: PairScreen
 
 
-#: keyframe pairs farther apart than this at the start stay out of the NLP [m]: generous
-#: from IK seeds (phase 1: the solution may move far; measured on the vise skeleton, 0.1 m
-#: solved 3 of 12 restarts, 0.3 m 8 of 12), tight from phase 1's solution (phase 2)
-KF_ACTIVE_DISTANCE = 0.30
+#: keyframe pairs farther apart than this at the start stay out of the NLP [m] (a pair the
+#: solution brings below its margin joins for a re-solve, ``_solve_phase``), tight from
+#: phase 1's solution (phase 2). Measured on the vise cutting keyframes: 0.3 m kept 595-615
+#: of 1203 pairs; every pair within 1 cm of its margin at the solution had started within
+#: 0.034 m, and the distance rows were half of IPOPT's time. Same-run medians over 10-14
+#: seeds, 0.3 / 0.15 / 0.1 m: vise 0.94 / 0.83 / 0.81 s, bottle with the vise 0.48 / 0.43 /
+#: 0.56 s (more re-solves and failed restarts at 0.1 m)
+KF_ACTIVE_DISTANCE = 0.15
 #: a nominal phase 1's stall window (``_solve_phase``): iterations of a feasible objective
 #: changing by less than ``_Stopper.STALL_RTOL`` that end it
 PHASE1_STALL = 3
@@ -253,12 +257,13 @@ class PhaseResult:
 
 
 def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DISTANCE,
-                 frozen: np.ndarray | None = None, stall_window: int | None = None
-                 ) -> PhaseResult:
+                 frozen: np.ndarray | None = None, stall_window: int | None = None,
+                 objective_is_result: bool = False) -> PhaseResult:
     """One broad-phase solve: the pairs near ``x0``; when the solution brings another pair
     below its margin, the pairs near the solution join and it is solved again from there
     (at most twice). ``frozen`` (a mask over x) fixes those variables at their ``x0``
-    values (``CompiledNLP.frozen_bounds``); ``stall_window``: ``CompiledNLP.solve``'s."""
+    values (``CompiledNLP.frozen_bounds``); ``stall_window``, ``objective_is_result``:
+    ``CompiledNLP.solve``'s."""
     active = frozenset(comp.near(x0, active_distance))
     x, stats, n = x0, {}, 0
     nlp = None
@@ -292,7 +297,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
             worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
             near = worst >= -NEAR_START and not comp.screen.violated_indices(x).size
         x, stats = nlp.solve(x, p, deadline=deadline, near=near, stall_window=stall_window,
-                             **bounds)
+                             objective_is_result=objective_is_result, **bounds)
         comp.cost(active)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())
@@ -308,7 +313,8 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
         # nut's one-arm skeleton: restarts ended with residuals of 2e-4 at 100 iterations)
         worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
         if -CONTINUE_MARGIN < worst < -FEAS_TOL:  # a feasible iterate is a plan already
-            x, stats = nlp.solve(x, p, deadline=deadline, **bounds)
+            x, stats = nlp.solve(x, p, deadline=deadline,
+                                 objective_is_result=objective_is_result, **bounds)
             n += 1
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
@@ -491,8 +497,10 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         # stalls for PHASE1_STALL iterations (measured on the vise cutting plans: feasible
         # from iteration 19-41, the objective then flat to 4 digits while IPOPT went on 6-11
         # iterations); robustly the objective is the success probability, solved in full
+        robust = ctx.chance is not None
         res = _solve_phase(comp1, x0, p1, deadline,
-                           stall_window=PHASE1_STALL if ctx.chance is None else None)
+                           stall_window=None if robust else PHASE1_STALL,
+                           objective_is_result=robust)
         if res.nlp is None:  # its solver could not be built in time: a time limit
             return None
         phase, comp, p, records = 1, comp1, p1, records_r
@@ -515,10 +523,14 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             # first with the keyframes frozen at phase 1's solution: only the approach and
             # retreat poses move (measured on the nut's one-arm skeleton: the joint phase 2
             # took 100 iterations, 1.0 s); the joint NLP when that fails
-            res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen)
-            nlps += res.n_solves
-            if not res.ok and time.perf_counter() < deadline:
-                res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM)
+            most_robust = robust and ctx.chance.min_success is None
+            res = None if most_robust else _solve_phase(
+                comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen,
+                objective_is_result=robust)
+            nlps += 0 if res is None else res.n_solves
+            if (res is None or not res.ok) and time.perf_counter() < deadline:
+                res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM,
+                                   objective_is_result=robust)
                 nlps += res.n_solves
             phase, comp, p, records = 2, comp2, p2, records2
             phase1 = _Phase1(phase1_nlp, p1, ws1, ws2, comp2.screen)

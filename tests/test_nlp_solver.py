@@ -58,6 +58,34 @@ def test_infeasible_iterates_between_feasible_ones_do_not_restart_the_stall_wind
     assert best == [0.01 * w] and s.best_f == 1.0 - 1e-6 * w
 
 
+def test_a_result_objective_falling_through_infeasible_iterates_is_no_stall():
+    """Robustly the objective is the plan's success probability: a window of infeasible
+    iterates whose objective lies well below the best feasible one is progress (the rule
+    above would return the old feasible point); once the objective stops falling, the
+    window stops the solve again."""
+    def run(objective_is_result):
+        s = _stopper()
+        s.arm(np.inf, np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([np.inf]),
+              objective_is_result=objective_is_result)
+        _iterate(s, [0.0], 1.0, [0.5])  # feasible, f = 1
+        stops = [_iterate(s, [0.0], 1.0 - 0.05 * (i + 1), [-1e-4]) for i in range(15)]
+        return s, stops
+
+    s, stops = run(False)
+    w = _Stopper.STALL_WINDOW
+    assert stops.index(True) == w - 1 and s.stalled and s.returned_x(np.array([9.0])) == [0.0]
+    s, stops = run(True)
+    assert not any(stops) and not s.stalled
+    # falling by 5 % per iterate is far beyond PROGRESS_RTOL; a flat infeasible window
+    # (the objective no lower than the best feasible one) stops as before
+    s = _stopper()
+    s.arm(np.inf, np.array([-1.0]), np.array([1.0]), np.array([0.0]), np.array([np.inf]),
+          objective_is_result=True)
+    _iterate(s, [0.0], 1.0, [0.5])
+    stops = [_iterate(s, [0.0], 1.0 + 1e-3, [-1e-4]) for _ in range(w)]
+    assert stops == [False] * (w - 1) + [True] and s.stalled
+
+
 def test_the_last_iterate_is_returned_when_it_is_feasible_and_not_stalled():
     s = _stopper()
     _iterate(s, [0.2], 1.0, [0.5])
