@@ -11,8 +11,9 @@ first solves a warm-up problem (seed + 100: imports, robot models) and then time
 the machine's drift out of the ratio. Cases: ``cutting:<setting>`` (vise, board,
 board-two-arm), ``nut:<removed>`` (``second_arm`` for one arm, ``weights`` for two; as
 ``--without``) and ``bottle:<setting>[:<removed>,...]`` (e.g. ``bottle:fixturing:second_arm``;
-the baseline commit must know the setting). Prints a Markdown table of the medians and their ratio (this tree /
-baseline) with the machine, and writes ``<out>.json`` / ``<out>.md``. Not a test.
+the baseline commit must know the setting). Prints a Markdown table of the medians and
+their ratio (this tree / baseline) with the machine, and writes ``<out>.json`` /
+``<out>.md``. Not a test.
 """
 
 from __future__ import annotations
