@@ -523,13 +523,12 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             # first with the keyframes frozen at phase 1's solution: only the approach and
             # retreat poses move (measured on the nut's one-arm skeleton: the joint phase 2
             # took 100 iterations, 1.0 s); the joint NLP when that fails
-            # the most robust plan: when phase 1 did not converge (out of iterations), its
-            # keyframes are not the most robust ones and freezing them would keep their
-            # probability (measured on the nut's medium weight: P 0.978 frozen, 0.989 by the
-            # joint NLP, of a bound of 0.996); a converged phase 1 is frozen as nominally
-            converged = res.stats.get("return_status") in ("Solve_Succeeded",
-                                                           "Solved_To_Acceptable_Level")
-            unfinished = robust and ctx.chance.min_success is None and not converged
+            # the most robust plan: when phase 1 ran out of iterations, its keyframes are
+            # not the most robust ones and freezing them would keep their probability
+            # (measured on the nut's medium weight: P 0.978 frozen, 0.989 by the joint NLP,
+            # of a bound of 0.996); a converged or stalled phase 1 is frozen as nominally
+            unfinished = robust and ctx.chance.min_success is None and \
+                res.stats.get("return_status") == "Maximum_Iterations_Exceeded"
             res = None if unfinished else _solve_phase(
                 comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen,
                 objective_is_result=robust)
