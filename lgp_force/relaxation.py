@@ -50,6 +50,7 @@ from lgp_force.frames import Pose, const
 from lgp_force.kinematics import GRAVITY_W
 from lgp_force.nlp import NLPWorkspace, TermKind, smooth_margins
 from lgp_force.params import mu_param_name
+from lgp_force.placement import clear_place
 
 #: largest stage scale the relaxation looks for (100 x the required wrench)
 SCALE_MAX = 100.0
@@ -189,14 +190,22 @@ def _symmetric(stage) -> bool:
     return all(abs(w[i]) < 1e-12 for w in (stage.w0, *stage.basis) for i in (0, 1, 3, 4))
 
 
+class _NoPlaceError(Exception):
+    """A load has no placement clear of the tool at its contact (``placement``)."""
+
+
 def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_grasp=None,
-           lifter=None) -> tuple[dict, dict]:
+           lifter=None, notes: list | None = None) -> tuple[dict, dict]:
     """The chains on nominal frames into ``ws``; returns (stage parameters, descriptions).
+    With a tool contact, each load's place shrinks to the outer box of its placements
+    clear of the tool (``placement.clear_place``; a note for each in ``notes``; raises
+    ``_NoPlaceError`` when there is none).
     ``task``'s frame slides by a variable u along its x (``offset_range``); a continued
     contact's tool sits a variable stroke s along the contact frame's x; ``tool_grasp``:
     the grasp the tool is carried with (default ``ToolSpec.grasp``); ``lifter``: lift the
     joints' bilinear monomials (``_Lifter``)."""
     data, scene = problem.data, problem.scene
+    notes = [] if notes is None else notes
     gr = data.gripper
     fr = Friction(ws, scene.params)
     obj = scene.movable(task.obj)
@@ -268,8 +277,15 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     for b in state.loads:
         region = next(r for r in scene.regions if r.obj == obj.name)
         bobj = scene.movable(b)
-        uv = ws.var(f"place_{b}", 2, np.array(region.lo), np.array(region.hi),
-                    0.5 * (np.array(region.lo) + np.array(region.hi)))
+        lo, hi = np.array(region.lo), np.array(region.hi)
+        if contact == "tool":  # where the load stands clear of the tool at its contact
+            place = clear_place(problem, task, obj.name, b, region)
+            if place.empty:
+                raise _NoPlaceError(place.note)
+            lo, hi = np.array(place.lo), np.array(place.hi)
+            if place.note:
+                notes.append(place.note)
+        uv = ws.var(f"place_{b}", 2, lo, hi, 0.5 * (lo + hi))
         X_R = const(_clean(obj.frame(region.frame)))
         p_base = X_R[0] + X_R[1] @ ca.vertcat(uv, 0)
         X_down = (p_base, X_R[1] @ ca.DM(_clean(flip).rotation))
@@ -294,7 +310,10 @@ class _Chains:
         self.band = task.stage.band
         self.lifter = _Lifter() if lift else None
         scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
-        _, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, self.lifter)
+        #: what the relaxation assumed beyond the statics (a load's place clear of the tool)
+        self.notes: list[str] = []
+        _, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, self.lifter,
+                        self.notes)
         self.chain_of, self.what = rec.chain_of, rec.what
         self.X = ca.vertcat(*ws.x)
         self.P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
@@ -483,6 +502,10 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
         lifted = _chains(problem, contact, state, task, tool_grasp, built, lift=True)
     except NotConicError:
         lifted = None
+    except _NoPlaceError as exc:
+        return RelaxationResult(False, True, 0.0, stage.required, np.nan, "", None,
+                                f"{exc} (certified by branch and bound over its place and "
+                                "the tool's free angle)")
     for chains, lift in ((("exertion", "fixturing"), False), (("exertion",), False),
                          (("fixturing",), False), (("exertion",), True), (("fixturing",), True),
                          (("exertion", "fixturing"), True)):
@@ -539,6 +562,8 @@ def success_bound(problem, contact: str, state: FixtureState, *, task=None,
         chains = _chains(problem, contact, state, task, tool_grasp, built, lift=True)
     except NotConicError:
         chains = _chains(problem, contact, state, task, tool_grasp, built)
+    except _NoPlaceError:  # no placement at all: no plan
+        return SuccessBound(0.0, frozenset())
     pairs = chains.pairs(problem)
     if not pairs:
         return SuccessBound(1.0, pairs)
@@ -593,9 +618,11 @@ def _solve(problem, model, chains, task, lift: bool, success: float | None = Non
             at = f" at the largest feasible {band_name} of {F_at:.1f} {b_unit}"
         keys = _friction_keys(problem, m.ws, label or binding, success)
         detail = _grasp_detail(m.lifter, label, res.x, m.p, m.ws)
+        notes = "; ".join(m.chains.notes)
         reason = (f"{desc} resists at most {s_max * stage.required:.3f} {unit}{at}"
                   f"{detail}; {stage.required:.3f} {unit} of {task.what} is required"
-                  + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
+                  + (f" ({keys})" if keys else "") + (f" ({notes})" if notes else "")
+                  + " (certified by a conic solver)")
     return RelaxationResult(feasible, proven, s_max, stage.required, F_at, binding, band,
                             reason)
 

@@ -66,6 +66,23 @@ def test_nut_min_success_takes_the_medium_weight(tmp_path):
     assert_executable(plan)
 
 
+def test_nut_light_weight_has_no_room_for_p95(tmp_path):
+    """P = 0.95: the beam's statics let the light weight reach P 0.963 only at the inner
+    end of its place (x_B = 0.05), where the spanner's jaws on the nut would come within
+    the clearance margin of it; clear of them (x_B >= 0.061, ``placement.clear_place``)
+    it reaches 0.944 < 0.95. The light skeleton is pruned with that reason, before any
+    NLP, and the medium weight's plan is found."""
+    plan = _solve(tmp_path, "nut", "--without", "second_arm", "--min-success", "0.95")
+    assert _forceful(plan)["fixture"] == "weight:weight_medium"
+    light = [t for t in plan["tried"] if "twist_nut_tool(left, spanner, beam, weight_light)"
+             in t["strategy"]]
+    assert len(light) == 1 and light[0]["status"] == "infeasible"
+    assert "clear of the spanner" in light[0]["reason"]
+    assert plan["robust"]["p_success"] >= 0.95
+    _mc_agrees(plan)
+    assert_executable(plan)
+
+
 def test_nut_most_robust_plan_is_the_medium_weight(tmp_path):
     """Maximal success: the heavy weight presses the beam down hardest but strains the
     grasp that carries it (pads on steel normal(0.42, 0.05) need 0.31), the light one leaves
@@ -145,34 +162,43 @@ def test_cutting_most_robust_top_grasp_holds_the_knife_toward_the_blade(tmp_path
     assert_executable(plan)
 
 
-def test_success_bound_matches_a_scan_of_placements():
+def test_success_bound_matches_a_scan_of_placements(monkeypatch):
     """``relaxation.success_bound`` (bisection over S of the certified relaxation, the
     weight's place a variable) against an independent route: the weight fixed at each of
-    41 places along its region, the capacity at the nominal friction (``check_action``),
-    the beam's needed friction mu0 tau / capacity (the table hull binds, so the capacity is
-    linear in mu) and its survival. The bisection's bound is an upper bound on the best
-    place's probability, within its resolution (0.5 % of 1 - P)."""
+    41 places along the part of its region clear of the spanner (``placement.clear_place``,
+    tested in ``test_placement.py``; for these fixed places it is switched off), the
+    capacity at the nominal friction (``check_action``), the beam's needed friction
+    mu0 tau / capacity (the table hull binds, so the capacity is linear in mu) and its
+    survival. The bisection's bound is an upper bound on the best place's probability,
+    within its resolution (0.5 % of 1 - P)."""
     from dataclasses import replace
 
     import numpy as np
 
     import domains.nut as nut
+    import lgp_force.relaxation as relaxation
     from lgp_force.chain import FixtureState
-    from lgp_force.relaxation import check_action, success_bound
+    from lgp_force.placement import ClearPlace, clear_place
 
     p0 = nut.problem("fixturing", without=("second_arm",))
     params = p0.scene.params
     bt = params.friction("beam", "table")
     region = p0.scene.regions[0]
+    task = p0.data.task_for("twist_nut_tool")
     for w in ("weight_light", "weight_medium", "weight_heavy"):
+        b = relaxation.success_bound(p0, "tool", FixtureState("table", loads=(w,)))
+        lo = clear_place(p0, task, "beam", w, region).lo[0]
+        assert region.lo[0] < lo < region.hi[0]
         best = 0.0
-        for x in np.linspace(region.lo[0], region.hi[0], 41):
-            r = replace(region, lo=(float(x), 0.0), hi=(float(x), 0.0))
-            prob = replace(p0, scene=replace(p0.scene, regions=(r,)))
-            res = check_action(prob, "tool", FixtureState("table", loads=(w,)))
-            best = max(best, bt.survival(params["friction.beam.table"] *
-                                         params["task.torque"] / res.capacity))
-        b = success_bound(p0, "tool", FixtureState("table", loads=(w,)))
+        with monkeypatch.context() as m:
+            m.setattr(relaxation, "clear_place",
+                      lambda problem, task, fixture, load, r: ClearPlace(r.lo, r.hi, ""))
+            for x in np.linspace(lo, region.hi[0], 41):
+                r = replace(region, lo=(float(x), 0.0), hi=(float(x), 0.0))
+                prob = replace(p0, scene=replace(p0.scene, regions=(r,)))
+                res = relaxation.check_action(prob, "tool", FixtureState("table", loads=(w,)))
+                best = max(best, bt.survival(params["friction.beam.table"] *
+                                             params["task.torque"] / res.capacity))
         assert b.pairs == {"friction.beam.table"}
         assert best <= b.p_max <= 1.0 - 0.99 * (1.0 - best), (w, best, b.p_max)
 
