@@ -7,7 +7,8 @@
 1. The trade-off, per weight (statics, ``relaxation.check_action`` with the weight fixed
    at each of ``--placements`` positions along its place on the beam): the beam's
    friction the twist needs, mu_nominal * tau / capacity (the capacity is linear in mu),
-   and its probability under friction.beam.table (*fixture robustness*), against the
+   and its probability under friction.beam.table (*fixture robustness*; none where the
+   weight has no room 10 mm clear of the spanner on the nut, ``placement``), against the
    pads' friction the carry needs, m g / (2 N_max) (*grasp robustness*, under
    friction.pad.steel); their product.
 2. Planning, one arm (``--without second_arm``), a random beam pose per seed: the weight
@@ -35,6 +36,7 @@ import lgp_force
 from lgp_force.chain import FixtureState
 from lgp_force.check import check_plan
 from lgp_force.montecarlo import monte_carlo
+from lgp_force.placement import clear_place
 from lgp_force.relaxation import check_action
 
 MODES = [("nominal", {}), ("P >= 0.95", {"min_success": 0.95}),
@@ -55,11 +57,15 @@ def tradeoff(n: int) -> dict:
             r = replace(region, lo=(float(x), 0.0), hi=(float(x), 0.0))
             prob = replace(p0, scene=replace(p0.scene, regions=(r,)))
             res = check_action(prob, "tool", FixtureState("table", loads=(w,)))
+            if res.capacity == 0.0:  # no room clear of the spanner: no plan (nan)
+                p_fix.append(float("nan"))
+                continue
             needed = params["friction.beam.table"] * tau / res.capacity
             p_fix.append(bt.survival(needed))
         needed_pad = params[f"mass.{w}"] * 9.81 / (2 * params["grip.max"])
+        clear = clear_place(p0, p0.data.task_for("twist_nut_tool"), "beam", w, region)
         out[w] = {"x": xs.tolist(), "p_fixture": p_fix, "needed_pad": needed_pad,
-                  "p_grasp": pad.survival(needed_pad)}
+                  "p_grasp": pad.survival(needed_pad), "clear_from": clear.lo[0]}
     return out
 
 
@@ -104,7 +110,7 @@ def main():
              "| weight | P fixture (best x) | x_B [m] | pads need | P grasp | product |",
              "|---|---|---|---|---|---|"]
     for w, c in curves.items():
-        i = int(np.argmax(c["p_fixture"]))
+        i = int(np.nanargmax(c["p_fixture"]))
         lines.append(f"| {w} | {c['p_fixture'][i]:.4f} | {c['x'][i]:.3f} | "
                      f"{c['needed_pad']:.3f} | {c['p_grasp']:.4f} | "
                      f"{c['p_fixture'][i] * c['p_grasp']:.4f} |")
@@ -159,6 +165,9 @@ def _figure(curves, summary, path):
         ax[0].axhline(c["p_grasp"], color=col, ls=":", label=f"{w}: grasp")
         ax[0].plot(c["x"], np.array(c["p_fixture"]) * c["p_grasp"], color=col, ls="--",
                    label=f"{w}: both")
+    ax[0].axvspan(min(c["x"][0] for c in curves.values()),
+                  max(c["clear_from"] for c in curves.values()), color="0.85",
+                  label="no room clear of the spanner")
     ax[0].set_xlabel("weight position x_B on the beam [m]")
     ax[0].set_ylabel("P(holds)")
     ax[0].set_title("fixture vs grasp robustness")

@@ -37,7 +37,12 @@ from lgp_force.motion import (
 from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
-from lgp_force.relaxation import check_action, mu_values, success_bound
+from lgp_force.relaxation import (
+    SUCCESS_BISECTIONS,
+    check_action,
+    mu_values,
+    success_bound,
+)
 from lgp_force.robot import MAX_OPENING_M, load_panda
 from lgp_force.tasks import GraspKind
 from lgp_force.timing import polyline_times
@@ -64,6 +69,8 @@ class Context:
     #: actions whose exertion chain alone is infeasible, for every fixture
     #: (``check_action(exertion=)``)
     exertion: dict = field(default_factory=dict)
+    #: the loads' places clear of the tool (``check_action(places=)``)
+    places: dict = field(default_factory=dict)
 
 
 def _context(problem, progress, chance=None) -> Context:
@@ -1097,7 +1104,7 @@ def _relax(ctx, contact: str, state: FixtureState, schema: str | None = None,
             ctx.chance.min_success if ctx.chance.min_success is not None else 1e-9)
         ctx.relax[key] = check_action(ctx.problem, contact, state, task=task,
                                       tool_grasp=tool_grasp, success=success,
-                                      exertion=ctx.exertion)
+                                      exertion=ctx.exertion, places=ctx.places)
     return ctx.relax[key]
 
 
@@ -1152,14 +1159,24 @@ def carry_bound(problem, skeleton) -> tuple[float, str]:
         f"{key} >= {need:.3f}: P {p:.4f}" for key, (need, p) in factors.items())
 
 
-def skeleton_success_bound(ctx: Context, skeleton) -> tuple[float, str]:
+#: the most robust plan's branch and bound orders (and first tries to dominate) its
+#: candidates by bounds bisected this far (``relaxation.success_bound``: 1 - S within a
+#: factor exp(20.7 / 2^6) = 1.38), and bisects on to ``SUCCESS_BISECTIONS`` only a bound
+#: that does not decide (measured on the one-arm nut: the three bounds took 0.24 s)
+COARSE_BISECTIONS = 6
+
+
+def skeleton_success_bound(ctx: Context, skeleton, *, steps: int = SUCCESS_BISECTIONS
+                           ) -> tuple[float, str]:
     """An upper bound on the success probability of any plan of ``skeleton`` and what
     sets it: per forceful action its relaxation's bound (``relaxation.success_bound``,
-    over that action's uncertain pairs; the least over the actions bounds the product
-    over their union, each factor being at least the product), times the lifting bound
-    ``P(mu >= need)`` of every carried pair outside that union (``carry_needs``; one
-    inside it lowers the forceful bound instead). The pairs are independent and every
-    factor is at most 1, so the product over disjoint groups bounds the plan's."""
+    over that action's uncertain pairs, bisected ``steps`` steps: fewer give a looser
+    bound, as sound; a later call with more goes on from the cached bracket; the least
+    over the actions bounds the product over their union, each factor being at least the
+    product), times the lifting bound ``P(mu >= need)`` of every carried pair outside that
+    union (``carry_needs``; one inside it lowers the forceful bound instead). The pairs
+    are independent and every factor is at most 1, so the product over disjoint groups
+    bounds the plan's."""
     p_forceful, pairs, why = 1.0, frozenset(), []
     for i, a in enumerate(skeleton):
         f = _forceful(a)
@@ -1169,9 +1186,10 @@ def skeleton_success_bound(ctx: Context, skeleton) -> tuple[float, str]:
         tg = tool_grasp_of(ctx.problem, skeleton, i) if f[0] == "tool" else None
         task = ctx.problem.data.task_for(a.schema_name)
         key = (f[0], state, task, tg)
-        if key not in ctx.bounds:
+        if key not in ctx.bounds or ctx.bounds[key].steps < steps:
             ctx.bounds[key] = success_bound(ctx.problem, f[0], state, task=task,
-                                            tool_grasp=tg)
+                                            tool_grasp=tg, steps=steps,
+                                            start=ctx.bounds.get(key), places=ctx.places)
         b = ctx.bounds[key]
         pairs = pairs | b.pairs
         p_forceful = min(p_forceful, b.p_max)
@@ -1305,13 +1323,16 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         nonlocal status
         bounded = []
         for order, skel, strat, band in cands:
-            bound, why = skeleton_success_bound(ctx, skel) if len(cands) > 1 else (1.0, "")
+            bound, why = skeleton_success_bound(ctx, skel, steps=COARSE_BISECTIONS) \
+                if len(cands) > 1 else (1.0, "")
             if len(cands) > 1:
                 _say(ctx, f"    success probability at most {bound:.4f} ({why}): "
                           f"{' ; '.join(strat)}")
             bounded.append((bound, order, skel, strat, band, why))
         for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
             best = max((p.data["robust"]["p_success"] for p in found), default=-1.0)
+            if found and bound > best and len(cands) > 1:  # the coarse bound does not
+                bound, why = skeleton_success_bound(ctx, skel)  # decide: bisect on
             if bound <= best:
                 tried.append(Tried(strat, Status.DOMINATED,
                                    f"success probability at most {bound:.4f} ({why}) <= "

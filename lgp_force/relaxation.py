@@ -195,17 +195,19 @@ class _NoPlaceError(Exception):
 
 
 def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_grasp=None,
-           lifter=None, notes: list | None = None) -> tuple[dict, dict]:
+           lifter=None, notes: list | None = None, places: dict | None = None
+           ) -> tuple[dict, dict]:
     """The chains on nominal frames into ``ws``; returns (stage parameters, descriptions).
     With a tool contact, each load's place shrinks to the outer box of its placements
-    clear of the tool (``placement.clear_place``; a note for each in ``notes``; raises
-    ``_NoPlaceError`` when there is none).
+    clear of the tool (``placement.clear_place``, memoised in ``places``; a note for each
+    in ``notes``; raises ``_NoPlaceError`` when there is none).
     ``task``'s frame slides by a variable u along its x (``offset_range``); a continued
     contact's tool sits a variable stroke s along the contact frame's x; ``tool_grasp``:
     the grasp the tool is carried with (default ``ToolSpec.grasp``); ``lifter``: lift the
     joints' bilinear monomials (``_Lifter``)."""
     data, scene = problem.data, problem.scene
     notes = [] if notes is None else notes
+    places = {} if places is None else places
     gr = data.gripper
     fr = Friction(ws, scene.params)
     obj = scene.movable(task.obj)
@@ -279,7 +281,10 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
         bobj = scene.movable(b)
         lo, hi = np.array(region.lo), np.array(region.hi)
         if contact == "tool":  # where the load stands clear of the tool at its contact
-            place = clear_place(problem, task, obj.name, b, region)
+            key = (task, obj.name, b, region)
+            if key not in places:
+                places[key] = clear_place(problem, task, obj.name, b, region)
+            place = places[key]
             if place.empty:
                 raise _NoPlaceError(place.note)
             lo, hi = np.array(place.lo), np.array(place.hi)
@@ -305,7 +310,7 @@ class _Chains:
     scale is a variable within [0, ``SCALE_MAX``] that band programs fix at 1 by its
     bounds (and a lifted model's envelopes with it)."""
 
-    def __init__(self, problem, contact, state, task, tool_grasp, lift):
+    def __init__(self, problem, contact, state, task, tool_grasp, lift, places=None):
         self.ws = ws = NLPWorkspace()
         self.band = task.stage.band
         self.lifter = _Lifter() if lift else None
@@ -313,7 +318,7 @@ class _Chains:
         #: what the relaxation assumed beyond the statics (a load's place clear of the tool)
         self.notes: list[str] = []
         _, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, self.lifter,
-                        self.notes)
+                        self.notes, places)
         self.chain_of, self.what = rec.chain_of, rec.what
         self.X = ca.vertcat(*ws.x)
         self.P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
@@ -428,7 +433,8 @@ def _abstain(task, why: str) -> RelaxationResult:
 
 def check_action(problem, contact: str, state: FixtureState, *, task=None,
                  tool_grasp=None, success: float | None = None,
-                 exertion: dict | None = None) -> RelaxationResult:
+                 exertion: dict | None = None, places: dict | None = None
+                 ) -> RelaxationResult:
     """Solve ``max s`` s.t. both chains hold ``s w0 + sum F_i b_i``; then, at ``s = 1``,
     the band parameter's least and largest feasible value. Each is a second-order-cone
     program solved by Clarabel (``conic.solve_conic``). Only a certified optimum below 1
@@ -446,9 +452,10 @@ def check_action(problem, contact: str, state: FixtureState, *, task=None,
     ``exertion``: a dict of the actions whose exertion chain alone is certified infeasible,
     by (contact, task, tool grasp, success): that chain is built on the task's nominal
     frame whatever the fixture (``_build``), so such an action is pruned for every fixture
-    state with that result, without a build."""
+    state with that result, without a build. ``places``: a dict memoising the loads'
+    clear places (``placement.clear_place``) across calls on one problem."""
     return _check_action(problem, contact, state, task or problem.data.task, tool_grasp,
-                         success, {}, exertion)
+                         success, {"places": {} if places is None else places}, exertion)
 
 
 def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool = False
@@ -463,7 +470,8 @@ def _chains(problem, contact, state, task, tool_grasp, built: dict, lift: bool =
             ("exertion", "fixturing")):
         built[key] = lifted
     if key not in built:
-        built[key] = _Chains(problem, contact, state, task, tool_grasp, lift)
+        built[key] = _Chains(problem, contact, state, task, tool_grasp, lift,
+                             built.setdefault("places", {}))
     return built[key]
 
 
@@ -532,22 +540,39 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
 #: bisection steps of ``success_bound`` over v = -log(1 - S) in [0, -log(1e-9)]: the bound
 #: is within 0.5 % of 1 - S above the certified value
 SUCCESS_BISECTIONS = 12
+#: v's largest value (S = 1 - 1e-9)
+V_MAX = -math.log(1e-9)
 
 
 @dataclass(frozen=True)
 class SuccessBound:
     """No plan with this action has ``prod_k P(mu_k >= m_k)`` over ``pairs`` (the uncertain
-    friction table keys its chains depend on) of ``p_max`` or more."""
+    friction table keys its chains depend on) of ``p_max`` or more. ``v_lo``, ``v_hi``:
+    the bisection's bracket over v = -log(1 - S) (p_max = 1 - exp(-v_hi); the relaxation
+    holds at v_lo), ``steps`` the bisection steps taken; ``success_bound(start=)`` goes on
+    from it."""
 
     p_max: float
     pairs: frozenset[str]
+    v_lo: float = 0.0
+    v_hi: float = V_MAX
+    steps: int = SUCCESS_BISECTIONS
+
+    @property
+    def exact(self) -> bool:
+        """Bisected to ``SUCCESS_BISECTIONS`` steps (or decided without a bracket)."""
+        return self.steps >= SUCCESS_BISECTIONS
 
 
 def success_bound(problem, contact: str, state: FixtureState, *, task=None,
-                  tool_grasp=None, steps: int = SUCCESS_BISECTIONS) -> SuccessBound:
+                  tool_grasp=None, steps: int = SUCCESS_BISECTIONS,
+                  start: SuccessBound | None = None, places: dict | None = None
+                  ) -> SuccessBound:
     """An upper bound on the success probability of an action (robust planning, DESIGN
     section 6): the least S at which ``check_action(success=S)`` prunes with a certificate,
-    by bisection over ``v = -log(1 - S)``.
+    by bisection over ``v = -log(1 - S)`` (``steps`` steps in all; ``start``: a coarser
+    bound of the same action, whose bracket the bisection continues; ``places``:
+    ``check_action``'s).
 
     Why it bounds: a plan whose product over the action's uncertain pairs is s has every
     factor P_k >= s, so each needed friction m_k is at most the value its pair exceeds with
@@ -557,7 +582,10 @@ def success_bound(problem, contact: str, state: FixtureState, *, task=None,
     set shrinks as S grows, which makes the bisection valid. ``p_max`` is 1 when the
     relaxation holds at S = 1 - 1e-9 (or proves nothing)."""
     task = task or problem.data.task
-    built: dict = {}  # the chains are built once for every friction value below
+    if start is not None and start.steps >= steps:
+        return start
+    # the chains are built once for every friction value below
+    built: dict = {"places": {} if places is None else places}
     try:  # the build ``_check_action`` makes first (both builds have the same terms)
         chains = _chains(problem, contact, state, task, tool_grasp, built, lift=True)
     except NotConicError:
@@ -573,16 +601,19 @@ def success_bound(problem, contact: str, state: FixtureState, *, task=None,
                             built)
         return (not res.feasible) and res.proven
 
-    lo, hi = 0.0, -math.log(1e-9)
-    if not pruned(hi):
-        return SuccessBound(1.0, pairs)
-    for _ in range(steps):
+    if start is None:
+        lo, hi, done = 0.0, V_MAX, 0
+        if not pruned(hi):
+            return SuccessBound(1.0, pairs)
+    else:
+        lo, hi, done = start.v_lo, start.v_hi, start.steps
+    for _ in range(steps - done):
         mid = 0.5 * (lo + hi)
         if pruned(mid):
             hi = mid
         else:
             lo = mid
-    return SuccessBound(-math.expm1(-hi), pairs)
+    return SuccessBound(-math.expm1(-hi), pairs, lo, hi, steps)
 
 
 def _solve(problem, model, chains, task, lift: bool, success: float | None = None

@@ -115,7 +115,7 @@ def test_success_bounds_hold_for_every_weight_solved(monkeypatch):
 
     problem = nut.problem("fixturing", without=("second_arm",), seed=0)
     ctx = planner._context(problem, False, planner.Chance(None))
-    monkeypatch.setattr(planner, "skeleton_success_bound", lambda ctx, skel: (1.0, ""))
+    monkeypatch.setattr(planner, "skeleton_success_bound", lambda ctx, skel, steps=0: (1.0, ""))
     plan = lgp_force.solve(problem, seed=0, robust=True, time_limit_s=300)
     monkeypatch.undo()
     assert _forceful(plan.to_json())["fixture"] == "weight:weight_medium"
@@ -224,3 +224,20 @@ def test_lifting_bound_is_the_weight_over_twice_the_grip():
     p, why = planner.carry_bound(problem, skel)
     assert p == pytest.approx(params.friction("pad", "steel").survival(want), rel=1e-3)
     assert "friction.pad.steel" in why
+
+
+def test_a_coarse_success_bound_bisects_on_to_the_fine_one():
+    """``success_bound(steps=6)`` brackets the fine bound from above (sound, looser), and
+    going on from its bracket (``start=``) gives exactly the 12-step bound."""
+    import domains.nut as nut
+    from lgp_force.chain import FixtureState
+    from lgp_force.relaxation import success_bound
+
+    p0 = nut.problem("fixturing", without=("second_arm",))
+    state = FixtureState("table", loads=("weight_medium",))
+    fine = success_bound(p0, "tool", state)
+    coarse = success_bound(p0, "tool", state, steps=6)
+    assert not coarse.exact and fine.exact
+    assert coarse.p_max >= fine.p_max
+    assert 1.0 - coarse.p_max >= (1.0 - fine.p_max) / 1.39  # exp(20.7 / 64)
+    assert success_bound(p0, "tool", state, start=coarse) == fine
