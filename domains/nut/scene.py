@@ -12,8 +12,9 @@ its head and its handle's end) so the fingers reach under the handle.
 Beam frame B: origin at the centre of its bottom face, x along it, z up. Its footprint
 on the table is the 0.40 x 0.07 rectangle: the friction-cone hull at its 4 corners (8
 generators) with the simply supported beam load model (``chain.ConeHullModel``). The
-weights go on ``beam_top`` (the beam's top face, centre x_B in [0.06, 0.165]: clear of
-the nut and on the beam); a second arm holds it across its width at x_B in
+weights go on ``beam_top`` (the beam's top face, centre x_B in [0.05, 0.10]: clear of
+the nut and on the beam; clear of the spanner on the nut from x_B = 0.061 on,
+``lgp_force.placement``); a second arm holds it across its width at x_B in
 [-0.185, -0.08].
 
 Hand calculations (``tests/test_nut.py`` re-derives them through the CLI):
