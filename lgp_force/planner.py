@@ -1331,8 +1331,9 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             bounded.append((bound, order, skel, strat, band, why))
         for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
             best = max((p.data["robust"]["p_success"] for p in found), default=-1.0)
-            if found and bound > best and len(cands) > 1:  # the coarse bound does not
-                bound, why = skeleton_success_bound(ctx, skel)  # decide: bisect on
+            if found and bound > best and len(cands) > 1:
+                # the coarse bound does not decide: bisect on to the fine one
+                bound, why = skeleton_success_bound(ctx, skel)
             if bound <= best:
                 tried.append(Tried(strat, Status.DOMINATED,
                                    f"success probability at most {bound:.4f} ({why}) <= "

@@ -676,9 +676,10 @@ def _band_infeasible(problem, model, chains, task, lift, success=None) -> Relaxa
         desc = m.what.get(label, binding)
         keys = _friction_keys(problem, m.ws, label or binding, success)
         detail = _grasp_detail(m.lifter, label, res.x, m.p, m.ws)
+        notes = "; ".join(m.chains.notes)
         reason = (f"{desc} resists at most {F_max:.3f} {unit} of {name}{detail}; at least "
                   f"{lo:.3f} {unit} of {name} is required" + (f" ({keys})" if keys else "")
-                  + " (certified by a conic solver)")
+                  + (f" ({notes})" if notes else "") + " (certified by a conic solver)")
     else:
         F_max = np.nan
         reason = (f"the chains cannot hold any {name} in [0, {hi:g}] {unit} (certified "
