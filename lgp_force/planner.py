@@ -166,6 +166,12 @@ class _Phase1:
 #: seeds, 0.3 / 0.15 / 0.1 m: vise 0.94 / 0.83 / 0.81 s, bottle with the vise 0.48 / 0.43 /
 #: 0.56 s (more re-solves and failed restarts at 0.1 m)
 KF_ACTIVE_DISTANCE = 0.15
+#: the most robust plan's phase-1 iteration limit (``solve_keyframes``; else 100). Its
+#: objective is the success probability, which IPOPT approaches slowly; past the limit the
+#: joint phase 2 takes over, whose solver costs more to build than phase 1's iterations.
+#: Measured on the one-arm nut's medium weight (seeds 2, 4): phase 1 stalled at 101 and
+#: 174 iterations, 1.44 -> 1.04 s and 1.40 -> 1.19 s, P 0.9911 -> 0.9915, 0.9896 -> 0.9904
+ROBUST_PHASE1_MAX_ITER = 300
 #: a nominal phase 1's stall window (``_solve_phase``): iterations of a feasible objective
 #: changing by less than ``_Stopper.STALL_RTOL`` that end it
 PHASE1_STALL = 3
@@ -200,8 +206,9 @@ class _Compiled:
     whose construction would end past the deadline (``compile_s`` estimates it: the
     longest seen, terms and solver, ``cost``) is not built."""
 
-    def __init__(self, ws: NLPWorkspace, compile_s: float = 0.0):
+    def __init__(self, ws: NLPWorkspace, compile_s: float = 0.0, max_iter: int = 100):
         self.ws = ws
+        self.max_iter = max_iter  # IPOPT's iteration limit of every NLP built here
         self.screen = PairScreen(ws)
         self.all_pairs = list(self.screen.pairs)  # duplicates removed
         self.compile_s = compile_s  # longest construction seen (or an estimate) [s]
@@ -217,7 +224,7 @@ class _Compiled:
             if deadline - t0 < self.compile_s:
                 return None
             self.ws.pairs = [self.all_pairs[i] for i in sorted(active)]
-            nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=100))
+            nlp = compile_nlp(self.ws, options=SolveOptions(max_iter=self.max_iter))
             self.ws.pairs = self.all_pairs
             self._setup_s[active] = time.perf_counter() - t0
             self.compile_s = max(self.compile_s, self._setup_s[active])
@@ -454,6 +461,7 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
     comp1 = comp2 = None
     starts: list[np.ndarray] = []  # the IK starts solved so far
     kinematic = first == 0
+    most_robust = ctx.chance is not None and ctx.chance.min_success is None
     for r in range(first, first + restarts + kinematic):
         if time.perf_counter() >= deadline:
             break
@@ -474,7 +482,8 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             if comp1 is None:
                 ws1 = NLPWorkspace()
                 records1 = records_r = translator.build(skeleton, ws1, rng, approach=False)
-                comp1 = _Compiled(ws1)
+                comp1 = _Compiled(ws1, max_iter=ROBUST_PHASE1_MAX_ITER if most_robust
+                                  else 100)
                 p1 = mu_values(ctx.problem, ws1)
             else:
                 records_r = translator.reseed(records1, rng)
@@ -587,6 +596,14 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
     """
     out = {}
     roles = kf.nlp.ws.x_roles
+    # raised to their upper bounds in the plan moved to a band end: a firmer grip never
+    # hurts a grasp; nor, for the most robust plan (no chance constraint bounds it), a
+    # higher needed friction a friction term (each is monotone in mu, ``chain.Friction``;
+    # the band is the statics band, with each distribution's most favourable mu).
+    # Measured on the robust cutting board (seed 2): the plan with only F moved failed
+    # its friction terms, and the band's re-solves took 0.3 of its 0.67 s
+    raised = {"grip"} | ({"needed_mu"} if ctx.chance is not None and
+                         ctx.chance.min_success is None else set())
     for rec in kf.records:
         if rec.band_var is None:
             continue
@@ -605,8 +622,8 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
             lbx[sl] = ubx[sl] = F / kf.nlp.x_scale[sl]
             x0 = kf.x.copy()
             x0[sl] = F / kf.nlp.x_scale[sl]
-            for name, gsl in kf.nlp.x_slices.items():  # a firmer grip never hurts a grasp
-                if roles.get(name) == "grip":
+            for name, gsl in kf.nlp.x_slices.items():
+                if roles.get(name) in raised:
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue

@@ -182,10 +182,17 @@ class Chance:
     the decision variable m_k it needs (``chain.Friction``), and with ``log P =
     sum_k log P(mu_k >= m_k)`` (independent pairs) either ``log P >= log min_success``
     (the usual cost) or, with ``min_success`` None, the objective ``-weight log P``
-    (the most robust plan)."""
+    (the most robust plan).
+
+    ``weight`` scales ``-log P`` against the plan's regulariser. Measured over 10 seeds
+    (most robust plans, one process per weight): weight 10 / 30 / 100, one-arm nut median
+    1.19 / 1.08 / 0.99 s with median P 0.9915 / 0.9919 / 0.9919 (its slowest 2.28 / 1.25 /
+    1.79 s); the robust bottle 0.45 / 0.38 / 0.53 s, all on the red mat at 10 and 30, at
+    100 one seed on the blue mat (P 0.939, NaN rows met); the cutting board 0.39 / 0.37-0.47
+    s, every grasp at +0.025 m."""
 
     min_success: float | None = None
-    weight: float = 10.0
+    weight: float = 30.0
 
 
 class KeyframeTranslator:
