@@ -11,7 +11,9 @@ first solves a warm-up problem (seed + 100: imports, robot models) and then time
 the machine's drift out of the ratio. Cases: ``cutting:<setting>`` (vise, board,
 board-two-arm), ``nut:<removed>`` (``second_arm`` for one arm, ``weights`` for two; as
 ``--without``) and ``bottle:<setting>[:<removed>,...]`` (e.g. ``bottle:fixturing:second_arm``;
-the baseline commit must know the setting). Prints a Markdown table of the medians and
+the baseline commit must know the setting). A case may end in ``@robust`` (the most
+robust plan) or ``@P`` (``min_success=P``), e.g. ``nut:second_arm@0.95``. Prints a
+Markdown table of the medians and
 their ratio (this tree / baseline) with the machine, and writes ``<out>.json`` /
 ``<out>.md``. Not a test.
 """
@@ -36,7 +38,9 @@ RUN = """
 import sys, time
 sys.path.insert(0, sys.argv[1])
 import lgp_force
-domain, setting, seed = sys.argv[2], sys.argv[3], int(sys.argv[4])
+domain, setting, seed, mode = sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
+robust = {} if not mode else {"robust": True} if mode == "robust" else {
+    "min_success": float(mode)}
 if domain == "cutting":
     import domains.cutting as d
     make = lambda s: (d.problem(setting, seed=s), {"max_depth": d.MAX_DEPTH})
@@ -53,7 +57,7 @@ problem, kw = make(seed + 100)
 lgp_force.solve(problem, seed=seed + 100, **kw)
 problem, kw = make(seed)
 t = time.perf_counter()
-plan = lgp_force.solve(problem, seed=seed, **kw)
+plan = lgp_force.solve(problem, seed=seed, **kw, **robust)
 print(plan.status.value, time.perf_counter() - t)
 """
 
@@ -66,8 +70,10 @@ def worktree(commit: str) -> Path:
     return path
 
 
-def timed(tree: Path, domain: str, setting: str, seed: int) -> tuple[str, float]:
-    r = subprocess.run([sys.executable, "-c", RUN, str(tree), domain, setting, str(seed)],
+def timed(tree: Path, domain: str, setting: str, seed: int, mode: str = ""
+          ) -> tuple[str, float]:
+    r = subprocess.run([sys.executable, "-c", RUN, str(tree), domain, setting, str(seed),
+                        mode],
                        capture_output=True, text=True, cwd=tree, timeout=600)
     if r.returncode != 0:
         raise RuntimeError(f"{tree} {domain}:{setting} seed {seed}: {r.stderr[-2000:]}")
@@ -85,13 +91,14 @@ def main() -> None:
     base = worktree(args.baseline)
     rows = []
     for case in args.case or DEFAULT_CASES:
-        domain, setting = case.split(":", 1)
+        where, _, mode = case.partition("@")
+        domain, setting = where.split(":", 1)
         if domain not in ("cutting", "nut", "bottle"):
             raise SystemExit(f"--case {case!r}: the domain must be cutting, nut or bottle")
         t_base, t_here, solved = [], [], 0
         for seed in range(args.seeds):
             for tree, out in ((base, t_base), (ROOT, t_here)):
-                status, seconds = timed(tree, domain, setting, seed)
+                status, seconds = timed(tree, domain, setting, seed, mode)
                 out.append(seconds)
                 solved += status == "solved" and tree == ROOT
             print(f"    {case} seed {seed}: {t_base[-1]:.2f} s -> {t_here[-1]:.2f} s",

@@ -63,6 +63,10 @@ class Friction:
     def key(self, a: str, b: str) -> str:
         return self.params.friction_key(a, b)
 
+    def nominal(self, a: str, b: str) -> float:
+        """The pair's nominal coefficient (a scale, whatever the program's mu is)."""
+        return float(self.params.friction(a, b).nominal)
+
     def __call__(self, a: str, b: str) -> ca.SX:
         key = self.key(a, b)
         spec = self.params.friction(a, b)
@@ -131,11 +135,20 @@ class ConeHullModel:
 
     Corner normal forces from the beam model (``mechanics.beam_corner_forces_from_wrench``,
     from the f_z and tau_y the support must supply); each corner i has a friction disc of
-    ``generators`` directions d_j, with friction components phi_ij = N_i lambda_ij >= 0
-    (decision variables, so every term is linear -- a convex program on fixed frames)::
+    ``generators`` directions d_j, with friction components phi_ij = mu N_i lambda_ij >= 0
+    [N] (decision variables, so every term is linear -- a convex program on fixed frames)::
 
-        "<label>_hull"    (f_x, f_y, tau_z) = mu sum_ij phi_ij (d_j, p_i x d_j)   [eq]
-        "<label>_corner"  N_i - sum_j phi_ij >= 0                                  [N]
+        "<label>_hull"    (f_x, f_y, tau_z) = sum_ij phi_ij (d_j, p_i x d_j)      [eq]
+        "<label>_corner"  mu N_i - sum_j phi_ij >= 0                               [N]
+
+    mu enters the corner rows alone, linearly, so a needed-friction variable (robust
+    planning) multiplies no other variable: with mu on the hull rows instead (mu phi), the
+    product kept the hull's equality rows 1e-5..1e-3 off for 100 IPOPT iterations on the
+    nut's P >= 0.95 keyframes (its scaling m -> c m, phi -> phi / c left free).
+    ``mu_scale`` (the pair's nominal mu) scales phi and divides the corner rows, so that
+    at the nominal mu the scaled program is the one with mu on the hull rows (measured on
+    the one-arm nut without it: phase 1 stopped elsewhere, and two of eight nominal
+    plans needed a phase-2 solve their approach poses had not, 0.5 -> 0.8 s)
         "<label>_tipping" (W/2) f_z -+ tau_x >= 0 (the beam does not roll over a long
                           edge; the equal split per end carries no tau_x)         [N m]
 
@@ -148,19 +161,22 @@ class ConeHullModel:
     pair: tuple[str, str]
     scale: float  # a typical normal force [N]
     generators: int = 8
+    mu_scale: float = 1.0  # a typical mu (the pair's nominal): phi's scale
     name: str = "cone_hull"
 
     def add(self, ws, k, label, w) -> dict:
         n, m = len(self.corners), self.generators
-        phi = ws.var(f"phi_{label.replace('/', '_')}", n * m, 0.0, np.inf,
-                     self.scale / (n * m), scale=self.scale / n)
+        phi_scale = self.mu_scale * self.scale / n
+        phi = ws.var(f"phi_{label.replace('/', '_')}", n * m, 0.0, np.inf, phi_scale / m,
+                     scale=phi_scale, role="friction_split")
         N = mech.beam_corner_forces_from_wrench(self.length, w[2], w[4])
-        # phi_ij = N_i lambda_ij: the hull of mechanics.cone_hull_residuals with N_i = 1
-        eq, _ = mech.cone_hull_residuals(ca.DM(self.corners), ca.DM.ones(n), self.mu, phi,
+        # phi_ij = mu N_i lambda_ij: the hull of mechanics.cone_hull_residuals with mu N_i = 1
+        eq, _ = mech.cone_hull_residuals(ca.DM(self.corners), ca.DM.ones(n), ca.DM(1.0), phi,
                                          ca.vertcat(w[0], w[1]), w[5], generators=m)
         ws.eq(f"{label}_hull", eq, k, scale=self.scale * ca.DM([1.0, 1.0, self.length]))
         used = ca.vertcat(*(ca.sum1(phi[i * m:(i + 1) * m]) for i in range(n)))
-        ws.ineq(f"{label}_corner", N - used, k, scale=self.scale / n)
+        ws.ineq(f"{label}_corner", (self.mu * N - used) / self.mu_scale, k,
+                scale=self.scale / n)
         half_w = 0.5 * self.width
         ws.ineq(f"{label}_tipping", ca.vertcat(half_w * w[2] - w[3], half_w * w[2] + w[3]), k,
                 scale=half_w * self.scale)
@@ -386,7 +402,8 @@ def footprint_joint(fr: Friction, scene, obj: Movable, support: str, X_WO: Pose,
     if fp.kind == "disc":
         model = PatchModel(mu, fp.radius, c, pair, scale)
     else:
-        model = ConeHullModel(mu, fp.corners(), fp.dims[0], fp.dims[1], pair, scale)
+        model = ConeHullModel(mu, fp.corners(), fp.dims[0], fp.dims[1], pair, scale,
+                              mu_scale=fr.nominal(obj.base_material, mat))
     return Joint(model, (support, obj.name), X_WO, label, f"{support} friction")
 
 

@@ -143,6 +143,10 @@ class NLPWorkspace:
         self.pairs.append((a, b, margin, keyframe))
 
 
+#: a constraint row or bound holds within this, in its own units (IPOPT's constr_viol_tol)
+FEASIBLE_ABS = 1e-7
+
+
 class _Stopper(ca.Callback):
     """IPOPT iteration callback (casadi nlpsol option ``iteration_callback``: a non-zero
     return stops the solver with ``User_Requested_Stop``). It stops the solve
@@ -188,7 +192,7 @@ class _Stopper(ca.Callback):
     STALL_WINDOW = 10
     STALL_RTOL = 1e-3
     PROGRESS_RTOL = 1e-2
-    FEASIBLE_ABS = 1e-7  # IPOPT's constr_viol_tol
+    FEASIBLE_ABS = FEASIBLE_ABS
     STUCK_WINDOW = 30
     STUCK_FACTOR = 0.5
     STUCK_ABS = 1e-3

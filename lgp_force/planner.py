@@ -34,7 +34,7 @@ from lgp_force.motion import (
     Payload,
     solve_motions,
 )
-from lgp_force.nlp import NLPWorkspace, PairScreen, SolveOptions, compile_nlp
+from lgp_force.nlp import FEASIBLE_ABS, NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
 from lgp_force.relaxation import (
@@ -44,6 +44,7 @@ from lgp_force.relaxation import (
     success_bound,
 )
 from lgp_force.robot import MAX_OPENING_M, load_panda
+from lgp_force.robust import log_success_expr
 from lgp_force.tasks import GraspKind
 from lgp_force.timing import polyline_times
 from lgp_force.translate import PAYLOAD_SLACK, STANDOFF, Chance, KeyframeTranslator
@@ -172,6 +173,8 @@ KF_ACTIVE_DISTANCE = 0.15
 #: Measured on the one-arm nut's medium weight (seeds 2, 4): phase 1 stalled at 101 and
 #: 174 iterations, 1.44 -> 1.04 s and 1.40 -> 1.19 s, P 0.9911 -> 0.9915, 0.9896 -> 0.9904
 ROBUST_PHASE1_MAX_ITER = 300
+#: IPOPT's iteration limit in ``tighten_needed_friction``
+TIGHTEN_MAX_ITER = 50
 #: a nominal phase 1's stall window (``_solve_phase``): iterations of a feasible objective
 #: changing by less than ``_Stopper.STALL_RTOL`` that end it
 PHASE1_STALL = 3
@@ -509,11 +512,14 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         if kin_start:  # every IK start failed: restart 0's seed, solved kinematically first
             x0 = _kinematic_start(comp1, x0, p1, deadline)
             nlps += 1
-        # nominal (a regulariser for objective), phase 1 stops once its feasible objective
+        # with a regulariser for objective (nominal, and --min-success: its success
+        # probability is a constraint, and the needed frictions are tightened after the
+        # solve, ``tighten_needed_friction``), phase 1 stops once its feasible objective
         # stalls for PHASE1_STALL iterations (measured on the vise cutting plans: feasible
         # from iteration 19-41, the objective then flat to 4 digits while IPOPT went on 6-11
-        # iterations); robustly the objective is the success probability, solved in full
-        robust = ctx.chance is not None
+        # iterations); for the most robust plan the objective is the success probability,
+        # solved in full
+        robust = most_robust
         res = _solve_phase(comp1, x0, p1, deadline,
                            stall_window=None if robust else PHASE1_STALL,
                            objective_is_result=robust)
@@ -543,7 +549,7 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             # not the most robust ones and freezing them would keep their probability
             # (measured on the nut's medium weight: P 0.978 frozen, 0.989 by the joint NLP,
             # of a bound of 0.996); a converged or stalled phase 1 is frozen as nominally
-            unfinished = robust and ctx.chance.min_success is None and \
+            unfinished = robust and \
                 res.stats.get("return_status") == "Maximum_Iterations_Exceeded"
             res = None if unfinished else _solve_phase(
                 comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen,
@@ -559,6 +565,11 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         build_s += t1 - t0
         solve_s += t2 - t1
         ok = res.ok
+        if ok and ctx.chance is not None and not most_robust:
+            # the needed frictions at the plan's real needs (the most robust plan's
+            # objective already pulls them there)
+            x = tighten_needed_friction(res.nlp, res.x, p)
+            res = replace(res, x=x, margins=res.nlp.term_margins(x, p))
         last = KeyframeSolution(ok, res.x, p, res.nlp, records, res.margins, res.reason,
                                 build_s, solve_s, nlps, comp.compile_s, phase1)
         _say(ctx, f"    restart {r} (phase {phase}): {res.stats['return_status']} in "
@@ -567,6 +578,57 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         if ok:
             return last
     return last
+
+
+def tighten_needed_friction(nlp, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``x`` with the needed frictions m_k (role ``needed_mu``) at the plan's real needs:
+    with every other variable fixed at ``x`` except the friction models' own split
+    variables (role ``friction_split``: a cone hull's friction components), a small NLP
+    maximises ``sum_k log P(mu_k >= m_k)`` over them, subject to every constraint row they
+    enter (built by evaluating the NLP's rows at ``x`` with those entries symbolic). Its
+    solution is taken only when each of those rows then holds to
+    ``nlp.FEASIBLE_ABS`` (or as well as at ``x``); else ``x`` is returned. So the
+    reported P(mu >= m_k) is the plan's own: every term is monotone in mu
+    (``chain.Friction``), the plan holds for mu >= m_k and, at the least such m_k, for no
+    smaller mu. Measured: a phase 1 stopped at its stall reported P 0.9507 for the
+    medium nut weight where the Monte-Carlo estimate was 0.9898."""
+    roles = nlp.ws.x_roles
+    pairs = nlp.ws.chance_pairs
+    if not pairs:
+        return x
+    free = np.zeros(x.size, dtype=bool)
+    for name, sl in nlp.x_slices.items():
+        if roles.get(name) in ("needed_mu", "friction_split"):
+            free[sl] = True
+    cols = np.flatnonzero(free)
+    ng = int(nlp.eval_g.size1_out(0))
+    rows = np.unique(nlp.jac_rows[np.isin(nlp.jac_cols, cols)])
+    rows = rows[rows < ng]  # distance rows do not depend on friction
+    z = ca.SX.sym("z", cols.size)
+    x_sx = ca.SX(ca.DM(x))
+    for i, c in enumerate(cols):
+        x_sx[int(c)] = z[i]
+    g = nlp.eval_g(x_sx, p)[0][rows.tolist()]
+    X = ca.vertcat(*nlp.ws.x)
+    log_p = ca.Function("log_p", [X], [sum((log_success_expr(spec, m)
+                                             for spec, m in pairs.values()), ca.SX(0))])
+    f = -log_p(nlp.x_scale * x_sx)
+    lbg, ubg = nlp.lbg[rows], nlp.ubg[rows]
+    solver = ca.nlpsol("tighten", "ipopt", {"x": z, "f": f, "g": g},
+                       {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                        "ipopt.max_iter": TIGHTEN_MAX_ITER, "ipopt.tol": 1e-10,
+                        "ipopt.constr_viol_tol": 1e-9, "ipopt.bound_relax_factor": 0.0})
+    sol = solver(x0=x[cols], lbx=nlp.lbx[cols], ubx=nlp.ubx[cols], lbg=lbg, ubg=ubg)
+    z_opt = np.array(sol["x"]).ravel()
+    x_new = x.copy()
+    x_new[cols] = np.clip(z_opt, nlp.lbx[cols], nlp.ubx[cols])
+
+    def violation(xv):
+        gv = np.array(nlp.eval_g(xv, p)[0]).ravel()[rows]
+        return np.where(np.isfinite(gv), np.maximum(lbg - gv, gv - ubg), np.inf)
+
+    allowed = np.maximum(violation(x), FEASIBLE_ABS)
+    return x_new if np.all(violation(x_new) <= allowed) else x
 
 
 def _holds(nlp, x, p) -> bool:

@@ -31,6 +31,13 @@ def _mc_agrees(plan: dict) -> None:
     assert mc.fraction >= p - 3 * max(mc.standard_error, 1e-4), (mc.fraction, p)
     # and not far above it either: the needed friction is where the plan's terms bind
     assert mc.fraction <= p + 3 * max(mc.standard_error, 1e-4) + 0.02, (mc.fraction, p)
+    # pair by pair: the friction the plan reports it needs is at least the least mu at
+    # which the Monte-Carlo check's own evaluation of its terms holds, and at most 3 %
+    # above it (a carried grasp keeps 2 % to spare: ``translate.PAYLOAD_SLACK``)
+    needs = {q.pair: q.needed for q in mc.pairs}
+    for q in plan["robust"]["pairs"]:
+        assert needs[q["pair"]] - 1e-6 <= q["needed_mu"] <= 1.03 * needs[q["pair"]] + 1e-6, (
+            q, needs[q["pair"]])
 
 
 @pytest.mark.parametrize("threshold,surface", [(0.5, "table"), (0.9, "blue_mat"),
