@@ -612,7 +612,7 @@ def tighten_needed_friction(nlp, x: np.ndarray, p: np.ndarray) -> np.ndarray:
     X = ca.vertcat(*nlp.ws.x)
     log_p = ca.Function("log_p", [X], [sum((log_success_expr(spec, m)
                                              for spec, m in pairs.values()), ca.SX(0))])
-    f = -log_p(nlp.x_scale * x_sx)
+    f = -log_p(x_sx)
     lbg, ubg = nlp.lbg[rows], nlp.ubg[rows]
     solver = ca.nlpsol("tighten", "ipopt", {"x": z, "f": f, "g": g},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
