@@ -6,7 +6,11 @@ every case (a JSON-ready dict with a unique ``"key"``) to a Dask cluster -- a
 machine, or the existing cluster at ``scheduler`` (``tcp://HOST:PORT``) -- and writes
 every result to ``out`` as soon as it finishes (the whole file rewritten atomically:
 ``{"meta": ..., "results": [...]}``). Cases whose key is already in ``out`` are not run
-again, so an interrupted sweep resumes where it stopped. A tqdm bar shows the progress.
+again, so an interrupted sweep resumes where it stopped -- but only results of the same
+code (``code_version``: the git commit, and a hash of any uncommitted change, in the
+file's meta): a file written by other code is set aside and the sweep starts afresh
+(measured: a rerun after two commits printed the old tables unchanged). A tqdm bar shows
+the progress.
 
 Timings stay comparable: each worker runs one task at a time with one thread, and every
 math library in it is pinned to one thread (``SINGLE_THREAD_ENV`` in the workers'
@@ -15,9 +19,11 @@ environment for a LocalCluster; ``pin_threads`` in the task itself for any clust
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
+import subprocess
 import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -43,6 +49,24 @@ def pin_threads() -> None:
     """Pin this process's math libraries to one thread (call at the start of a task; the
     variables also reach libraries that read them lazily)."""
     os.environ.update(SINGLE_THREAD_ENV)
+
+
+def code_version(path: str | None = None) -> str | None:
+    """The code a sweep runs: ``<commit>`` of the git tree at ``path`` (default: this
+    package's), ``<commit>+<sha1 of git diff HEAD>`` with uncommitted changes; None
+    outside git."""
+    path = path or os.path.dirname(os.path.abspath(__file__))
+
+    def git(*args):
+        return subprocess.run(["git", "-C", path, *args], capture_output=True, text=True,
+                              timeout=30, check=True).stdout
+
+    try:
+        head = git("rev-parse", "HEAD").strip()
+        diff = git("diff", "HEAD")
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+" + hashlib.sha1(diff.encode()).hexdigest()[:12] if diff else "")
 
 
 def load_results(out: str) -> dict:
@@ -78,6 +102,12 @@ def run_sweep(fn: Callable[[dict], dict], cases: Iterable[dict], *, out: str,
     if len(set(keys)) != len(keys):
         raise ValueError("case keys must be unique")
     doc = load_results(out)
+    code = code_version()
+    if doc["results"] and doc["meta"].get("code") != code:
+        logging.getLogger(__name__).warning(
+            "%s holds results of code %s, this is %s: starting afresh", out,
+            doc["meta"].get("code"), code)
+        doc = {"meta": {}, "results": []}
     done = {r["key"]: r for r in doc["results"] if r.get("key") in set(keys)}
     todo = [c for c in cases if c["key"] not in done]
     cluster = None
@@ -93,7 +123,7 @@ def run_sweep(fn: Callable[[dict], dict], cases: Iterable[dict], *, out: str,
         threads = max((w.get("nthreads", 1) for w in ws.values()), default=1)
         sweep = SweepInfo(client.scheduler.address, len(ws), threads, len(todo))
         doc["meta"] = {**(meta or {}), "scheduler": sweep.scheduler, "workers": sweep.workers,
-                       "threads_per_worker": sweep.threads_per_worker}
+                       "threads_per_worker": sweep.threads_per_worker, "code": code}
         _write(out, {"meta": doc["meta"], "results": list(done.values())})
         if warmup is not None and todo:
             client.run(warmup)
