@@ -689,6 +689,13 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue
+            if ctx.chance is not None and ctx.chance.min_success is not None and _holds(
+                    kf.nlp, tighten_needed_friction(kf.nlp, x0, kf.p), kf.p):
+                # ... with the needed frictions (and a hull's friction split) re-solved
+                # for the moved F, the chance constraint among their rows (measured on the
+                # robust bottle at P 0.99, seeds 1 and 8: the plan's needs tightened, the
+                # ends went to the re-solves, 0.44 and 0.73 s)
+                continue
             if _band_end_by_phase1(ctx, kf, rec.band_var, x0, lbx, ubx, deadline):
                 continue
             x, _ = kf.nlp.solve_warm(x0, kf.p, lbx=lbx, ubx=ubx, deadline=deadline)
