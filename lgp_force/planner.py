@@ -1290,7 +1290,7 @@ def skeleton_success_bound(ctx: Context, skeleton, *, steps: int = SUCCESS_BISEC
             p_forceful = min(p_forceful, p)
         else:
             p_carry *= p
-    return p_forceful * p_carry, "; ".join(why)
+    return p_forceful * p_carry, "; ".join(why) or "no uncertain friction bounds it below 1"
 
 
 def needed_friction(kf: KeyframeSolution) -> dict[str, float]:
