@@ -140,6 +140,10 @@ class ConeHullModel:
 
         "<label>_hull"    (f_x, f_y, tau_z) = sum_ij phi_ij (d_j, p_i x d_j)      [eq]
         "<label>_corner"  mu N_i - sum_j phi_ij >= 0                               [N]
+        "<label>_tipping" (W/2) f_z -+ tau_x >= 0 (the beam does not roll over a long
+                          edge; the equal split per end carries no tau_x)         [N m]
+
+    N_i >= 0 follows from the corner terms (phi >= 0).
 
     mu enters the corner rows alone, linearly, so a needed-friction variable (robust
     planning) multiplies no other variable: with mu on the hull rows instead (mu phi), the
@@ -148,11 +152,7 @@ class ConeHullModel:
     ``mu_scale`` (the pair's nominal mu) scales phi and divides the corner rows, so that
     at the nominal mu the scaled program is the one with mu on the hull rows (measured on
     the one-arm nut without it: phase 1 stopped elsewhere, and two of eight nominal
-    plans needed a phase-2 solve their approach poses had not, 0.5 -> 0.8 s)
-        "<label>_tipping" (W/2) f_z -+ tau_x >= 0 (the beam does not roll over a long
-                          edge; the equal split per end carries no tau_x)         [N m]
-
-    N_i >= 0 follows from the corner terms (phi >= 0)."""
+    plans needed a phase-2 solve their approach poses had not, 0.5 -> 0.8 s)."""
 
     mu: object
     corners: np.ndarray

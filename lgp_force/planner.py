@@ -519,10 +519,9 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         # from iteration 19-41, the objective then flat to 4 digits while IPOPT went on 6-11
         # iterations); for the most robust plan the objective is the success probability,
         # solved in full
-        robust = most_robust
         res = _solve_phase(comp1, x0, p1, deadline,
-                           stall_window=None if robust else PHASE1_STALL,
-                           objective_is_result=robust)
+                           stall_window=None if most_robust else PHASE1_STALL,
+                           objective_is_result=most_robust)
         if res.nlp is None:  # its solver could not be built in time: a time limit
             return None
         phase, comp, p, records = 1, comp1, p1, records_r
@@ -549,15 +548,15 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
             # not the most robust ones and freezing them would keep their probability
             # (measured on the nut's medium weight: P 0.978 frozen, 0.989 by the joint NLP,
             # of a bound of 0.996); a converged or stalled phase 1 is frozen as nominally
-            unfinished = robust and \
+            unfinished = most_robust and \
                 res.stats.get("return_status") == "Maximum_Iterations_Exceeded"
             res = None if unfinished else _solve_phase(
                 comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen,
-                objective_is_result=robust)
+                objective_is_result=most_robust)
             nlps += 0 if res is None else res.n_solves
             if (res is None or not res.ok) and time.perf_counter() < deadline:
                 res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM,
-                                   objective_is_result=robust)
+                                   objective_is_result=most_robust)
                 nlps += res.n_solves
             phase, comp, p, records = 2, comp2, p2, records2
             phase1 = _Phase1(phase1_nlp, p1, ws1, ws2, comp2.screen)
@@ -601,18 +600,17 @@ def tighten_needed_friction(nlp, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         if roles.get(name) in ("needed_mu", "friction_split"):
             free[sl] = True
     cols = np.flatnonzero(free)
-    ng = int(nlp.eval_g.size1_out(0))
     rows = np.unique(nlp.jac_rows[np.isin(nlp.jac_cols, cols)])
-    rows = rows[rows < ng]  # distance rows do not depend on friction
+    rows = rows[rows < nlp.n_smooth]  # distance rows do not depend on friction
     z = ca.SX.sym("z", cols.size)
     x_sx = ca.SX(ca.DM(x))
     for i, c in enumerate(cols):
         x_sx[int(c)] = z[i]
     g = nlp.eval_g(x_sx, p)[0][rows.tolist()]
-    X = ca.vertcat(*nlp.ws.x)
-    log_p = ca.Function("log_p", [X], [sum((log_success_expr(spec, m)
-                                             for spec, m in pairs.values()), ca.SX(0))])
-    f = -log_p(x_sx)
+    if "log_p" not in nlp.ws.cache:  # once per workspace: x -> sum_k log P_k
+        nlp.ws.cache["log_p"] = ca.Function("log_p", [ca.vertcat(*nlp.ws.x)], [sum(
+            (log_success_expr(spec, m) for spec, m in pairs.values()), ca.SX(0))])
+    f = -nlp.ws.cache["log_p"](x_sx)
     lbg, ubg = nlp.lbg[rows], nlp.ubg[rows]
     solver = ca.nlpsol("tighten", "ipopt", {"x": z, "f": f, "g": g},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -658,14 +656,6 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
     """
     out = {}
     roles = kf.nlp.ws.x_roles
-    # raised to their upper bounds in the plan moved to a band end: a firmer grip never
-    # hurts a grasp; nor, for the most robust plan (no chance constraint bounds it), a
-    # higher needed friction a friction term (each is monotone in mu, ``chain.Friction``;
-    # the band is the statics band, with each distribution's most favourable mu).
-    # Measured on the robust cutting board (seed 2): the plan with only F moved failed
-    # its friction terms, and the band's re-solves took 0.3 of its 0.67 s
-    raised = {"grip"} | ({"needed_mu"} if ctx.chance is not None and
-                         ctx.chance.min_success is None else set())
     for rec in kf.records:
         if rec.band_var is None:
             continue
@@ -684,17 +674,18 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
             lbx[sl] = ubx[sl] = F / kf.nlp.x_scale[sl]
             x0 = kf.x.copy()
             x0[sl] = F / kf.nlp.x_scale[sl]
-            for name, gsl in kf.nlp.x_slices.items():
-                if roles.get(name) in raised:
+            for name, gsl in kf.nlp.x_slices.items():  # a firmer grip never hurts a grasp
+                if roles.get(name) == "grip":
                     x0[gsl] = kf.nlp.ubx[gsl]
             if _holds(kf.nlp, x0, kf.p):  # the plan itself still holds with F moved there
                 continue
-            if ctx.chance is not None and ctx.chance.min_success is not None and _holds(
+            if ctx.chance is not None and _holds(
                     kf.nlp, tighten_needed_friction(kf.nlp, x0, kf.p), kf.p):
                 # ... with the needed frictions (and a hull's friction split) re-solved
-                # for the moved F, the chance constraint among their rows (measured on the
-                # robust bottle at P 0.99, seeds 1 and 8: the plan's needs tightened, the
-                # ends went to the re-solves, 0.44 and 0.73 s)
+                # for the moved F, a chance row among their rows: robustly the plan's needs
+                # are tight, so moving F fails a friction term (measured: the band's
+                # re-solves took 0.3 of the most robust cutting plan's 0.67 s, and up to
+                # 0.73 s at bottle P 0.99)
                 continue
             if _band_end_by_phase1(ctx, kf, rec.band_var, x0, lbx, ubx, deadline):
                 continue
