@@ -8,6 +8,6 @@
 from lgp_force import check
 from lgp_force.check import check_plan
 from lgp_force.plan import Plan, Status
-from lgp_force.planner import enumerate_strategies, solve
+from lgp_force.planner import Planner, enumerate_strategies, solve
 
-__all__ = ["Plan", "Status", "check", "check_plan", "enumerate_strategies", "solve"]
+__all__ = ["Plan", "Planner", "Status", "check", "check_plan", "enumerate_strategies", "solve"]

@@ -60,10 +60,13 @@ class ClearanceRules:
     closed_vises: frozenset = frozenset()
 
 
-def _is_symbolic(X) -> bool:
-    if isinstance(X, pin.SE3):
-        return False
-    return isinstance(X[0], ca.SX) and not (X[0].is_constant() and X[1].is_constant())
+def _pose_kind(ws, X) -> str:
+    """"moving" (the pose depends on the decision variables), "param" (on parameters
+    only: a template's start pose, fixed in every solve of it) or "fixed" (numbers)."""
+    if isinstance(X, pin.SE3) or not isinstance(X[0], ca.SX) or (
+            X[0].is_constant() and X[1].is_constant()):
+        return "fixed"
+    return "moving" if ws.depends_on_x(ca.vertcat(X[0], ca.vec(X[1]))) else "param"
 
 
 def _numeric(X) -> pin.SE3:
@@ -142,9 +145,13 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
     moving_obj: dict[str, None] = {}  # insertion-ordered (a set's order is the hash seed's)
     for oname, X in objects.items():
         names = []
-        symbolic = oname in moving_objects or _is_symbolic(X)
-        if symbolic:
+        kind = "moving" if oname in moving_objects else _pose_kind(ws, X)
+        # a pose of parameters only is a source too (its value is the solve's), but its
+        # pairs are those of a fixed body: it does not move within the NLP
+        symbolic = kind != "fixed"
+        if kind == "moving":
             moving_obj[oname] = None
+        if symbolic:
             src = f"{tag}/{oname}"
             pose = symbolic_pose_vector(*X)
         for part in scene.movable(oname).parts:

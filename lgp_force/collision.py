@@ -55,6 +55,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from lgp_force.buffered import BufferedFunction, triplets
 from lgp_force.geometry import Shape
 from lgp_force.kinematics import SymbolicKinematics
 from lgp_force.robot import RobotModel
@@ -296,14 +297,16 @@ class DistanceModel:
         nz = self.jacobian_nonzeros(poses)
         return np.array(ca.DM(self._jac_sparsity, nz).full())
 
-    def _fill_jacobian(self, poses: np.ndarray, w: Witnesses, out: np.ndarray) -> None:
-        self._ensure_jacobian_pattern()
-        """Write the witness-point Jacobian nonzeros into ``out`` (see module doc)."""
+    def pose_gradients(self, poses: np.ndarray, w: Witnesses):
+        """dd/dposes per side of every pair (module doc): for side "a" and side "b", the
+        mask of the pairs whose geometry on that side moves, their sources and the 12
+        values ``(dd/dp_S, dd/dvec(R_S))`` each (``dd/dp_S = +-n``, ``dd/dR[i, j] = +-n_i
+        r_j``)."""
         P = poses.reshape(-1, POSE_SIZE)
-        for mask, src, pts, sign, pos in (
-            (self._mask_a, self._pair_sa, w.p1, -1.0, self._pos_a_flat),
-            (self._mask_b, self._pair_sb, w.p2, 1.0, self._pos_b_flat),
-        ):
+        out = []
+        for side, src, pts, sign in (("a", self._pair_sa, w.p1, -1.0),
+                                     ("b", self._pair_sb, w.p2, 1.0)):
+            mask = src >= 0
             if not mask.any():
                 continue
             s = src[mask]
@@ -315,7 +318,14 @@ class DistanceModel:
             vals[:, :3] = n
             # dd/dR[i, j] = n_i r_j at vec index 3 + i + 3 j  ->  block [j, i] row-major
             vals[:, 3:] = np.einsum("ki,kj->kji", n, r).reshape(-1, 9)
-            out[pos] = vals.ravel()
+            out.append((side, mask, s, vals))
+        return out
+
+    def _fill_jacobian(self, poses: np.ndarray, w: Witnesses, out: np.ndarray) -> None:
+        """Write the witness-point Jacobian nonzeros into ``out`` (see module doc)."""
+        self._ensure_jacobian_pattern()
+        for side, _, _, vals in self.pose_gradients(poses, w):
+            out[self._pos_a_flat if side == "a" else self._pos_b_flat] = vals.ravel()
 
 
 class DistanceWorkspace:
@@ -560,17 +570,24 @@ class DistanceCallback(ca.Callback):
 
 
 class DecisionDistanceCallback(ca.Callback):
-    """All coal distances of an NLP as a function of the decision vector: ``x -> d``.
+    """All coal distances of an NLP as a function of the decision vector: ``(x[, p]) -> d``.
 
-    ``d = D(poses(x))`` with ``poses`` the SX source-pose function. The Jacobian is the
-    witness-point Jacobian composed with the SX pose Jacobian (chain rule,
-    ``dd/dq = n^T (J_p2 - J_p1)``, DESIGN section 5) and is itself declared to have a
-    structurally zero Jacobian, so IPOPT's exact Hessian of the Lagrangian contains only
-    the smooth SX terms (the distance curvature is dropped -- as in rai/KOMO's Gauss-Newton
-    treatment of collision features). Composing at the x level (instead of calling a
-    pose-level Callback inside the MX graph) keeps CasADi from building the second
-    derivatives of the forward kinematics of every collision source, which made solver
-    construction ~3x slower (measured: 3.4 s of a 5.3 s plan spent in ``nlpsol``).
+    ``d = D(poses(x, p))`` with ``poses`` the SX source-pose function (``p``: the NLP's
+    parameters, e.g. the objects' start poses of a template; a ``pose_fn`` of one input
+    gives a callback of one input). The Jacobian is the witness-point Jacobian composed
+    with the SX pose Jacobian (chain rule, ``dd/dq = n^T (J_p2 - J_p1)``, DESIGN section 5)
+    and is itself declared to have a structurally zero Jacobian, so IPOPT's exact Hessian
+    of the Lagrangian contains only the smooth SX terms (the distance curvature is dropped
+    -- as in rai/KOMO's Gauss-Newton treatment of collision features). Composing at the x
+    level (instead of calling a pose-level Callback inside the MX graph) keeps CasADi from
+    building the second derivatives of the forward kinematics of every collision source,
+    which made solver construction ~3x slower (measured: 3.4 s of a 5.3 s plan spent in
+    ``nlpsol``).
+
+    Evaluation goes through numpy buffers (``eval_buffer``, ``BufferedFunction``): no DM
+    is built per call. The Jacobian ``dd/dx`` is ``sum_sides v_side . dposes_side/dx`` per
+    pair (``DistanceModel.pose_gradients``), the pose Jacobian's nonzeros scattered into a
+    dense (12 nsources x nx) array once per evaluation.
     """
 
     def __init__(self, model: DistanceModel, pose_fn: ca.Function, nx: int,
@@ -578,33 +595,53 @@ class DecisionDistanceCallback(ca.Callback):
         ca.Callback.__init__(self)
         self.model = model
         self.ws = model.workspace()
-        self.pose_fn = pose_fn
         self.nx = nx
+        self.n_args = pose_fn.n_in()
+        self.n_p = pose_fn.numel_in(1) if self.n_args > 1 else 0
         if jac_pose_fn is None:  # d poses / dx; callers that recompile pass it in
-            xs = ca.SX.sym("x", nx)
-            jac_pose_fn = ca.Function("jac_poses", [xs], [ca.jacobian(pose_fn(xs), xs)])
+            syms = [ca.SX.sym(pose_fn.name_in(i), pose_fn.sparsity_in(i))
+                    for i in range(self.n_args)]
+            jac_pose_fn = ca.Function("jac_poses", syms,
+                                      [ca.jacobian(pose_fn(*syms), syms[0])])
+        self.pose_fn = pose_fn
         self.jac_pose_fn = jac_pose_fn
-        sp_pose = self.jac_pose_fn.sparsity_out(0)
+        self._poses = BufferedFunction(pose_fn, dense=True)
+        self._jac_poses = BufferedFunction(jac_pose_fn)
+        sp_pose = jac_pose_fn.sparsity_out(0)
+        self._jp_rows, self._jp_cols = triplets(sp_pose)
         ones = ca.DM(model.jacobian_sparsity, 1.0) @ ca.DM(sp_pose, 1.0)
         self.jac_sparsity = ones.sparsity()
+        self._jac_rows, self._jac_cols = triplets(self.jac_sparsity)
         self._keep: list = []
         self.construct("coal_distances_x", {})
 
     def get_n_in(self):
-        return 1
+        return self.n_args
 
     def get_n_out(self):
         return 1
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.nx, 1)
+        return ca.Sparsity.dense(self.nx if i == 0 else self.n_p, 1)
 
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.model.npairs, 1)
 
-    def eval(self, arg):
-        poses = np.array(self.pose_fn(arg[0])).ravel()
-        return [ca.DM(self.ws.evaluate(poses).d.copy())]
+    def has_eval_buffer(self):
+        return True
+
+    def _args(self, arg) -> list[np.ndarray]:
+        return [_buffer(arg[0], self.nx)] + ([_buffer(arg[1], self.n_p)]
+                                             if self.n_args > 1 else [])
+
+    def eval_buffer(self, arg, res):
+        out = np.frombuffer(res[0], dtype=np.float64, count=self.model.npairs)
+        out[:] = self.distances(*self._args(arg))
+        return 0
+
+    def distances(self, *args) -> np.ndarray:
+        """The signed distances [m] at ``(x[, p])`` (a view, valid until the next call)."""
+        return self.ws.evaluate(self._poses(*args)[0]).d
 
     def has_jac_sparsity(self, oind, iind):
         return True
@@ -612,14 +649,27 @@ class DecisionDistanceCallback(ca.Callback):
     def get_jac_sparsity(self, oind, iind, symmetric):
         # without it CasADi assumes a dense Jacobian and IPOPT's KKT system fills in
         # (casadi issue #1847; measured: 10 s of a 12 s motion solve in linear algebra)
+        if iind > 0:
+            return ca.Sparsity(self.model.npairs, self.n_p)
         return self.jac_sparsity
 
-    def jacobian_value(self, x) -> ca.DM:
-        poses = np.array(self.pose_fn(x)).ravel()
+    def jacobian_nonzeros(self, *args) -> np.ndarray:
+        """Nonzeros of dd/dx at ``(x[, p])`` in the CCS order of ``jac_sparsity``."""
+        m = self.model
+        poses = self._poses(*args)[0]
         w = self.ws.evaluate(poses)
-        nz = self.model.jacobian_nonzeros(poses, w)
-        J_cb = ca.DM(self.model.jacobian_sparsity, nz)
-        return ca.project(J_cb @ self.jac_pose_fn(x), self.jac_sparsity)
+        J_pose = np.zeros((m.npose, self.nx))
+        J_pose[self._jp_rows, self._jp_cols] = self._jac_poses(*args)[0]
+        J_pose = J_pose.reshape(m.nsources, POSE_SIZE, self.nx)
+        G = np.zeros((m.npairs, self.nx))
+        for _, mask, src, vals in m.pose_gradients(poses, w):
+            G[mask] += np.einsum("kc,kcn->kn", vals, J_pose[src])
+        return G[self._jac_rows, self._jac_cols]
+
+    def jacobian_value(self, *args) -> ca.DM:
+        """dd/dx at ``(x[, p])`` as a sparse DM (checks and tests)."""
+        return ca.DM(self.jac_sparsity, self.jacobian_nonzeros(
+            *(np.asarray(a, float).ravel() for a in args)))
 
     def has_jacobian(self):
         return True
@@ -631,7 +681,7 @@ class DecisionDistanceCallback(ca.Callback):
 
 
 class DistanceJacobianX(_ZeroJacobian, ca.Callback):
-    """``(x, out_d) -> dd/dx``; its own Jacobian is structurally zero."""
+    """``(x[, p], out_d) -> dd/dx[, dd/dp = 0]``; its own Jacobian is structurally zero."""
 
     def __init__(self, name: str, parent: DecisionDistanceCallback):
         ca.Callback.__init__(self)
@@ -640,23 +690,31 @@ class DistanceJacobianX(_ZeroJacobian, ca.Callback):
         self.construct(name, {})
 
     def get_n_in(self):
-        return 2
+        return self.parent.n_args + 1
 
     def get_n_out(self):
-        return 1
+        return self.parent.n_args
 
     def get_sparsity_in(self, i):
+        par = self.parent
         if i == 0:
-            return ca.Sparsity.dense(self.parent.nx, 1)
-        return ca.Sparsity(self.parent.model.npairs, 1)
+            return ca.Sparsity.dense(par.nx, 1)
+        if i < par.n_args:
+            return ca.Sparsity.dense(par.n_p, 1)
+        return ca.Sparsity(par.model.npairs, 1)  # nominal output d: not used
 
     def get_sparsity_out(self, i):
-        return self.parent.jac_sparsity
+        par = self.parent
+        return par.jac_sparsity if i == 0 else ca.Sparsity(par.model.npairs, par.n_p)
 
-    def eval(self, arg):
-        return [self.parent.jacobian_value(arg[0])]
+    def has_eval_buffer(self):
+        return True
 
-
+    def eval_buffer(self, arg, res):
+        par = self.parent
+        out = np.frombuffer(res[0], dtype=np.float64, count=par.jac_sparsity.nnz())
+        out[:] = par.jacobian_nonzeros(*par._args(arg))
+        return 0
 
 
 # ------------------------------------------------------------------- robot helpers

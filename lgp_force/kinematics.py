@@ -161,10 +161,11 @@ class SymbolicKinematics:
                 ["q"], ["p_WF", "R_WF", "J_WF", "g"])
         return self._cache[key]
 
-    def function(self, key: tuple, build) -> ca.Function:
-        """``build(q)`` (a Function of the configuration symbol ``self.q``), built once and
-        kept under ``key`` (hashable): callers' functions of q, such as a carried payload's
-        terms, are built once per robot like this module's own."""
+    def function(self, key: tuple, build):
+        """``build(q)`` (a Function of the configuration symbol ``self.q``, or what is
+        made of one, e.g. its ``BufferedFunction``), built once and kept under ``key``
+        (hashable): callers' functions of q, such as a carried payload's terms, are built
+        once per robot like this module's own."""
         key = ("user", key)
         if key not in self._cache:
             self._cache[key] = build(self.q)

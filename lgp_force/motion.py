@@ -37,8 +37,8 @@ import numpy as np
 import pinocchio as pin
 
 from lgp_force import mechanics as mech
+from lgp_force.buffered import BufferedFunction
 from lgp_force.clearance import ArmConfig, ClearanceRules, add_clearance
-from lgp_force.collision import se3_to_vector
 from lgp_force.frames import compose, const, in_frame, move_wrench
 from lgp_force.ik import solve_ik
 from lgp_force.kinematics import GRAVITY_W
@@ -323,8 +323,8 @@ def _on_polyline(Q: np.ndarray, n: int) -> list[np.ndarray]:
     return out
 
 
-def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline
-            ) -> tuple[np.ndarray, float] | None:
+def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline,
+            memo: dict | None = None) -> tuple[np.ndarray, float] | None:
     """A settled lifted path for motion ``m`` (its straight joint line is not settled),
     with its least clearance beyond the margin; None if no lift of ``LIFTS`` settles it.
     Each lift is straight joint lines, checked numerically with the motion's own terms
@@ -340,13 +340,14 @@ def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline
         total = float(np.sum(_maxnorm_segments(Q)))
         n = max(segment_count(spec), int(np.ceil(total / (MAX_STEP * 0.98))))
         inner = _on_polyline(Q, n)
-        d = _numeric_check(problem, robots, kin, spec, inner)
+        d = _numeric_check(problem, robots, kin, spec, inner, memo)
         if d is not None:
             return np.vstack([spec.q_start, *inner, spec.q_end]), d
     return None
 
 
-def _numeric_check(problem, robots, kin, spec: MotionSpec, inner: list) -> float | None:
+def _numeric_check(problem, robots, kin, spec: MotionSpec, inner: list,
+                   memo: dict | None = None) -> float | None:
     """Whether the motion through the interior waypoints ``inner`` satisfies every term
     its NLP (``_build_motions``) would have there, with numbers: at each waypoint the
     joint bounds (1e-3 inside), the TCP on its line with the end's orientation (approach /
@@ -358,8 +359,10 @@ def _numeric_check(problem, robots, kin, spec: MotionSpec, inner: list) -> float
     return it); a lifted one is a valid path, not the shortest.
 
     The pairs are those of one ``add_clearance`` (the moving arm and what it carries
-    moving), screened at each point with its poses by one Pinocchio forward kinematics
-    (``PairScreen`` with a pose function): no workspace per point."""
+    moving), built once per motion (``memo``: the motion's key -> its pair screen) and
+    screened at every point at once (``PairScreen.least_clearance_poses``) with the
+    sources' poses from the arm's symbolic forward kinematics, evaluated into numpy
+    buffers (``BufferedFunction``): no workspace or DM per point."""
     rm = robots[spec.robot]
     path = np.vstack([spec.q_start, *inner, spec.q_end])
     n = len(path) - 1
@@ -369,46 +372,60 @@ def _numeric_check(problem, robots, kin, spec: MotionSpec, inner: list) -> float
     Q = path[1:-1]
     if np.any(Q - (rm.q_lower + 1e-3) < 0.0) or np.any((rm.q_upper - 1e-3) - Q < 0.0):
         return None
-    data = rm.model.createData()
-    ee = rm.frame_id(rm.ee_frame)
+    screen, frames, fk = _clearance_screen(problem, robots, kin, spec, memo)
+    points = np.vstack([Q, 0.5 * (path[:-1] + path[1:])])
+    poses = np.empty((len(points), 12 * len(frames)))
+    for i, q in enumerate(points):
+        poses[i] = fk(q)[0]
+    P = poses.reshape(len(points), -1, 12)
+    p_T, R_T = P[:, -1, :3], P[:, -1, 3:].reshape(-1, 3, 3).transpose(0, 2, 1)
     if spec.line:
         X_a, X_b = _tcp(rm, spec.q_start), _tcp(rm, spec.q_end)
-        for t, q in enumerate(Q, start=1):
-            pin.framesForwardKinematics(rm.model, data, q)
-            dp, skew = _line_residuals(data.oMf[ee].translation, data.oMf[ee].rotation, t,
-                                       n, X_a, X_b)
+        for t in range(1, n):
+            dp, skew = _line_residuals(p_T[t - 1], R_T[t - 1], t, n, X_a, X_b)
             if np.max(np.abs(dp)) > 1e-9 or np.max(np.abs(skew)) > 1e-9:
                 return None
     if spec.payload is not None:
-        fn = _payload_function(rm, kin[spec.robot], spec.payload)
+        key = ("payload_buffered", rm.ee_frame, spec.payload)
+        fn = kin[spec.robot].function(key, lambda _q: BufferedFunction(
+            _payload_function(rm, kin[spec.robot], spec.payload), dense=True))
         for q in Q:
-            if min(float(np.min(np.array(v))) for v in fn(q)) < 0.0:
+            if min(float(np.min(v)) for v in fn(q)) < 0.0:
                 return None
-    # the clearance: one layout, the moving arm's frames and the carried object as sources
+    src = poses[:, :-12]  # the capsule frames (the TCP last)
+    if spec.carried is not None:  # the carried object rides on the TCP: X_WO = X_WT X_TO
+        X_TO = spec.X_TO
+        p_O = p_T + np.einsum("sij,j->si", R_T, X_TO.translation)
+        R_O = R_T @ X_TO.rotation
+        src = np.hstack([src, p_O, R_O.transpose(0, 2, 1).reshape(-1, 9)])
+    least = screen.least_clearance_poses(src, ACTIVE_DISTANCE)
+    return None if least < 0.0 else least
+
+
+def _clearance_screen(problem, robots, kin, spec: MotionSpec, memo: dict | None):
+    """The pair screen of ``spec``'s clearance (one ``add_clearance`` with the moving arm
+    and what it carries as sources), its capsule frames plus the TCP, and their forward
+    kinematics into numpy buffers; kept in ``memo`` under the motion's key."""
+    key = id(spec)
+    if memo is not None and key in memo and memo[key][0] is spec:
+        return memo[key][1]
+    rm = robots[spec.robot]
     ws = NLPWorkspace()
-    _place(ws, "w", 0, problem, robots, kin, spec, path[1] if n > 1 else path[0])
+    _place(ws, "w", 0, problem, robots, kin, spec, spec.q_start)
     frames = list(dict.fromkeys(rm.capsule_mount(c, spec.opening)[0] for c in rm.capsules))
     expected = [f"w/{spec.robot}/{f}" for f in frames] + (
         [f"w/{spec.carried}"] if spec.carried is not None else [])
     if list(ws.source_exprs) != expected:
         raise AssertionError(f"motion clearance sources {list(ws.source_exprs)} are not "
                              f"{expected}")
-    fids = [rm.frame_id(f) for f in frames]
-
-    def poses(q):
-        pin.framesForwardKinematics(rm.model, data, q)
-        out = [se3_to_vector(data.oMf[i]) for i in fids]
-        if spec.carried is not None:
-            out.append(se3_to_vector(data.oMf[ee] * spec.X_TO))
-        return np.concatenate(out)
-
-    screen = PairScreen(ws, pose_fn=poses)
-    least = np.inf
-    for q in [*Q, *(0.5 * (path[:-1] + path[1:]))]:
-        if screen.violated_indices(q, tol=0.0).size:
-            return None
-        least = min(least, screen.least_clearance(q, ACTIVE_DISTANCE))
-    return least
+    tup = tuple(frames) + (rm.ee_frame,)
+    k = kin[spec.robot]
+    fk = k.function(("frames_buffered", tup),
+                    lambda _q: BufferedFunction(k.frames_fk(tup), dense=True))
+    out = (PairScreen(ws, pose_fn=lambda x: x), tup, fk)
+    if memo is not None:
+        memo[key] = (spec, out)
+    return out
 
 
 def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
@@ -433,6 +450,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     # every motion's warm start checked numerically first: only the motions it does not
     # settle get variables, terms and an NLP (a motion the dense check split must move)
     starts, fixed_paths, settled = {}, {}, set()
+    memo: dict = {}  # motion -> its clearance screen (``_numeric_check``)
     d_settled = np.inf  # the settled motions' least clearance beyond the margin
     for m, spec in enumerate(specs):
         if time.perf_counter() > deadline:
@@ -440,7 +458,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         starts[m] = _straight_start(robots[spec.robot], spec,
                                     segment_count(spec, split.get(m, 0)))
         d = None if split.get(m, 0) else _numeric_check(problem, robots, kin, spec,
-                                                         starts[m])
+                                                         starts[m], memo)
         if d is not None:
             settled.add(m)
             fixed_paths[m] = np.vstack([spec.q_start, *starts[m], spec.q_end])
@@ -450,7 +468,7 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     # object it had just released or lifted out of the vise); settled, it needs no NLP
     for m, spec in enumerate(specs):
         if m not in settled and not spec.line and not split.get(m, 0):
-            got = _lifted(problem, robots, kin, specs, m, deadline)
+            got = _lifted(problem, robots, kin, specs, m, deadline, memo)
             if got is not None:
                 fixed_paths[m], d_m = got
                 settled.add(m)

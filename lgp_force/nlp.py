@@ -22,6 +22,7 @@ import casadi as ca
 import coal
 import numpy as np
 
+from lgp_force.buffered import BufferedFunction
 from lgp_force.collision import (
     CollisionObject,
     DecisionDistanceCallback,
@@ -29,6 +30,8 @@ from lgp_force.collision import (
     DistanceModel,
 )
 
+#: the name prefix of a pose parameter (``NLPWorkspace.param_pose``)
+POSE_PARAM = "X_W_"
 #: a warm-started re-solve (e.g. a push band's end) converges in a few iterations or not at
 #: all near the previous solution: past this many it counts as not verified
 WARM_MAX_ITER = 40
@@ -93,13 +96,30 @@ class NLPWorkspace:
         self.x0.append(np.broadcast_to(np.asarray(x0, float) / scale, (n,)).copy())
         return v if scale == 1.0 else scale * v
 
-    def param(self, name: str) -> ca.SX:
+    def param(self, name: str, n: int = 1) -> ca.SX:
+        """The parameter ``name`` (``n`` entries), created on first use: a number the NLP
+        is built for symbolically and solved for at a value (``planner.param_values``)."""
         if name in self.p_names:
             return self.p[self.p_names.index(name)]
-        s = ca.SX.sym(name)
+        s = ca.SX.sym(name, n)
         self.p.append(s)
         self.p_names.append(name)
         return s
+
+    def param_pose(self, name: str) -> tuple[ca.SX, ca.SX]:
+        """The pose parameter ``X_W_<name>`` as ``(p_W, R_W)``: 12 entries ``[p; vec(R)]``
+        (``vec`` column-major, as ``collision.pose_to_vector``), e.g. a movable's start
+        pose in a template built once for every start pose."""
+        v = self.param(f"{POSE_PARAM}{name}", 12)
+        return v[0:3], ca.reshape(v[3:12], 3, 3)
+
+    def depends_on_x(self, expr) -> bool:
+        """Whether the SX ``expr`` depends on a decision variable (not only on parameters
+        and constants)."""
+        expr = ca.SX(expr)
+        if expr.is_constant() or not self.x:
+            return False
+        return any(ca.depends_on(expr, v) for v in self.x)
 
     # ------------------------------------------------------------ constraints
     @contextmanager
@@ -350,7 +370,7 @@ class CompiledNLP:
     lbg: np.ndarray
     ubg: np.ndarray
     eval_g: ca.Function  # (x, p) -> (g_smooth, g_scale)
-    eval_d: object  # (x) -> distances (numpy), or None without pairs
+    eval_d: object  # (x, p) -> distances (numpy), or None without pairs
     distance_model: DistanceModel | None
     n_smooth: int
     x_slices: dict[str, slice]
@@ -363,6 +383,7 @@ class CompiledNLP:
     _built: list = field(default_factory=list, repr=False)
     _warm: list = field(default_factory=list, repr=False)
     _near: list = field(default_factory=list, repr=False)
+    _rewarm: list = field(default_factory=list, repr=False)
     solver_build_s: float = 0.0  # how long building the solver took (0 until it is built)
 
     @property
@@ -422,6 +443,44 @@ class CompiledNLP:
                 self._near.append(ca.nlpsol("near", "ipopt", self.problem, opts))
             solver = self._near[0]
         sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = self.callbacks[-1].named(solver.stats())
+        self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
+                     "lam_g": np.array(sol["lam_g"]).ravel()}
+        return self.callbacks[-1].returned_x(np.array(sol["x"]).ravel()), stats
+
+    def solve_from(self, x0: np.ndarray, p: np.ndarray, previous: CompiledNLP, *,
+                   deadline: float = np.inf, stall_window: int | None = None,
+                   objective_is_result: bool = False):
+        """Re-solve from ``previous``'s solution ``x0`` with IPOPT's warm start: its
+        multipliers carried over row by row (the smooth rows are the same; a distance
+        pair's by its names; a pair new here starts at 0), a small monotone barrier and no
+        push off the bounds, so the point IPOPT starts from is ``x0`` itself. Meant for the
+        broad phase's re-solve with the pairs the last solution brought close (measured
+        on the two-arm bottle: restarted cold, such re-solves took 48-67 iterations to
+        clear a link of the vise jaws by a few millimetres)."""
+        if not self._rewarm:
+            opts = dict(self.options)
+            opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                         "ipopt.warm_start_bound_push": 1e-9,
+                         "ipopt.warm_start_mult_bound_push": 1e-9,
+                         "ipopt.mu_strategy": "monotone"})
+            self._rewarm.append(ca.nlpsol("rewarm", "ipopt", self.problem, opts))
+        lam_g = np.zeros(self.lbg.size)
+        old = previous.last.get("lam_g")
+        if old is not None and old.size == previous.lbg.size:
+            lam_g[:self.n_smooth] = old[:previous.n_smooth]
+            index = {(a, b): i for i, (a, b, _, _) in enumerate(previous.pairs)}
+            for j, (a, b, _, _) in enumerate(self.pairs):
+                i = index.get((a, b))
+                if i is not None:
+                    lam_g[self.n_smooth + j] = old[previous.n_smooth + i]
+        lam_x = previous.last.get("lam_x", np.zeros(self.lbx.size))
+        solver = self._rewarm[0]
+        self.callbacks[-1].arm(deadline, self.lbx, self.ubx, self.lbg, self.ubg,
+                               stall_window=stall_window,
+                               objective_is_result=objective_is_result)
+        sol = solver(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg,
+                     lam_x0=lam_x, lam_g0=lam_g)
         stats = self.callbacks[-1].named(solver.stats())
         self.last = {"lam_x": np.array(sol["lam_x"]).ravel(),
                      "lam_g": np.array(sol["lam_g"]).ravel()}
@@ -488,7 +547,7 @@ class CompiledNLP:
         g = np.array(self.eval_g(x, p)[0]).ravel()
         if self.eval_d is None:
             return g
-        return np.concatenate([g, np.asarray(self.eval_d(x)).ravel()])
+        return np.concatenate([g, np.asarray(self.eval_d(x, p)).ravel()])
 
     def holds(self, x: np.ndarray, p: np.ndarray, *, lbg=None, ubg=None,
               tol: float = _Stopper.FEASIBLE_ABS) -> bool:
@@ -509,7 +568,7 @@ class CompiledNLP:
         g, scale = (np.array(v).ravel() for v in self.eval_g(x, p))
         out = smooth_margins(self.ws.terms, g, scale)
         if self.eval_d is not None:
-            d = np.array(self.eval_d(x)).ravel()
+            d = np.array(self.eval_d(x, p)).ravel()
             for k, (a, b, margin, kf) in enumerate(self.pairs):
                 out.append((TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf),
                             np.array([d[k] - margin])))
@@ -534,18 +593,31 @@ def smooth_margins(terms: list[TermInfo], g: np.ndarray, scale: np.ndarray
 
 
 def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
-    """The stacked poses of every collision source of ``ws``: the Function ``x -> poses``
-    and its SX expression, built once per set of sources (cached in ``ws.cache``; shared by
-    the pair screen and every compile)."""
+    """The stacked poses of every collision source of ``ws``: the Function ``(x, p) ->
+    poses`` and its SX expression, built once per set of sources (cached in ``ws.cache``;
+    shared by the pair screen and every compile). ``p``: the workspace's parameters (a
+    template's objects' start poses enter the sources' poses)."""
     sources = list(ws.source_exprs)
     x_sx = ca.vertcat(*ws.x) if ws.x else ca.SX(0, 1)
-    key = ("poses", len(sources), x_sx.numel())
+    p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+    key = ("poses", len(sources), x_sx.numel(), p_sx.numel())
     if ws.cache.get("poses_key") != key:
         pose_sx = ca.vertcat(*[ca.SX(ws.source_exprs[s]) for s in sources]) if sources \
             else ca.SX(0, 1)
         ws.cache.update(poses_key=key, jac_poses=None, poses=(
-            ca.Function("source_poses", [x_sx], [pose_sx], ["x"], ["poses"]), pose_sx))
+            ca.Function("source_poses", [x_sx, p_sx], [pose_sx], ["x", "p"], ["poses"]),
+            pose_sx))
     return ws.cache["poses"]
+
+
+def _jacobian_sparsity(ws: NLPWorkspace, expr, x_sx, what: str = "g") -> ca.Sparsity:
+    """``casadi.jacobian_sparsity(expr, x)``, once per workspace, expression kind and size
+    (a template's NLPs per active pair set share it)."""
+    key = ("jac_sp", what, expr.numel(), x_sx.numel())
+    memo = ws.cache.setdefault("jac_sparsity", {})
+    if key not in memo:
+        memo[key] = ca.jacobian_sparsity(expr, x_sx)
+    return memo[key]
 
 
 def _common_subexpressions(ws: NLPWorkspace, g_sx) -> ca.SX:
@@ -593,7 +665,7 @@ def _first_derivatives(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, cal
         cb = callbacks[0]
         jd = DistanceJacobianX("jac_distances", cb)
         callbacks.append(jd)
-        J = ca.vertcat(J, jd(X, ca.MX(cb.model.npairs, 1)))
+        J = ca.vertcat(J, jd(X, P, ca.MX(cb.model.npairs, 1))[0])
     return {"grad_f": grad,
             "jac_g": ca.Function("nlp_jac_g", [X, P], [g_mx, J], ["x", "p"], ["g", "jac_g_x"])}
 
@@ -606,7 +678,11 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
     s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
     f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
         (w * e for _, e, w in ws.objective), ca.SX(0))
-    eval_g = ca.Function("terms", [x_sx, p_sx], [g_sx, s_sx], ["x", "p"], ["g", "scale"])
+    key = ("terms", g_sx.numel(), x_sx.numel(), p_sx.numel())
+    if ws.cache.get("terms_key") != key:  # once per workspace (its NLPs per pair set share it)
+        ws.cache.update(terms_key=key, terms=ca.Function(
+            "terms", [x_sx, p_sx], [g_sx, s_sx], ["x", "p"], ["g", "scale"]))
+    eval_g = ws.cache["terms"]
     lbg, ubg = [], []
     for t in ws.terms:
         lbg.append(np.zeros(t.size))
@@ -620,19 +696,20 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
                                sources)
         pose_fn, pose_sx = source_poses(ws)
         d_ws = dmodel.workspace()
+        poses = BufferedFunction(pose_fn, dense=True)
 
-        def eval_d(x, pose_fn=pose_fn, d_ws=d_ws):
-            return d_ws.evaluate(np.array(pose_fn(x)).ravel()).d.copy()
+        def eval_d(x, p, poses=poses, d_ws=d_ws):
+            return d_ws.evaluate(poses(x, p)[0]).d.copy()
 
         margins = np.array([m for _, _, m, _ in ws.pairs])
         lbg.append(margins)
         ubg.append(np.full(len(margins), np.inf))
     # the pattern of dg/dx (smooth rows, then distances: a pair depends on its sources'
     # variables), without building the derivatives themselves
-    sp = ca.jacobian_sparsity(g_sx, x_sx)
+    sp = _jacobian_sparsity(ws, g_sx, x_sx)
     if dmodel is not None:
         sp = ca.vertcat(sp, (ca.DM(dmodel.jacobian_sparsity, 1.0) @ ca.DM(
-            ca.jacobian_sparsity(pose_sx, x_sx), 1.0)).sparsity())
+            _jacobian_sparsity(ws, pose_sx, x_sx, "poses"), 1.0)).sparsity())
     rows, cols = (np.array(v, int) for v in sp.get_triplet())
 
     def build() -> _Solver:
@@ -644,12 +721,12 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         callbacks: list = []
         if dmodel is not None:
             if ws.cache.get("jac_poses") is None:
-                ws.cache["jac_poses"] = ca.Function("jac_poses", [x_sx],
+                ws.cache["jac_poses"] = ca.Function("jac_poses", [x_sx, p_sx],
                                                     [ca.jacobian(pose_sx, x_sx)])
             cb = DecisionDistanceCallback(dmodel, ws.cache["poses"][0], x_sx.numel(),
                                           ws.cache["jac_poses"])
             callbacks.append(cb)
-            g_mx = ca.vertcat(g_mx, cb(X))
+            g_mx = ca.vertcat(g_mx, cb(X, P))
         nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
         opts = {
             # the Hessian of the Lagrangian, built in SX (~4x faster to construct than
@@ -725,11 +802,15 @@ class PairScreen:
     per workspace; the source-pose Function is built once. ``pose_fn``: ``x -> poses`` of
     the workspace's sources instead of that Function (a numeric check's poses by
     Pinocchio at each point); its pairs are kept as they are (duplicates only repeat a
-    distance: the least margin they leave is the same).
+    distance: the least margin they leave is the same). ``p``: the workspace's parameter
+    values the poses are evaluated with (``bind`` sets them for another instance of a
+    template: the screen is the template's, its parameters the solve's).
     """
 
-    def __init__(self, ws: NLPWorkspace, *, pose_fn=None):
+    def __init__(self, ws: NLPWorkspace, *, pose_fn=None, p=None):
         self.ws = ws
+        n_p = int(sum(v.numel() for v in ws.p))
+        self.p = np.zeros(n_p) if p is None else np.asarray(p, float).ravel()
         self.pairs = list(ws.pairs)
         self.sources = list(ws.source_exprs)
         geoms = list(ws.geometries.values())
@@ -742,8 +823,14 @@ class PairScreen:
         self._ga = np.array([gindex[a] for a, _, _, _ in self.pairs], dtype=int)
         self._gb = np.array([gindex[b] for _, b, _, _ in self.pairs], dtype=int)
         self.margins = np.array([m for _, _, m, _ in self.pairs])
-        self._pose = source_poses(ws)[0] if pose_fn is None else pose_fn
+        if pose_fn is None:
+            buffered = BufferedFunction(source_poses(ws)[0], dense=True)
+            self._pose = lambda x: buffered(x, self.p)[0]
+        else:
+            self._pose = pose_fn
         self._R_SG = np.array([g.X_SG.rotation for g in geoms]).reshape(-1, 3, 3)
+        # world-fixed geometries' rotations in W (a moving one's is set per point)
+        self._R_SG_world = np.where((self._src < 0)[:, None, None], self._R_SG, np.eye(3))
         self._cg = [g.coal_geometry() for g in geoms]
         self._coal: dict[int, object] = {}  # pair index -> its coal distance functor
         self._req = coal.DistanceRequest()
@@ -768,7 +855,12 @@ class PairScreen:
             return
         rng = np.random.default_rng(0)
         x0 = np.concatenate([np.ravel(v) for v in self.ws.x0]) if self.ws.x0 else np.zeros(0)
-        c, R, _ = self._bounds(x0 + rng.uniform(-0.5, 0.5, x0.size))
+        p = self.p
+        self.p = p + rng.uniform(-0.5, 0.5, p.size)  # any parameters: a generic point
+        try:
+            c, R, _ = self._bounds(x0 + rng.uniform(-0.5, 0.5, x0.size))
+        finally:
+            self.p = p
         shapes: dict[tuple, int] = {}
         sid = np.array([shapes.setdefault(_shape_key(g), len(shapes)) for g in self._cg])
         # one id per body (shape, position, orientation); one key per unordered pair of ids
@@ -789,8 +881,12 @@ class PairScreen:
         self.pairs = [self.pairs[i] for i in keep]
         self._ga, self._gb, self.margins = self._ga[keep], self._gb[keep], self.margins[keep]
 
+    def bind(self, p) -> None:
+        """Evaluate the sources' poses with the parameter values ``p`` from now on."""
+        self.p = np.asarray(p, float).ravel()
+
     def _centres(self, x):
-        poses = np.array(self._pose(x)).ravel()
+        poses = np.asarray(self._pose(x), float).ravel()
         P = poses.reshape(-1, 12)
         c = self._p_SG.copy()  # world-fixed: X_SG is the pose in W
         mv = self._src >= 0
@@ -826,6 +922,53 @@ class PairScreen:
                 break
             best = min(best, self._exact(i, c, R, tf) - m[i])
         return best
+
+    def least_clearance_poses(self, poses: np.ndarray, cutoff: float) -> float:
+        """``min`` over the rows of ``poses`` (S, 12 nsources: the sources' stacked poses at
+        S points, e.g. a motion's waypoints and midpoints) of ``least_clearance`` at that
+        point: one vectorised bound for all points and pairs, coal only while a pair's bound
+        at a point could still set the minimum (in increasing order of bound minus
+        margin). Below zero: some pair is below its margin at some point."""
+        P = np.asarray(poses, float).reshape(len(poses), -1, 12)
+        S, G = P.shape[0], len(self._geoms)
+        c = np.broadcast_to(self._p_SG, (S, G, 3)).copy()
+        R = np.broadcast_to(self._R_SG_world, (S, G, 3, 3)).copy()
+        mv = self._src >= 0
+        if mv.any():
+            src = self._src[mv]
+            R_WS = P[:, src, 3:].reshape(S, -1, 3, 3).transpose(0, 1, 3, 2)
+            c[:, mv] = P[:, src, :3] + np.einsum("skij,kj->ski", R_WS, self._p_SG[mv])
+            R[:, mv] = R_WS @ self._R_SG[mv]
+        lb = np.linalg.norm(c[:, self._ga] - c[:, self._gb], axis=2) - \
+            self._rad[self._ga] - self._rad[self._gb]
+        slack = lb - self.margins
+        near = lb < cutoff
+        best = float(np.min(slack[~near], initial=np.inf))
+        idx = np.flatnonzero(near)
+        order = idx[np.argsort(slack.ravel()[idx], kind="stable")]
+        tf: dict = {}
+        n_pairs = lb.shape[1]
+        for flat in order.tolist():
+            s_, i = divmod(flat, n_pairs)
+            if slack[s_, i] >= best:
+                break
+            best = min(best, self._exact_at(i, s_, c[s_], R[s_], tf) - self.margins[i])
+        return best
+
+    def _exact_at(self, i: int, s: int, c, R, tf: dict) -> float:
+        """``_exact`` at point ``s`` of a batch (``tf`` keyed by (point, geometry))."""
+        fn = self._coal.get(i)
+        ga, gb = int(self._ga[i]), int(self._gb[i])
+        if fn is None:
+            fn = self._coal[i] = coal.ComputeDistance(self._cg[ga], self._cg[gb])
+        ta = tf.get((s, ga))
+        if ta is None:
+            ta = tf[(s, ga)] = coal.Transform3s(R[ga], c[ga])
+        tb = tf.get((s, gb))
+        if tb is None:
+            tb = tf[(s, gb)] = coal.Transform3s(R[gb], c[gb])
+        self._res.clear()
+        return float(fn(ta, tb, self._req, self._res))
 
     def _bounds(self, x):
         c, poses = self._centres(x)

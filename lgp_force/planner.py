@@ -37,10 +37,11 @@ from lgp_force.motion import (
 from lgp_force.nlp import FEASIBLE_ABS, NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
+from lgp_force.problem import family_key
 from lgp_force.relaxation import (
     SUCCESS_BISECTIONS,
     check_action,
-    mu_values,
+    param_values,
     success_bound,
 )
 from lgp_force.robot import MAX_OPENING_M, load_panda
@@ -54,15 +55,14 @@ FEAS_TOL = 1e-5  # normalised margin tolerance for "holds"
 
 
 @dataclass
-class Context:
-    """Per-problem cache of robots, kinematics and relaxation results (Data side)."""
+class Family:
+    """What the solves of one problem family share (``Planner``; ``problem.family_key``:
+    problems that differ only in the movables' start poses, with one robust setting):
+    relaxation results, success bounds, the IK seeds' solves and the keyframe templates.
+    Per family, not per problem: none of them depends on a start pose (the relaxation
+    works on object-relative frames; an IK memo entry is keyed by its target)."""
 
-    problem: object
-    robots: dict
-    kin: dict
-    relax: dict
-    progress: object
-    chance: Chance | None = None  # robust planning (``translate.Chance``)
+    relax: dict = field(default_factory=dict)
     bounds: dict = field(default_factory=dict)  # forceful action -> ``SuccessBound``
     #: the IK seeds' solves (``best_ik(memo=)``): a restart's draws repeat many (measured
     #: on the two-arm cutting board: 24 of 62)
@@ -72,12 +72,48 @@ class Context:
     exertion: dict = field(default_factory=dict)
     #: the loads' places clear of the tool (``check_action(places=)``)
     places: dict = field(default_factory=dict)
+    #: skeleton -> its ``KeyframeTemplate``
+    templates: dict = field(default_factory=dict)
+
+
+@dataclass
+class Context:
+    """One solve's view (Data side): the problem, the robots and their kinematics, and the
+    caches of its family (``Family``, shared by a ``Planner``'s solves)."""
+
+    problem: object
+    robots: dict
+    kin: dict
+    progress: object
+    chance: Chance | None = None  # robust planning (``translate.Chance``)
+    family: Family = field(default_factory=Family)
+
+    @property
+    def relax(self) -> dict:
+        return self.family.relax
+
+    @property
+    def bounds(self) -> dict:
+        return self.family.bounds
+
+    @property
+    def ik(self) -> dict:
+        return self.family.ik
+
+    @property
+    def exertion(self) -> dict:
+        return self.family.exertion
+
+    @property
+    def places(self) -> dict:
+        return self.family.places
 
 
 def _context(problem, progress, chance=None) -> Context:
+    """A context of its own (no ``Planner``): robots and kinematics built for it."""
     robots = {r.name: load_panda(r.name, r.X_W_base) for r in problem.scene.robots}
     kin = {n: SymbolicKinematics(m) for n, m in robots.items()}
-    return Context(problem, robots, kin, {}, progress, chance)
+    return Context(problem, robots, kin, progress, chance)
 
 
 def _say(ctx, msg):
@@ -156,7 +192,8 @@ class _Phase1:
     p: np.ndarray
     ws: NLPWorkspace
     ws2: NLPWorkspace
-    screen2: PairScreen
+    screen2: PairScreen  # phase 2's template screen: bind ``p2`` before use
+    p2: np.ndarray
 
 
 #: keyframe pairs farther apart than this at the start stay out of the NLP [m] (a pair the
@@ -250,6 +287,62 @@ class _Compiled:
     def near(self, x, cutoff) -> set[int]:
         return set(self.screen.near_indices(x, cutoff).tolist())
 
+    def bind(self, p: np.ndarray) -> None:
+        """Screen this template's pairs with the parameter values ``p`` (one problem of
+        its family) from now on."""
+        self.screen.bind(p)
+
+
+@dataclass
+class KeyframeTemplate:
+    """The keyframe NLPs of one skeleton for a whole problem family (``Family``): built
+    once with the movables' start poses and the frictions as parameters
+    (``KeyframeTranslator(parametric=True)``), then only evaluated and solved -- every
+    restart, seed, band end and later ``Planner.solve`` of the family instantiates it with
+    its own parameter values (``param_values``) and seeds (``KeyframeTranslator.reseed``
+    with its start poses). Phase 1's workspace, records and NLPs (per active pair set,
+    with their solvers) are built on first use, phase 2's when a phase 1 first succeeds."""
+
+    translator: KeyframeTranslator
+    ws1: NLPWorkspace
+    records1: list
+    comp1: _Compiled
+    ws2: NLPWorkspace | None = None
+    records2: list | None = None
+    comp2: _Compiled | None = None
+
+    def phase2(self, skeleton, seed: int) -> None:
+        """Build phase 2 (the plan's NLP, with the approach / retreat poses) once."""
+        if self.comp2 is None:
+            self.ws2 = NLPWorkspace()
+            self.records2 = self.translator.build(skeleton, self.ws2,
+                                                  np.random.default_rng([seed, 0]))
+            # the full NLP is about three times phase 1's size to build
+            self.comp2 = _Compiled(self.ws2, compile_s=3.0 * self.comp1.compile_s)
+
+
+def keyframe_template(ctx: Context, skeleton, rng) -> tuple[KeyframeTemplate, bool]:
+    """The ``KeyframeTemplate`` of ``skeleton`` in ``ctx``'s family, and whether it was
+    built now (from ``ctx.problem``, its seeds drawn with ``rng`` as ``reseed`` would)."""
+    key = tuple(skeleton)
+    tpl = ctx.family.templates.get(key)
+    built = tpl is None
+    if built:
+        translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin, chance=ctx.chance,
+                                        parametric=True)
+        ws1 = NLPWorkspace()
+        records1 = translator.build(skeleton, ws1, rng, approach=False)
+        most_robust = ctx.chance is not None and ctx.chance.min_success is None
+        tpl = ctx.family.templates[key] = KeyframeTemplate(
+            translator, ws1, records1,
+            _Compiled(ws1, max_iter=ROBUST_PHASE1_MAX_ITER if most_robust else 100))
+    return tpl, built
+
+
+def start_poses(problem) -> dict[str, pin.SE3]:
+    """The movables' start poses of ``problem`` (what its template's seeds start from)."""
+    return {m.name: m.X_W_init for m in problem.scene.movables}
+
 
 def _x_slices(ws: NLPWorkspace) -> dict[str, slice]:
     slices, i = {}, 0
@@ -285,6 +378,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
     x, stats, n = x0, {}, 0
     nlp = None
     bounds = {}
+    last_nlp = None  # the NLP of the last solve (a re-solve is warm-started from it)
     for _ in range(3):
         built = comp.get(active, deadline)
         if built is None:  # no time left to build the solver
@@ -313,8 +407,17 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
             # restarts; with it none failed, 465 -> 318 phase-1 iterations)
             worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
             near = worst >= -NEAR_START and not comp.screen.violated_indices(x).size
-        x, stats = nlp.solve(x, p, deadline=deadline, near=near, stall_window=stall_window,
-                             objective_is_result=objective_is_result, **bounds)
+        if last_nlp is not None and frozen is None:
+            # a re-solve from the last solution with the pairs it brought close: IPOPT
+            # warm-started there (``CompiledNLP.solve_from``)
+            x, stats = nlp.solve_from(x, p, last_nlp, deadline=deadline,
+                                      stall_window=stall_window,
+                                      objective_is_result=objective_is_result)
+        else:
+            x, stats = nlp.solve(x, p, deadline=deadline, near=near,
+                                 stall_window=stall_window,
+                                 objective_is_result=objective_is_result, **bounds)
+        last_nlp = nlp
         comp.cost(active)
         n += 1
         bad = set(comp.screen.violated_indices(x).tolist())
@@ -426,7 +529,7 @@ def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]
         p_sx = ca.vertcat(*ws2.p) if ws2.p else ca.SX(0, 1)
         ws2.cache["aux_axes"] = ca.Function(
             "aux_axes", [x_sx, p_sx], [ca.horzcat(*(ca.SX(aux.axis_W) for _, aux in seeded))])
-    axes_W = np.array(ws2.cache["aux_axes"](x0, mu_values(ctx.problem, ws2))).reshape(
+    axes_W = np.array(ws2.cache["aux_axes"](x0, param_values(ctx.problem, ws2))).reshape(
         3, -1, order="F")
     for j, (rec, aux) in enumerate(seeded):
         rm = ctx.robots[aux.robot]
@@ -460,11 +563,12 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
     build_s = solve_s = 0.0
     last = None
     nlps = 0
-    translator = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin, chance=ctx.chance)
+    tpl = None
     comp1 = comp2 = None
     starts: list[np.ndarray] = []  # the IK starts solved so far
     kinematic = first == 0
     most_robust = ctx.chance is not None and ctx.chance.min_success is None
+    poses0 = start_poses(ctx.problem)
     for r in range(first, first + restarts + kinematic):
         if time.perf_counter() >= deadline:
             break
@@ -479,17 +583,19 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         scored = 0
         for draw in range(1 if kin_start else START_DRAWS):
             rng = np.random.default_rng([seed, 0 if kin_start else r] + ([draw] if draw else []))
-            # the NLP's structure does not depend on the restart: build it once; later
-            # draws replay only its (random) IK seed steps (``KeyframeTranslator.reseed``;
+            # the NLP's structure depends neither on the restart nor on the start poses:
+            # the family's template is built once; every draw replays only its (random)
+            # IK seed steps from this problem's start poses (``KeyframeTranslator.reseed``;
             # measured on the two-arm cutting board: up to 8 draws a plan, a build 35 ms)
+            built = False
             if comp1 is None:
-                ws1 = NLPWorkspace()
-                records1 = records_r = translator.build(skeleton, ws1, rng, approach=False)
-                comp1 = _Compiled(ws1, max_iter=ROBUST_PHASE1_MAX_ITER if most_robust
-                                  else 100)
-                p1 = mu_values(ctx.problem, ws1)
-            else:
-                records_r = translator.reseed(records1, rng)
+                tpl, built = keyframe_template(ctx, skeleton, rng)
+                ws1, records1, comp1 = tpl.ws1, tpl.records1, tpl.comp1
+                p1 = param_values(ctx.problem, ws1)
+                comp1.bind(p1)
+            # a template built now drew its seeds from this problem with ``rng`` (as
+            # ``reseed`` does): the same starts whether or not the family had it
+            records_r = records1 if built else tpl.translator.reseed(records1, rng, poses0)
             x0, ik_error = _seed_x0(ctx, ws1, records_r, rng, _x_slices(ws1))
             if kin_start:
                 best = (0.0, x0, records_r)
@@ -535,11 +641,10 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
         if res.ok:
             phase1_nlp = res.nlp
             if comp2 is None:
-                ws2 = NLPWorkspace()
-                records2 = translator.build(skeleton, ws2, np.random.default_rng([seed, 0]))
-                # the full NLP is about three times phase 1's size to build
-                comp2 = _Compiled(ws2, compile_s=3.0 * comp1.compile_s)
-                p2 = mu_values(ctx.problem, ws2)
+                tpl.phase2(skeleton, seed)
+                ws2, records2, comp2 = tpl.ws2, tpl.records2, tpl.comp2
+                p2 = param_values(ctx.problem, ws2)
+                comp2.bind(p2)
             x0, frozen = _seed_approach(ctx, ws1, res.x, ws2, records2)
             # first with the keyframes frozen at phase 1's solution: only the approach and
             # retreat poses move (measured on the nut's one-arm skeleton: the joint phase 2
@@ -559,7 +664,7 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
                                    objective_is_result=most_robust)
                 nlps += res.n_solves
             phase, comp, p, records = 2, comp2, p2, records2
-            phase1 = _Phase1(phase1_nlp, p1, ws1, ws2, comp2.screen)
+            phase1 = _Phase1(phase1_nlp, p1, ws1, ws2, comp2.screen, p2)
         t2 = time.perf_counter()
         build_s += t1 - t0
         solve_s += t2 - t1
@@ -724,6 +829,7 @@ def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, x0, lbx, ubx,
     if not _within(ph.nlp, x1, ph.p, lb1, ub1):
         return False
     x2, _ = _seed_approach(ctx, ph.ws, x1, ph.ws2, kf.records)
+    ph.screen2.bind(ph.p2)
     return bool(kf.nlp.holds(x2, kf.p, tol=1e-7) and _within(kf.nlp, x2, kf.p, lbx, ubx)
                 and not ph.screen2.violated_indices(x2).size)
 
@@ -1321,10 +1427,10 @@ class _Outcome(Enum):
     TIMEOUT = "timeout"
 
 
-def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
-            motions=True, chance=None):
-    t_start = time.perf_counter()
-    ctx = _context(problem, progress, chance)
+def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, motions=True,
+            t_start: float | None = None):
+    t_start = time.perf_counter() if t_start is None else t_start
+    problem = ctx.problem
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=max_depth)
     tried: list[Tried] = []
     found: list[Plan] = []
@@ -1509,69 +1615,133 @@ def _finish(plan: Plan, tried, timing) -> Plan:
 PLANNERS = ("lgp", "sampling")
 
 
+class Planner:
+    """The LGP planner as a long-lived object (Model side of repeated solves): it keeps
+    what a solve builds and a later solve can use again -- the robots' models and symbolic
+    kinematics, and per problem family (``problem.family_key``: problems that differ only
+    in the movables' start poses) the statics relaxation's results and the keyframe
+    NLP templates (``KeyframeTemplate``: every NLP, derivative and IPOPT instance built
+    once, then only evaluated). ``solve`` and ``enumerate_strategies`` are the module's;
+    ``lgp_force.solve`` is ``Planner().solve``, the one-call API.
+
+    >>> planner = Planner()
+    >>> plans = [planner.solve(domains.bottle.problem("fixturing", seed=s), seed=s)
+    ...          for s in range(3)]  # doctest: +SKIP
+
+    Not thread-safe (one per thread or process); ``max_families`` bounds the families
+    kept (the least recently used goes first)."""
+
+    def __init__(self, *, max_families: int = 8):
+        if max_families < 1:
+            raise ValueError(f"max_families={max_families!r} must be >= 1")
+        self.max_families = max_families
+        self._robots: dict = {}  # (name, X_W_base bytes) -> (RobotModel, SymbolicKinematics)
+        self._families: dict = {}  # (family key, chance) -> Family
+
+    def context(self, problem, *, progress: bool = False, chance: Chance | None = None
+                ) -> Context:
+        """One solve's context: the robots (built once per name and base pose) and the
+        family's caches."""
+        robots, kin = {}, {}
+        for r in problem.scene.robots:
+            key = (r.name, r.X_W_base.homogeneous.tobytes())
+            if key not in self._robots:
+                rm = load_panda(r.name, r.X_W_base)
+                self._robots[key] = (rm, SymbolicKinematics(rm))
+            robots[r.name], kin[r.name] = self._robots[key]
+        fkey = (family_key(problem), chance)
+        family = self._families.pop(fkey, None) or Family()
+        self._families[fkey] = family  # most recently used last
+        while len(self._families) > self.max_families:
+            self._families.pop(next(iter(self._families)))
+        return Context(problem, robots, kin, progress, chance, family)
+
+    def solve(self, problem, *, seed: int = 0, time_limit_s: float = 120.0,
+              max_depth: int = 4, progress: bool = False, min_success: float | None = None,
+              robust: bool = False, planner: str = "lgp", sampling=None) -> Plan:
+        """Find the shortest feasible strategy and its continuous parameters.
+
+        Robust variants (uncertain friction, DESIGN section 6; ``translate.Chance``):
+        ``min_success=P`` -- the first strategy whose plan succeeds with probability >= P
+        (the friction each uncertain pair needs is a decision variable; the usual cost);
+        ``robust=True`` -- every strategy's most robust plan, within the time limit, and
+        the one with the highest success probability (the others are listed in ``tried``).
+
+        ``planner="sampling"`` runs the sampling baseline instead (``lgp_force.sampling``,
+        options ``sampling``: a ``SamplingOptions``, e.g. its ``min_success``): same
+        skeletons, physics, plan format and checker.
+
+        Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
+        reasons of every skeleton tried."""
+        t_start = time.perf_counter()
+        if planner not in PLANNERS:
+            raise ValueError(f"unknown planner {planner!r}; choose one of "
+                             f"{', '.join(PLANNERS)}")
+        if planner == "sampling":
+            from lgp_force import sampling as sampling_planner
+
+            if robust:
+                raise ValueError("robust=True is the LGP planner's; the sampling planner "
+                                 "takes SamplingOptions(min_success=...)")
+            if min_success is not None:
+                sampling = replace(sampling or sampling_planner.SamplingOptions(),
+                                   min_success=min_success)
+            return sampling_planner.solve(problem, seed=seed, time_limit_s=time_limit_s,
+                                          max_depth=max_depth, progress=progress,
+                                          options=sampling)
+        if min_success is not None and robust:
+            raise ValueError("choose min_success or robust, not both")
+        if min_success is not None and not 0.0 < min_success < 1.0:
+            raise ValueError(f"min_success={min_success!r} must lie in (0, 1)")
+        chance = Chance(min_success) if (min_success is not None or robust) else None
+        ctx = self.context(problem, progress=progress, chance=chance)
+        found, tried, timing, status = _search(
+            ctx, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth, collect=robust,
+            limit=10 ** 6 if robust else 1, t_start=t_start)
+        if robust and found:
+            found.sort(key=lambda p: -p.data["robust"]["p_success"])
+            best = found[0]
+            runners = [Tried(p.strategy, Status.SOLVED, f"runner-up: success probability "
+                             f"{p.data['robust']['p_success']:.4f} < "
+                             f"{best.data['robust']['p_success']:.4f}") for p in found[1:]]
+            tried = [t for t in tried if not (t.status is Status.SOLVED and t.strategy in
+                                              {p.strategy for p in found[1:]})] + runners
+            return _finish(best, tried, timing)
+        if found:
+            return _finish(found[0], tried, timing)
+        reasons = sorted({t.reason for t in tried if t.reason})
+        reason = ("time limit reached" if status is Status.TIMEOUT else
+                  f"no feasible strategy up to {max_depth} actions") + (
+            ": " + " | ".join(reasons) if reasons else "")
+        return Plan(status, reason, problem.domain, problem.setting, seed, (), {},
+                    tuple(tried), timing)
+
+    def enumerate_strategies(self, problem, *, max_depth: int = 2, limit: int = 20,
+                             seed: int = 0, time_limit_s: float = 300.0,
+                             progress: bool = False) -> list[Plan]:
+        """All feasible strategies up to ``max_depth`` actions, ranked (shortest first,
+        then search order), each with its plan; at most ``limit``."""
+        ctx = self.context(problem, progress=progress)
+        found, tried, timing, _ = _search(ctx, seed=seed, time_limit_s=time_limit_s,
+                                          max_depth=max_depth, collect=True, limit=limit)
+        return [_finish(p, tried, timing) for p in found]
+
+
 def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int = 4,
           progress: bool = False, min_success: float | None = None,
           robust: bool = False, planner: str = "lgp", sampling=None) -> Plan:
-    """Find the shortest feasible strategy and its continuous parameters.
-
-    Robust variants (uncertain friction, DESIGN section 6; ``translate.Chance``):
-    ``min_success=P`` -- the first strategy whose plan succeeds with probability >= P
-    (the friction each uncertain pair needs is a decision variable; the usual cost);
-    ``robust=True`` -- every strategy's most robust plan, within the time limit, and the
-    one with the highest success probability (the others are listed in ``tried``).
-
-    ``planner="sampling"`` runs the sampling baseline instead (``lgp_force.sampling``,
-    options ``sampling``: a ``SamplingOptions``, e.g. its ``min_success``): same
-    skeletons, physics, plan format and checker.
+    """Find the shortest feasible strategy and its continuous parameters: one call of a
+    fresh ``Planner`` (its ``solve`` documents the options; keep a ``Planner`` to solve
+    many problems of a family fast).
 
     >>> import lgp_force, domains.bottle
     >>> plan = lgp_force.solve(domains.bottle.problem("fixturing"), seed=0)
     >>> plan.status.value, plan.strategy[-1].startswith("push_twist")
     ('solved', True)
-
-    Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
-    reasons of every skeleton tried.
     """
-    if planner not in PLANNERS:
-        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
-    if planner == "sampling":
-        from lgp_force import sampling as sampling_planner
-
-        if robust:
-            raise ValueError("robust=True is the LGP planner's; the sampling planner takes "
-                             "SamplingOptions(min_success=...)")
-        if min_success is not None:
-            sampling = replace(sampling or sampling_planner.SamplingOptions(),
-                               min_success=min_success)
-        return sampling_planner.solve(problem, seed=seed, time_limit_s=time_limit_s,
-                                      max_depth=max_depth, progress=progress,
-                                      options=sampling)
-    if min_success is not None and robust:
-        raise ValueError("choose min_success or robust, not both")
-    if min_success is not None and not 0.0 < min_success < 1.0:
-        raise ValueError(f"min_success={min_success!r} must lie in (0, 1)")
-    chance = Chance(min_success) if (min_success is not None or robust) else None
-    found, tried, timing, status = _search(problem, seed=seed, time_limit_s=time_limit_s,
-                                           max_depth=max_depth, progress=progress,
-                                           collect=robust, limit=10 ** 6 if robust else 1,
-                                           chance=chance)
-    if robust and found:
-        found.sort(key=lambda p: -p.data["robust"]["p_success"])
-        best = found[0]
-        runners = [Tried(p.strategy, Status.SOLVED, f"runner-up: success probability "
-                         f"{p.data['robust']['p_success']:.4f} < "
-                         f"{best.data['robust']['p_success']:.4f}") for p in found[1:]]
-        tried = [t for t in tried if not (t.status is Status.SOLVED and t.strategy in
-                                          {p.strategy for p in found[1:]})] + runners
-        return _finish(best, tried, timing)
-    if found:
-        return _finish(found[0], tried, timing)
-    reasons = sorted({t.reason for t in tried if t.reason})
-    reason = ("time limit reached" if status is Status.TIMEOUT else
-              f"no feasible strategy up to {max_depth} actions") + (
-        ": " + " | ".join(reasons) if reasons else "")
-    return Plan(status, reason, problem.domain, problem.setting, seed, (), {}, tuple(tried),
-                timing)
+    return Planner().solve(problem, seed=seed, time_limit_s=time_limit_s,
+                           max_depth=max_depth, progress=progress, min_success=min_success,
+                           robust=robust, planner=planner, sampling=sampling)
 
 
 def enumerate_strategies(problem, *, max_depth: int = 2, limit: int = 20, seed: int = 0,
@@ -1583,10 +1753,9 @@ def enumerate_strategies(problem, *, max_depth: int = 2, limit: int = 20, seed: 
     >>> plans = lgp_force.enumerate_strategies(domains.bottle.problem("push-twist"),
     ...                                        max_depth=2)
     """
-    found, tried, timing, _ = _search(problem, seed=seed, time_limit_s=time_limit_s,
-                                      max_depth=max_depth, progress=progress, collect=True,
-                                      limit=limit)
-    return [_finish(p, tried, timing) for p in found]
+    return Planner().enumerate_strategies(problem, max_depth=max_depth, limit=limit,
+                                          seed=seed, time_limit_s=time_limit_s,
+                                          progress=progress)
 
 
-__all__ = ["enumerate_strategies", "solve"]
+__all__ = ["Planner", "enumerate_strategies", "solve"]

@@ -45,10 +45,11 @@ import pinocchio as pin
 
 from lgp_force import chain
 from lgp_force.chain import Body, FixtureState, Friction
+from lgp_force.collision import pose_to_vector
 from lgp_force.conic import ConicStatus, NotConicError, conic_rows, solve_conic
 from lgp_force.frames import Pose, const
 from lgp_force.kinematics import GRAVITY_W
-from lgp_force.nlp import NLPWorkspace, TermKind, smooth_margins
+from lgp_force.nlp import POSE_PARAM, NLPWorkspace, TermKind, smooth_margins
 from lgp_force.params import mu_param_name
 from lgp_force.placement import clear_place
 
@@ -370,7 +371,7 @@ class _Model:
                  relaxed: bool = False):
         self.chains = ch = chains
         self.ws, self.lifter, self.what = ch.ws, ch.lifter, ch.what
-        self.p = mu_values(problem, ch.ws, success=success)
+        self.p = param_values(problem, ch.ws, success=success)
         lb, ub = ch.lbx.copy(), ch.ubx.copy()
         if unit:
             lb[ch.index["scale"]] = ub[ch.index["scale"]] = 1.0
@@ -739,10 +740,11 @@ def _at(spec, success: float) -> float:
     return spec.upper(success) if success < 1e-6 else spec.quantile(1.0 - success)
 
 
-def mu_values(problem, ws: NLPWorkspace, *, success: float | None = None) -> np.ndarray:
-    """Friction for every ``mu_<a>_<b>`` parameter of a workspace, in its order: the
-    nominal value, or (``success``) the value each uncertain pair exceeds with that
-    probability."""
+def param_values(problem, ws: NLPWorkspace, *, success: float | None = None) -> np.ndarray:
+    """The value of every parameter of a workspace, in its order: for each ``mu_<a>_<b>``
+    the nominal friction, or (``success``) the value each uncertain pair exceeds with that
+    probability; for each pose parameter ``X_W_<movable>`` (``NLPWorkspace.param_pose``) the
+    movable's start pose ``[p; vec(R)]`` in the problem's scene."""
     P = problem.scene.params
     table = {}
     for k in P.keys():
@@ -751,7 +753,14 @@ def mu_values(problem, ws: NLPWorkspace, *, success: float | None = None) -> np.
             uncertain = spec is not None and spec.model.value != "fixed"
             table[mu_param_name(k)] = _at(spec, success) if success is not None and \
                 uncertain else P[k]
-    return np.array([table[n] for n in ws.p_names])
+    out = []
+    for name in ws.p_names:
+        if name.startswith(POSE_PARAM):
+            X = problem.scene.movable(name[len(POSE_PARAM):]).X_W_init
+            out.append(pose_to_vector(X.translation, X.rotation))
+        else:
+            out.append([table[name]])
+    return np.concatenate(out) if out else np.zeros(0)
 
 
-__all__ = ["RelaxationResult", "SuccessBound", "check_action", "mu_values", "success_bound"]
+__all__ = ["RelaxationResult", "SuccessBound", "check_action", "param_values", "success_bound"]

@@ -197,14 +197,22 @@ class Chance:
 
 class KeyframeTranslator:
     """Builds the keyframe NLP of one skeleton into a fresh ``NLPWorkspace``
-    (``chance``: robust planning, else the nominal friction)."""
+    (``chance``: robust planning, else the nominal friction).
+
+    ``parametric``: every movable's start pose is a parameter ``X_W_<name>``
+    (``NLPWorkspace.param_pose``) instead of a constant, so the NLP built for one problem
+    holds for every problem that differs from it only in those poses (a template:
+    ``planner.KeyframeTemplate``); its seeds come from ``reseed`` with that problem's
+    poses."""
 
     def __init__(self, problem, robots: dict[str, RobotModel],
-                 kin: dict[str, SymbolicKinematics], *, chance: Chance | None = None):
+                 kin: dict[str, SymbolicKinematics], *, chance: Chance | None = None,
+                 parametric: bool = False):
         self.problem = problem
         self.robots = robots
         self.kin = kin
         self.chance = chance
+        self.parametric = parametric
         self._ee_memo: dict = {}  # (robot, id(q)) -> (q, its TCP and statics), per build
 
     def friction(self, ws: NLPWorkspace) -> Friction:
@@ -280,12 +288,16 @@ class KeyframeTranslator:
         rec.seeders.append((robot, step))
         rec.seeds[robot] = step(rng, num_pose, num_X_TO)
 
-    def reseed(self, records: list[ActionRecord], rng) -> list[ActionRecord]:
+    def reseed(self, records: list[ActionRecord], rng, starts: dict | None = None
+               ) -> list[ActionRecord]:
         """``records`` with the IK seed targets a build with ``rng`` would have drawn: every
         seed step replayed in build order from the initial numeric poses (the steps are the
         build's only use of ``rng``), nothing else rebuilt. The records returned share
-        every expression with ``records``."""
-        num_pose = {m.name: m.X_W_init for m in self.problem.scene.movables}
+        every expression with ``records``. ``starts``: the movables' start poses (name ->
+        ``pin.SE3``) to seed from, default the translator's problem's (a parametric
+        template's records seeded for another problem of its family)."""
+        num_pose = dict(starts) if starts is not None else {
+            m.name: m.X_W_init for m in self.problem.scene.movables}
         num_X_TO: dict[str, pin.SE3] = {}
         out = []
         for rec in records:
@@ -407,7 +419,8 @@ class KeyframeTranslator:
         self._ee_memo = {}
         q_cur: dict[str, ca.SX] = {r: ca.SX(ca.DM(self.robots[r].q_home)) for r in self.robots}
         opening = {r: MAX_OPENING_M for r in self.robots}
-        objects = {m.name: ObjState(const(m.X_W_init),
+        objects = {m.name: ObjState(ws.param_pose(m.name) if self.parametric
+                                    else const(m.X_W_init),
                                     rests_on=frozenset({m.support, scene.table.name,
                                                         *m.rests_also}),
                                     on=m.support)
@@ -543,12 +556,16 @@ class KeyframeTranslator:
             return objs, self._rules(objs, contacts, touching=touching,
                                      closed=frozenset(closed))
 
-        if not with_pose:
-            return
         if spec.opening != rec.opening[robot]:
+            # in both phases: a phase-1 keyframe whose hand cannot open (close) there would
+            # make phase 2 move the keyframes (measured on the two-arm bottle: the right
+            # hand's open fingers in the left hand at every phase-1 solution, so phase 2
+            # was the joint NLP, 18-42 iterations, where the frozen one needs a few)
             objs, rules = states(None)
             self.clearance(ws, f"k{k}.{robot}.{spec.role}.at", k, rec.q, op, objs, rules,
                            margin=COLLISION_MARGIN)
+        if not with_pose:
+            return
         qa = self.aux_pose(ws, k, name, rec, robot=robot, role=spec.role, q_k=rec.q[robot],
                            axis_W=spec.axis_W, opening=spec.opening, touch=spec.touch,
                            carried=spec.carried)

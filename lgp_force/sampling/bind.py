@@ -38,7 +38,7 @@ import proxsuite
 from lgp_force.ik import solve_ik
 from lgp_force.nlp import NLPWorkspace, PairScreen, TermInfo, TermKind
 from lgp_force.planner import FEAS_TOL, _x_slices
-from lgp_force.relaxation import mu_values
+from lgp_force.relaxation import param_values
 from lgp_force.sampling.streams import sample_face_contact, sample_grasp, sample_placement
 from lgp_force.translate import STANDOFF, STANDOFF_MAX, KeyframeTranslator
 from skeletons import ModeKind
@@ -153,7 +153,7 @@ class SkeletonProgram:
         self.lbx = np.concatenate(ws.lbx)
         self.ubx = np.concatenate(ws.ubx)
         self.x0 = np.concatenate(ws.x0)
-        self.p = mu_values(ctx.problem, ws)
+        self.p = param_values(ctx.problem, ws)
         X = ca.vertcat(*ws.x)
         P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
         g = ca.vertcat(*ws.g)
@@ -284,6 +284,8 @@ class SkeletonProgram:
                     scene, mode.arg("surface") if kind is ModeKind.PLACE_ON else None,
                     mode.arg("vise") if kind is ModeKind.PLACE_IN_VISE else None,
                     scene.movable(obj), st.poses[obj], st.poses, rng)
+                if X_WO is None:
+                    return None, "placement"
                 target = X_WO * st.X_TO[obj].inverse()
                 after = ("place", obj, X_WO)
             elif kind is ModeKind.EXERT_WRENCH:

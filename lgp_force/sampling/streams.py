@@ -84,9 +84,12 @@ def sample_face_contact(X_WF: pin.SE3, X_CT: pin.SE3, rng: np.random.Generator) 
 
 def sample_placement(scene, mode_surface: str | None, vise: str | None, obj,
                      X_WO_now: pin.SE3, poses: dict[str, pin.SE3],
-                     rng: np.random.Generator) -> pin.SE3:
+                     rng: np.random.Generator) -> pin.SE3 | None:
     """A resting pose of movable ``obj`` (carried now at ``X_WO_now``, upright): on table
-    surface / object region ``mode_surface``, or in ``vise``."""
+    surface / object region ``mode_surface``, or in ``vise``. None when the surface has no
+    room for the footprint (its disc of ``Footprint.radius`` inside the surface, as the
+    keyframe NLP's ``in_<surface>`` term requires: e.g. a 0.035 m weight on the 0.05 m
+    rack)."""
     R = _rz(rng.uniform(-np.pi, np.pi)) @ X_WO_now.rotation
     if vise is not None:
         v = scene.vise(vise)
@@ -100,4 +103,6 @@ def sample_placement(scene, mode_surface: str | None, vise: str | None, obj,
     r = obj.footprint.radius
     lo = np.asarray(surf.center_xy) - np.asarray(surf.size_xy) / 2 + r
     hi = np.asarray(surf.center_xy) + np.asarray(surf.size_xy) / 2 - r
+    if np.any(lo > hi):
+        return None
     return pin.SE3(R, np.array([*rng.uniform(lo, hi), surf.top_z]))
