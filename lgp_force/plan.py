@@ -32,7 +32,13 @@ class Tried:
 
 @dataclass(frozen=True)
 class Plan:
-    """A plan (or a typed failure). ``data`` holds the JSON-ready body of a solved plan."""
+    """A plan (or a typed failure). ``data`` holds the JSON-ready body of a solved plan.
+
+    Work the planner leaves for later (``pending``: callables of the plan that complete
+    its body and timing in place, e.g. the verification of the forceful actions'
+    feasible bands, which no other part of a plan depends on) runs once, when ``data``
+    (or ``to_json``, ``dump``, ``summary``) is first read: a solve does not pay for what
+    nobody reads. ``get`` reads a top-level entry without it."""
 
     status: Status
     reason: str
@@ -40,9 +46,21 @@ class Plan:
     setting: str
     seed: int
     strategy: tuple[str, ...] = ()
-    data: dict = field(default_factory=dict)
+    body: dict = field(default_factory=dict)
     tried: tuple[Tried, ...] = ()
     timing: dict = field(default_factory=dict)
+    pending: list = field(default_factory=list, repr=False, compare=False)
+
+    @property
+    def data(self) -> dict:
+        """The plan's JSON-ready body, its pending work done."""
+        while self.pending:
+            self.pending.pop(0)(self)
+        return self.body
+
+    def get(self, key: str, default=None):
+        """A top-level entry of the body (e.g. ``robust``) without its pending work."""
+        return self.body.get(key, default)
 
     @property
     def solved(self) -> bool:

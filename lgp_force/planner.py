@@ -804,6 +804,28 @@ def verify_bands(ctx: Context, kf: KeyframeSolution, statics: dict, *,
     return out
 
 
+def band_verification(ctx: Context, kf: KeyframeSolution, statics: dict,
+                      time_limit_s: float):
+    """The pending work of a plan (``Plan.pending``) that verifies its feasible bands
+    (``verify_bands``, within ``time_limit_s`` from when it runs) and writes each forceful
+    action's ``band.verified`` into the plan's body; its time goes to the plan's
+    ``timing["bands_s"]`` (and ``nlp_solve_s``, ``total_s``)."""
+
+    def run(plan: Plan) -> None:
+        t0 = time.perf_counter()
+        full = verify_bands(ctx, kf, statics, deadline=t0 + time_limit_s)
+        timing = plan.timing
+        for rec, action in zip(kf.records, plan.body.get("actions", []), strict=False):
+            if "band" in action:
+                action["band"]["verified"] = full.get(rec.index)
+        dt = time.perf_counter() - t0
+        timing["bands_s"] = timing.get("bands_s", 0.0) + dt
+        timing["nlp_solve_s"] = timing.get("nlp_solve_s", 0.0) + dt
+        timing["nlps_solved"] = timing.get("nlps_solved", 0) + 2 * len(full)
+
+    return run
+
+
 def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, x0, lbx, ubx,
                         deadline) -> bool:
     """A point of the plan's NLP with the band parameter at its value in ``x0`` (fixed by
@@ -1476,19 +1498,16 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
                 tree.label_infeasible(tuple(skel))
                 return _Outcome.FAILED
         tried.append(Tried(strat, Status.SOLVED, ""))
-        t0 = time.perf_counter()
         statics = {i: band.get(i) for i, a in enumerate(skel) if _forceful(a)}
-        # the bands are verified only while time is left (else reported as not verified)
-        full_band = verify_bands(ctx, kf, statics, deadline=deadline) \
-            if time.perf_counter() < deadline else {}
-        timing["nlp_solve_s"] += time.perf_counter() - t0
-        timing["nlps_solved"] += 2 * len(full_band)
-        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
+        data = extract_plan_data(ctx, skel, kf, motions_json, band, {}, values)
         if ctx.chance is not None:
             data["robust"] = robust_json(ctx, kf)
         if motions:
             data["check"] = _check_json(report)
-        found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data))
+        # the feasible bands are verified when the plan is first read (``Plan.data``):
+        # nothing of the plan depends on them, and a solve need not pay for them
+        found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data,
+                          pending=[band_verification(ctx, kf, statics, time_limit_s)]))
         return _Outcome.SOLVED
 
     def first_pass(skel, strat, band) -> _Outcome:
@@ -1513,7 +1532,7 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
                           f"{' ; '.join(strat)}")
             bounded.append((bound, order, skel, strat, band, why))
         for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
-            best = max((p.data["robust"]["p_success"] for p in found), default=-1.0)
+            best = max((p.get("robust")["p_success"] for p in found), default=-1.0)
             if found and bound > best and len(cands) > 1:
                 # the coarse bound does not decide: bisect on to the fine one
                 bound, why = skeleton_success_bound(ctx, skel)
@@ -1699,11 +1718,11 @@ class Planner:
             ctx, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth, collect=robust,
             limit=10 ** 6 if robust else 1, t_start=t_start)
         if robust and found:
-            found.sort(key=lambda p: -p.data["robust"]["p_success"])
+            found.sort(key=lambda p: -p.get("robust")["p_success"])
             best = found[0]
             runners = [Tried(p.strategy, Status.SOLVED, f"runner-up: success probability "
-                             f"{p.data['robust']['p_success']:.4f} < "
-                             f"{best.data['robust']['p_success']:.4f}") for p in found[1:]]
+                             f"{p.get('robust')['p_success']:.4f} < "
+                             f"{best.get('robust')['p_success']:.4f}") for p in found[1:]]
             tried = [t for t in tried if not (t.status is Status.SOLVED and t.strategy in
                                               {p.strategy for p in found[1:]})] + runners
             return _finish(best, tried, timing)

@@ -144,7 +144,8 @@ def test_band_ends_verified_through_phase_1_as_by_the_full_nlp(monkeypatch):
         return calls[-1]
 
     monkeypatch.setattr(planner, "_band_end_by_phase1", counted)
-    planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
+    # the bands are verified when the plan is first read (``Plan.pending``)
+    press_band(planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH))
     assert calls and any(calls)  # the phase-1 path verified at least one end
     monkeypatch.setattr(planner, "_band_end_by_phase1", lambda *a, **k: False)
     full = planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
