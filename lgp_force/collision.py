@@ -332,7 +332,14 @@ class DistanceWorkspace:
     """Mutable coal objects of one ``DistanceModel`` (Data side): one ``ComputeDistance``
     functor, ``DistanceRequest`` and ``DistanceResult`` per pair, one ``Transform3s`` per
     geometry, and the last evaluation (re-used when the same poses come again, e.g. the
-    Jacobian callback right after the distance callback at one IPOPT iterate)."""
+    Jacobian callback right after the distance callback at one IPOPT iterate).
+
+    Pairs of two capsules (every arm link against every other arm's, most of the pairs of
+    a two-arm keyframe) are computed in closed form, vectorised (``capsule_distances``:
+    the closest points of the two axis segments, then the radii), not one coal call each;
+    a pair whose axes (nearly) intersect, where the normal is undefined, goes to coal.
+    Measured: one coal call with its result read back costs 2-3 us from Python, the
+    vectorised form about 0.1 us a pair."""
 
     def __init__(self, model: DistanceModel):
         self.model = model
@@ -342,7 +349,6 @@ class DistanceWorkspace:
             if g.source is None:
                 self._T[i].setRotation(np.asarray(g.X_SG.rotation))
                 self._T[i].setTranslation(np.asarray(g.X_SG.translation))
-        self._moving = np.flatnonzero(m._geom_src >= 0)
         self._items = []
         for ia, ib in zip(m._pair_ga, m._pair_gb, strict=True):
             req = coal.DistanceRequest()
@@ -354,13 +360,28 @@ class DistanceWorkspace:
             # bound methods: saves the attribute look-ups in the hot loop
             self._items.append((fn, self._T[ia], self._T[ib], req, res, res.clear,
                                 res.getNearestPoint1, res.getNearestPoint2))
+        capsule = np.array([isinstance(g, coal.Capsule) for g in m._coal], dtype=bool)
+        cc = capsule[m._pair_ga] & capsule[m._pair_gb] if m.npairs else np.zeros(0, bool)
+        self._cc = np.flatnonzero(cc)  # pairs in closed form
+        self._by_coal = np.flatnonzero(~cc)  # pairs by coal
+        self._radius = np.array([g.radius if c else 0.0 for g, c in zip(m._coal, capsule,
+                                                                          strict=True)])
+        self._half = np.array([g.halfLength if c else 0.0 for g, c in zip(m._coal, capsule,
+                                                                           strict=True)])
+        used = np.zeros(len(m.geometries), dtype=bool)
+        used[m._pair_ga[self._by_coal]] = used[m._pair_gb[self._by_coal]] = True
+        self._moving = np.flatnonzero(m._geom_src >= 0)
+        self._coal_moving = np.flatnonzero((m._geom_src >= 0) & used)
+        self._R_WG = np.array([g.X_SG.rotation for g in m.geometries]).reshape(-1, 3, 3)
+        self._p_WG = np.array([g.X_SG.translation for g in m.geometries]).reshape(-1, 3)
         n = m.npairs
         self._last_poses: np.ndarray | None = None
         self._w = Witnesses(np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
-        self.n_evaluations = 0  # coal batches actually computed (cache misses)
+        self.n_evaluations = 0  # distance batches actually computed (cache misses)
 
     def evaluate(self, poses: np.ndarray) -> Witnesses:
-        """Run coal on every pair at ``poses`` (cached: same poses -> same arrays, no copy)."""
+        """Every pair's distance and witnesses at ``poses`` (cached: same poses -> same
+        arrays, no copy)."""
         m = self.model
         poses = np.asarray(poses, dtype=float).ravel()
         if poses.size != m.npose:
@@ -369,36 +390,96 @@ class DistanceWorkspace:
             return self._w
         P = poses.reshape(-1, POSE_SIZE)
         mv = self._moving
+        R_WG, p_WG = self._R_WG, self._p_WG
         if mv.size:
             s = m._geom_src[mv]
             R_WS = P[s, 3:].reshape(-1, 3, 3).transpose(0, 2, 1)
-            R_WG = R_WS @ m._R_SG[mv]
-            p_WG = P[s, :3] + np.einsum("kij,kj->ki", R_WS, m._p_SG[mv])
-            for j, g in enumerate(mv):
+            R_WG[mv] = R_WS @ m._R_SG[mv]
+            p_WG[mv] = P[s, :3] + np.einsum("kij,kj->ki", R_WS, m._p_SG[mv])
+            for g in self._coal_moving.tolist():
                 T = self._T[g]
-                T.setRotation(R_WG[j])
-                T.setTranslation(p_WG[j])
+                T.setRotation(R_WG[g])
+                T.setTranslation(p_WG[g])
         w = self._w
-        if self._items:
+        rest = self._by_coal
+        if self._cc.size:
+            k = self._cc
+            ga, gb = m._pair_ga[k], m._pair_gb[k]
+            d, p1, p2, n, ok = capsule_distances(
+                p_WG[ga], R_WG[ga, :, 2], self._half[ga], self._radius[ga],
+                p_WG[gb], R_WG[gb, :, 2], self._half[gb], self._radius[gb])
+            w.d[k], w.p1[k], w.p2[k], w.n[k] = d, p1, p2, n
+            if not ok.all():  # axes (nearly) meet: coal decides the normal
+                rest = np.sort(np.concatenate([rest, k[~ok]]))
+        if rest.size:
+            items = self._items
             ds, a, b = [], [], []
-            for fn, Ta, Tb, req, res, clear, near1, near2 in self._items:
+            for i in rest.tolist():
+                fn, Ta, Tb, req, res, clear, near1, near2 = items[i]
                 clear()  # coal keeps the running minimum otherwise
                 ds.append(fn(Ta, Tb, req, res))
                 a.append(near1())
                 b.append(near2())
-            w.d[:] = ds
-            w.p1[:] = a
-            w.p2[:] = b
+            w.d[rest] = ds
+            w.p1[rest] = a
+            w.p2[rest] = b
             # coal: p2 - p1 = d n (separated and penetrating); read res.normal only where
             # |d| is too small to divide by
-            small = np.abs(w.d) < _NORMAL_FROM_POINTS_MIN_D
-            big = ~small
+            d = w.d[rest]
+            small = np.abs(d) < _NORMAL_FROM_POINTS_MIN_D
+            big = rest[~small]
             w.n[big] = (w.p2[big] - w.p1[big]) / w.d[big, None]
-            for k in np.flatnonzero(small):
-                w.n[k] = self._items[k][4].normal
+            for i in rest[small].tolist():
+                w.n[i] = items[i][4].normal
         self._last_poses = poses.copy()
         self.n_evaluations += 1
         return w
+
+
+#: below this distance [m] of two capsule axes their normal is left to coal
+_AXES_MEET = 1e-9
+
+
+def capsule_distances(c_a, u_a, h_a, r_a, c_b, u_b, h_b, r_b):
+    """Signed distances of capsule pairs in closed form, vectorised over the pairs.
+
+    Capsule a: the points within ``r_a`` of the segment ``c_a + t u_a``, ``t`` in
+    ``[-h_a, h_a]`` (``u_a`` unit, world frame; coal's capsule: axis z, ``halfLength``);
+    likewise b. The closest points ``s_a``, ``s_b`` of the two segments (Ericson,
+    *Real-Time Collision Detection*, 5.1.9: the unconstrained closest parameters clamped,
+    then the other recomputed and clamped), ``e = |s_b - s_a|``, ``n = (s_b - s_a) / e``;
+    ``d = e - r_a - r_b`` (negative when they overlap), witness points ``p1 = s_a + r_a
+    n``, ``p2 = s_b - r_b n`` (so ``p2 - p1 = d n``, as coal). Returns (d, p1, p2, n, ok)
+    with ``ok`` false where the axes (nearly) meet (``e`` below ``_AXES_MEET``: no normal).
+    """
+    d1, d2 = 2.0 * h_a[:, None] * u_a, 2.0 * h_b[:, None] * u_b
+    pa, pb = c_a - 0.5 * d1, c_b - 0.5 * d2  # segment starts
+    r = pa - pb
+    a = np.einsum("ij,ij->i", d1, d1)
+    e2 = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    denom = a * e2 - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > 1e-12 * np.maximum(a * e2, 1e-30),
+                     np.clip((b * f - c * e2) / denom, 0.0, 1.0), 0.0)
+        s = np.where(a > 0.0, s, 0.0)
+        t = np.where(e2 > 0.0, (b * s + f) / np.where(e2 > 0.0, e2, 1.0), 0.0)
+        below, above = t < 0.0, t > 1.0
+        t = np.clip(t, 0.0, 1.0)
+        safe_a = np.where(a > 0.0, a, 1.0)
+        s = np.where(below & (a > 0.0), np.clip(-c / safe_a, 0.0, 1.0), s)
+        s = np.where(above & (a > 0.0), np.clip((b - c) / safe_a, 0.0, 1.0), s)
+    s_a = pa + s[:, None] * d1
+    s_b = pb + t[:, None] * d2
+    v = s_b - s_a
+    e = np.linalg.norm(v, axis=1)
+    ok = e > _AXES_MEET
+    n = np.zeros_like(v)
+    n[ok] = v[ok] / e[ok, None]
+    dist = e - r_a - r_b
+    return dist, s_a + r_a[:, None] * n, s_b - r_b[:, None] * n, n, ok
 
 
 # ---------------------------------------------------------------------- callbacks

@@ -280,20 +280,34 @@ class _Stopper(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg):
+        return [self._step(np.asarray(arg[0]).ravel(), float(arg[1]),
+                           np.asarray(arg[2]).ravel())]
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        """``eval`` on numpy views of IPOPT's iterate (no DM per iteration)."""
+        out = np.frombuffer(res[0], dtype=np.float64, count=1)
+        x = np.frombuffer(arg[0], dtype=np.float64, count=self.nx)
+        f = float(np.frombuffer(arg[1], dtype=np.float64, count=1)[0])
+        g = np.frombuffer(arg[2], dtype=np.float64, count=self.ng) if self.ng else \
+            np.zeros(0)
+        out[0] = self._step(x, f, g)
+        return 0
+
+    def _step(self, x: np.ndarray, f: float, g: np.ndarray) -> float:
         if time.perf_counter() > self.deadline:
-            return [1.0]
-        x = np.asarray(arg[0]).ravel()
-        g = np.asarray(arg[2]).ravel()
+            return 1.0
         lbx, ubx, lbg, ubg = self.bounds
         viol = max(float(np.max(lbx - x, initial=0.0)), float(np.max(x - ubx, initial=0.0)),
                    float(np.max(lbg - g, initial=0.0)), float(np.max(g - ubg, initial=0.0)))
         self.violations.append(viol if viol == viol else np.inf)
-        f = float(arg[1])
         if viol <= self.FEASIBLE_ABS and f == f and f < self.best_f:
             self.best_f, self.best_x = f, x.copy()
             if self.feasible_only:
                 self.found = True
-                return [1.0]
+                return 1.0
         self.history.append(self.best_f)
         self.objectives.append(f if f == f else np.inf)
         w = self.stall_window
@@ -303,7 +317,7 @@ class _Stopper(ca.Callback):
                     self.objective_is_result and min(self.objectives[-w:]) <
                     h[-1] - self.PROGRESS_RTOL * (abs(h[-1]) + 1e-2)):
             self.stalled = True
-            return [1.0]
+            return 1.0
         if not viol <= self.FEASIBLE_ABS:  # also NaN
             w = self.STUCK_WINDOW
             v = self.violations
@@ -311,8 +325,8 @@ class _Stopper(ca.Callback):
                 recent = min(v[-w:])
                 if recent > self.STUCK_ABS and recent > self.STUCK_FACTOR * min(v[:-w]):
                     self.stuck = True
-                    return [1.0]
-        return [0.0]
+                    return 1.0
+        return 0.0
 
     def returned_x(self, x: np.ndarray) -> np.ndarray:
         """The point a solve returns: the best feasible iterate when the objective stalled

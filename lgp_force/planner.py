@@ -858,7 +858,26 @@ def _band_end_by_phase1(ctx, kf: KeyframeSolution, band_var: str, x0, lbx, ubx,
 
 def record_values(kf: KeyframeSolution) -> list[dict]:
     """Numeric values of every recorded expression (q, poses, wrenches, torques, forces) of
-    every keyframe, from ONE CasADi Function built for this solution."""
+    every keyframe, from ONE CasADi Function, built once per workspace (a template's
+    records share their expressions with every reseeded copy)."""
+    ws = kf.nlp.ws
+    key = ("plan_values", len(kf.records))
+    if ws.cache.get("plan_values_key") != key:
+        ws.cache.update(plan_values_key=key, plan_values=_plan_values_function(kf))
+    fn, names, sizes = ws.cache["plan_values"]
+    flat = np.array(fn(kf.x, kf.p)).ravel()
+    out = [dict(q={}, poses={}, ee={}, tau={}, forces={}, task_w=None, task_X=None, aux={},
+                geom={}, link={}, link_param={}, body_com={}) for _ in kf.records]
+    i0 = 0
+    raw: dict = {}
+    for key, n in zip(names, sizes, strict=True):
+        raw[key] = flat[i0:i0 + n]
+        i0 += n
+    return _values_by_keyframe(raw, out)
+
+
+def _plan_values_function(kf: KeyframeSolution):
+    """``(x, p) -> every recorded expression`` of ``kf``'s records, their keys and sizes."""
     names, exprs = [], []
 
     def reg(key, e):
@@ -899,14 +918,11 @@ def record_values(kf: KeyframeSolution) -> list[dict]:
     X = ca.vertcat(*kf.nlp.ws.x)
     P = ca.vertcat(*kf.nlp.ws.p) if kf.nlp.ws.p else ca.SX(0, 1)
     fn = ca.Function("plan_values", [X, P], [ca.vertcat(*exprs)])
-    flat = np.array(fn(kf.x, kf.p)).ravel()
-    out = [dict(q={}, poses={}, ee={}, tau={}, forces={}, task_w=None, task_X=None, aux={},
-                geom={}, link={}, link_param={}, body_com={}) for _ in kf.records]
-    i0 = 0
-    raw: dict = {}
-    for key, e in zip(names, exprs, strict=True):
-        raw[key] = flat[i0:i0 + e.numel()]
-        i0 += e.numel()
+    return fn, names, [e.numel() for e in exprs]
+
+
+def _values_by_keyframe(raw: dict, out: list[dict]) -> list[dict]:
+    """The flat values ``raw`` ((keyframe, kind, name) -> numbers) sorted into ``out``."""
     for (i, kind, name), v in raw.items():
         o = out[i]
         if kind == "q":
@@ -1415,11 +1431,14 @@ def skeleton_success_bound(ctx: Context, skeleton, *, steps: int = SUCCESS_BISEC
 def needed_friction(kf: KeyframeSolution) -> dict[str, float]:
     """The friction each chance-constrained pair needs in the solved plan (table key ->
     m_k); empty for a nominal plan."""
-    pairs = kf.nlp.ws.chance_pairs
+    ws = kf.nlp.ws
+    pairs = ws.chance_pairs
     if not pairs:
         return {}
-    X = ca.vertcat(*kf.nlp.ws.x)
-    vals = ca.Function("needed", [X], [ca.vertcat(*(m for _, m in pairs.values()))])(kf.x)
+    if "needed" not in ws.cache:  # once per workspace
+        ws.cache["needed"] = ca.Function("needed", [ca.vertcat(*ws.x)],
+                                         [ca.vertcat(*(m for _, m in pairs.values()))])
+    vals = ws.cache["needed"](kf.x)
     return dict(zip(pairs, np.array(vals).ravel().tolist(), strict=True))
 
 

@@ -22,6 +22,7 @@ from lgp_force.collision import (
     DecisionDistanceCallback,
     DistanceCallback,
     DistanceModel,
+    capsule_distances,
     cross_pairs,
     numeric_pose_vector,
     pose_to_vector,
@@ -521,3 +522,60 @@ def test_timing_batched_distance_and_jacobian(arms, kins):
           f"  + witness Jacobian (pose space)   {t_dist_jac:.3f} ms\n"
           f"  casadi q -> (d, dd/dq), 17 vars   {t_full:.3f} ms")
     assert t_full < 1000.0
+
+
+def test_capsule_pairs_in_closed_form_match_coal():
+    """``capsule_distances`` (the workspace's closed form for capsule pairs) against coal's
+    signed distance and witness points: random poses, lengths and radii, separated and
+    overlapping, parallel axes, a zero-length capsule (a sphere)."""
+    rng = np.random.default_rng(3)
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    n_overlap = 0
+    for trial in range(400):
+        ra, rb = rng.uniform(0.01, 0.08, 2)
+        la, lb = rng.uniform(0.0, 0.3, 2) * (trial % 7 != 0)
+        Ra = pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3))
+        Rb = Ra if trial % 5 == 0 else pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3))
+        ca_, cb_ = rng.uniform(-0.15, 0.15, 3), rng.uniform(-0.15, 0.15, 3)
+        res = coal.DistanceResult()
+        d_ref = coal.distance(coal.Capsule(ra, la), coal.Transform3s(Ra, ca_),
+                              coal.Capsule(rb, lb), coal.Transform3s(Rb, cb_), req, res)
+        d, p1, p2, n, ok = capsule_distances(
+            ca_[None], Ra[:, 2][None], np.array([la / 2]), np.array([ra]),
+            cb_[None], Rb[:, 2][None], np.array([lb / 2]), np.array([rb]))
+        if not ok[0]:
+            continue
+        n_overlap += d_ref < 0
+        assert abs(d[0] - d_ref) < 1e-6, (trial, d[0], d_ref)
+        np.testing.assert_allclose(p2[0] - p1[0], d[0] * n[0], atol=1e-12)
+        if d_ref > 1e-4:  # unique witnesses: coal's
+            np.testing.assert_allclose(p1[0], res.getNearestPoint1(), atol=1e-5)
+            np.testing.assert_allclose(p2[0], res.getNearestPoint2(), atol=1e-5)
+    assert n_overlap > 20  # overlapping pairs were exercised
+
+
+def test_workspace_capsule_pairs_equal_coal_pairs():
+    """A model whose pairs are capsule pairs and others: the workspace's distances and
+    witness normals equal plain coal's on every pair."""
+    caps = [CollisionObject(f"c{i}", coal.Capsule(0.03 + 0.01 * i, 0.1 + 0.05 * i), f"s{i}")
+            for i in range(3)]
+    box = CollisionObject("box", coal.Box(0.2, 0.1, 0.3), "sb")
+    model = DistanceModel(caps + [box], [("c0", "c1"), ("c0", "c2"), ("c1", "c2"),
+                                         ("c0", "box"), ("box", "c2")])
+    rng = np.random.default_rng(8)
+    ws = model.workspace()
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    for _ in range(20):
+        X = [pin.SE3(pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3)),
+                     rng.uniform(-0.2, 0.2, 3)) for _ in range(4)]
+        w = ws.evaluate(np.concatenate([se3_to_vector(x) for x in X]))
+        geoms = {g.name: (g.coal_geometry(), X[i]) for i, g in enumerate(caps + [box])}
+        for k, (a, b) in enumerate(model.pairs):
+            (ga, Xa), (gb, Xb) = geoms[a], geoms[b]
+            d = coal.distance(ga, coal.Transform3s(Xa.rotation, Xa.translation), gb,
+                              coal.Transform3s(Xb.rotation, Xb.translation), req,
+                              coal.DistanceResult())
+            assert abs(w.d[k] - d) < 1e-6
+            np.testing.assert_allclose(np.linalg.norm(w.n[k]), 1.0, atol=1e-9)
