@@ -28,6 +28,7 @@ from lgp_force.collision import (
     DecisionDistanceCallback,
     DistanceJacobianX,
     DistanceModel,
+    capsule_distances,
 )
 
 #: the name prefix of a pose parameter (``NLPWorkspace.param_pose``)
@@ -656,9 +657,12 @@ def _hess_lag(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, npairs: int) -> ca.Funct
         H = ca.triu(ca.hessian(lam_f * f_sx + ca.dot(lam_s, g_sx), x_sx)[0])
         ws.cache.update(hess_key=key, hess=(lam_f, lam_s, H))
     lam_f, lam_s, H = ws.cache["hess"]
-    lam_g = ca.vertcat(lam_s, ca.SX.sym("lam_d", npairs))
-    return ca.Function("nlp_hess_l", [x_sx, p_sx, lam_f, lam_g], [H],
-                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    memo = ws.cache.setdefault("hess_fn", {})  # per pair count (the NLPs of a template)
+    if npairs not in memo:
+        lam_g = ca.vertcat(lam_s, ca.SX.sym("lam_d", npairs))
+        memo[npairs] = ca.Function("nlp_hess_l", [x_sx, p_sx, lam_f, lam_g], [H],
+                                   ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return memo[npairs]
 
 
 def _first_derivatives(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, callbacks
@@ -685,7 +689,9 @@ def _first_derivatives(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, cal
 
 
 def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
-    """Fixed section order: variables, objective, constraints, (initial guess), solver."""
+    """Fixed section order: variables, objective, constraints, (initial guess), solver.
+    The NLP's distance pairs are ``ws.pairs`` now (the solver, built later, keeps them)."""
+    pairs = list(ws.pairs)
     x_sx = ca.vertcat(*ws.x)
     p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
     g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
@@ -730,8 +736,10 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         g_cse = _common_subexpressions(ws, g_sx)
         X = ca.MX.sym("x", x_sx.numel())
         P = ca.MX.sym("p", p_sx.numel())
-        smooth = ca.Function("smooth", [x_sx, p_sx], [f_sx, g_cse], ["x", "p"], ["f", "g"])
-        f_mx, g_mx = smooth(X, P)
+        if "smooth" not in ws.cache or ws.cache["smooth"][0] is not g_cse:
+            ws.cache["smooth"] = (g_cse, ca.Function("smooth", [x_sx, p_sx], [f_sx, g_cse],
+                                                     ["x", "p"], ["f", "g"]))
+        f_mx, g_mx = ws.cache["smooth"][1](X, P)
         callbacks: list = []
         if dmodel is not None:
             if ws.cache.get("jac_poses") is None:
@@ -746,7 +754,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
             # the Hessian of the Lagrangian, built in SX (~4x faster to construct than
             # CasADi's MX derivative of the embedded SX call); the distances' curvature is
             # zero, as their Callback declares (DESIGN section 5)
-            "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_cse, len(ws.pairs)),
+            "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_cse, len(pairs)),
             # the constraint Jacobian and the objective gradient likewise, from SX
             # (measured on the nut's phase 2, 130 variables: nlpsol built its own in
             # 0.47 s, the SX Jacobian takes 0.07 s and is reused by every recompile)
@@ -846,6 +854,12 @@ class PairScreen:
         # world-fixed geometries' rotations in W (a moving one's is set per point)
         self._R_SG_world = np.where((self._src < 0)[:, None, None], self._R_SG, np.eye(3))
         self._cg = [g.coal_geometry() for g in geoms]
+        capsule = np.array([isinstance(g, coal.Capsule) for g in self._cg], dtype=bool)
+        self._is_capsule = capsule
+        self._cap_r = np.array([g.radius if k else 0.0 for g, k in zip(self._cg, capsule,
+                                                                         strict=True)])
+        self._half = np.array([g.halfLength if k else 0.0 for g, k in zip(self._cg, capsule,
+                                                                            strict=True)])
         self._coal: dict[int, object] = {}  # pair index -> its coal distance functor
         self._req = coal.DistanceRequest()
         self._req.enable_signed_distance = True
@@ -894,6 +908,11 @@ class PairScreen:
             return
         self.pairs = [self.pairs[i] for i in keep]
         self._ga, self._gb, self.margins = self._ga[keep], self._gb[keep], self.margins[keep]
+
+    @property
+    def _capsule_pair(self) -> np.ndarray:
+        """Whether each candidate pair is two capsules."""
+        return self._is_capsule[self._ga] & self._is_capsule[self._gb]
 
     def bind(self, p) -> None:
         """Evaluate the sources' poses with the parameter values ``p`` from now on."""
@@ -958,15 +977,29 @@ class PairScreen:
         slack = lb - self.margins
         near = lb < cutoff
         best = float(np.min(slack[~near], initial=np.inf))
+        # capsule pairs in closed form, all at once (``collision.capsule_distances``)
+        exact = np.full(lb.shape, np.nan)
+        cc = near & self._capsule_pair[None, :]
+        if cc.any():
+            ss, ii = np.nonzero(cc)
+            ga, gb = self._ga[ii], self._gb[ii]
+            d, _, _, _, ok = capsule_distances(
+                c[ss, ga], R[ss, ga, :, 2], self._half[ga], self._cap_r[ga],
+                c[ss, gb], R[ss, gb, :, 2], self._half[gb], self._cap_r[gb])
+            exact[ss[ok], ii[ok]] = d[ok]
         idx = np.flatnonzero(near)
         order = idx[np.argsort(slack.ravel()[idx], kind="stable")]
         tf: dict = {}
         n_pairs = lb.shape[1]
+        flat_exact = exact.ravel()
         for flat in order.tolist():
             s_, i = divmod(flat, n_pairs)
             if slack[s_, i] >= best:
                 break
-            best = min(best, self._exact_at(i, s_, c[s_], R[s_], tf) - self.margins[i])
+            d = flat_exact[flat]
+            if d != d:  # not a capsule pair (or its axes meet): coal
+                d = self._exact_at(i, s_, c[s_], R[s_], tf)
+            best = min(best, d - self.margins[i])
         return best
 
     def _exact_at(self, i: int, s: int, c, R, tf: dict) -> float:

@@ -1675,6 +1675,7 @@ class Planner:
         self.max_families = max_families
         self._robots: dict = {}  # (name, X_W_base bytes) -> (RobotModel, SymbolicKinematics)
         self._families: dict = {}  # (family key, chance) -> Family
+        self._keys: dict = {}  # id(problem) -> (problem, its family key)
 
     def context(self, problem, *, progress: bool = False, chance: Chance | None = None
                 ) -> Context:
@@ -1687,7 +1688,12 @@ class Planner:
                 rm = load_panda(r.name, r.X_W_base)
                 self._robots[key] = (rm, SymbolicKinematics(rm))
             robots[r.name], kin[r.name] = self._robots[key]
-        fkey = (family_key(problem), chance)
+        hit = self._keys.get(id(problem))
+        if hit is None or hit[0] is not problem:  # the key of a problem object, once
+            hit = self._keys[id(problem)] = (problem, family_key(problem))
+            while len(self._keys) > 64:
+                self._keys.pop(next(iter(self._keys)))
+        fkey = (hit[1], chance)
         family = self._families.pop(fkey, None) or Family()
         self._families[fkey] = family  # most recently used last
         while len(self._families) > self.max_families:
