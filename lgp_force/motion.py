@@ -137,12 +137,12 @@ TIME_LIMIT_REASON = "time limit reached while building the motions"
 
 def segment_count(spec: MotionSpec, split: int = 0) -> int:
     """Segments of a motion: enough for ``MAX_STEP`` on the straight joint line (plus
-    margin for detours), at least 3; ``split`` doubles it that many times (repair)."""
-    if spec.line:
-        n = LINE_SEGMENTS
-    else:
-        span = float(np.max(np.abs(spec.q_end - spec.q_start)))
-        n = max(3, int(np.ceil(1.25 * span / MAX_STEP)))
+    margin for detours), at least 3 (``LINE_SEGMENTS`` on an approach / retreat line);
+    ``split`` doubles it that many times (repair). A line gets as many as its joint span
+    needs too (measured on the nut's spanner pick: 3 segments of a line stepped 0.24 rad,
+    so the settled check failed on the step bound and the motion NLP was built)."""
+    span = float(np.max(np.abs(spec.q_end - spec.q_start)))
+    n = max(LINE_SEGMENTS if spec.line else 3, int(np.ceil(1.25 * span / MAX_STEP)))
     return n * 2 ** split
 
 
@@ -283,8 +283,12 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
 
 
 #: heights [m] a transit / transfer is lifted by (``_lifted``) when its straight joint
-#: line is not settled, tried in order
-LIFTS = (0.08, 0.15)
+#: line is not settled, tried in order; then the detour through the arm's home
+#: configuration. Measured on the two-arm nut (8 seeds): the right arm's transfer of the
+#: spanner passed through the left arm on its straight line and both lower lifts in 2
+#: seeds, which then built the motion NLP (0.4-0.9 s); lifted 0.25 m or through home every
+#: one settled
+LIFTS = (0.08, 0.15, 0.25)
 
 
 def _lifted_corners(rm, spec: MotionSpec, lift: float) -> np.ndarray | None:
@@ -326,15 +330,17 @@ def _on_polyline(Q: np.ndarray, n: int) -> list[np.ndarray]:
 def _lifted(problem, robots, kin, specs: list[MotionSpec], m: int, deadline,
             memo: dict | None = None) -> tuple[np.ndarray, float] | None:
     """A settled lifted path for motion ``m`` (its straight joint line is not settled),
-    with its least clearance beyond the margin; None if no lift of ``LIFTS`` settles it.
-    Each lift is straight joint lines, checked numerically with the motion's own terms
-    (``_numeric_check``) at enough segments for ``MAX_STEP``."""
+    with its least clearance beyond the margin; None if no lift of ``LIFTS`` and not the
+    detour through the arm's home configuration settles it. Each is straight joint lines,
+    checked numerically with the motion's own terms (``_numeric_check``) at enough
+    segments for ``MAX_STEP``."""
     spec = specs[m]
     rm = robots[spec.robot]
-    for lift in LIFTS:
+    for lift in (*LIFTS, None):
         if time.perf_counter() > deadline:
             return None
-        Q = _lifted_corners(rm, spec, lift)
+        Q = _lifted_corners(rm, spec, lift) if lift is not None else np.array(
+            [spec.q_start, rm.q_home, spec.q_end])
         if Q is None:
             continue
         total = float(np.sum(_maxnorm_segments(Q)))
