@@ -32,9 +32,11 @@ import platform
 import statistics
 import time
 
-#: the problems: (domain, setting, without)
+#: the problems: (domain, setting, without). The cutting board is the seed system's own
+#: cutting scene (the banana on the board: a 3 N press, then a 0.5 N slice)
 PROBLEMS = (("bottle", "fixturing", ()), ("bottle", "fixturing", ("second_arm",)),
-            ("bottle", "push-twist", ()), ("nut", "fixturing", ()))
+            ("bottle", "push-twist", ()), ("nut", "fixturing", ()),
+            ("nut", "fixturing", ("second_arm",)), ("cutting", "board", ()))
 PLANNERS = ("lgp", "sampling")
 #: planners with a robust mode
 ROBUST_PLANNERS = ("lgp", "sampling")
@@ -43,6 +45,24 @@ MC_SAMPLES = 10_000
 
 def problem_name(domain: str, setting: str, without) -> str:
     return f"{domain}/{setting}" + (f" -{','.join(without)}" if without else "")
+
+
+def _planner():
+    """This Dask worker's LGP planner (``lgp_force.Planner``, kept on the worker): it keeps
+    the problem families' keyframe templates from one task to the next, as a long-lived
+    planner does (the sampling planner has nothing of the kind to keep). Outside a worker,
+    a fresh one."""
+    import lgp_force
+
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return lgp_force.Planner()
+    if not hasattr(worker, "lgp_force_planner"):
+        worker.lgp_force_planner = lgp_force.Planner()
+    return worker.lgp_force_planner
 
 
 def run_case(case: dict) -> dict:
@@ -61,7 +81,7 @@ def run_case(case: dict) -> dict:
 
     mod = importlib.import_module(f"domains.{case['domain']}")
     problem = mod.problem(case["setting"], without=tuple(case["without"]), seed=case["seed"])
-    kwargs = {}
+    kwargs = {"max_depth": getattr(mod, "MAX_DEPTH", 4)}
     if case["mode"] == "robust":
         if case["planner"] == "sampling":
             from lgp_force.sampling import SamplingOptions
@@ -69,9 +89,10 @@ def run_case(case: dict) -> dict:
             kwargs["sampling"] = SamplingOptions(min_success=case["min_success"])
         else:
             kwargs["min_success"] = case["min_success"]
+    solve = _planner().solve if case["planner"] == "lgp" else lgp_force.solve
     t0 = time.perf_counter()
-    plan = lgp_force.solve(problem, seed=case["seed"], time_limit_s=case["budget"],
-                           planner=case["planner"], **kwargs)
+    plan = solve(problem, seed=case["seed"], time_limit_s=case["budget"],
+                 planner=case["planner"], **kwargs)
     elapsed = time.perf_counter() - t0
     out = {**case, "status": plan.status.value, "time_s": elapsed, "ok": False,
            "reason": plan.reason[:300], "pid": os.getpid(),
@@ -102,8 +123,9 @@ def warmup() -> None:
     import lgp_force
 
     for planner in PLANNERS:
-        lgp_force.solve(bottle.problem("push-twist", seed=0), seed=0, time_limit_s=20.0,
-                        planner=planner)
+        solve = _planner().solve if planner == "lgp" else lgp_force.solve
+        solve(bottle.problem("push-twist", seed=0), seed=0, time_limit_s=20.0,
+              planner=planner)
 
 
 def cases(seeds: int, budget: float, min_success: float, problems) -> list[dict]:
@@ -164,10 +186,15 @@ def table(results: list[dict], info, budget: float, min_success: float) -> str:
             + f" | {med:.2f} | {_q(ts, 0.25):.2f}-{_q(ts, 0.75):.2f} | "
             f"{med_of('p_success'):.3f} | {med_of('plan_length'):.0f} | "
             f"{med_of('path_length_rad'):.1f} | {med_of('execution_s'):.1f} |")
-    lines += ["", "| problem | setting | median time LGP / sampling |", "|---|---|---|"]
+    lines += ["", "| problem | setting | LGP median [s] | sampling median [s] | "
+                  "LGP / sampling |", "|---|---|---|---|---|"]
     for (name, mode, planner), med in medians.items():
         if planner == "lgp" and (name, mode, "sampling") in medians:
-            lines.append(f"| {name} | {mode} | {med / medians[(name, mode, 'sampling')]:.2f} |")
+            ms = medians[(name, mode, "sampling")]
+            # a sampler that found no plan within the budget took at least the budget
+            ratio = f"{med / ms:.3f}" if ms == ms else (
+                f"< {med / budget:.3f} (sampling: no plan within {budget:g} s)")
+            lines.append(f"| {name} | {mode} | {med:.3f} | {ms:.3f} | {ratio} |")
     return "\n".join(lines)
 
 

@@ -507,14 +507,19 @@ def _start_score(comp: _Compiled, x0, ik_error: float) -> float:
 def _seed_approach(ctx, ws1, x1, ws2, records2) -> tuple[np.ndarray, np.ndarray]:
     """Phase-2 start: the phase-1 solution (by variable name), and every approach / retreat
     pose by IK ``STANDOFF`` back from the solved keyframe TCP along its approach axis.
-    Returns the start and the mask of the variables phase 1 solved."""
+    Returns the start and the mask of the variables phase 1 solved that phase 2 keeps
+    fixed (all but the idle arms' configurations)."""
     s1, s2 = _x_slices(ws1), _x_slices(ws2)
     x0 = np.concatenate(ws2.x0)
     frozen = np.zeros(x0.size, dtype=bool)
     for name, sl in s2.items():
         if name in s1:
             x0[sl] = x1[s1[name]]
-            frozen[sl] = True
+            # an idle arm (it acts on nothing there) stays free: phase 1 knows no approach
+            # line, and may have left it where the acting arm's approach passes (measured
+            # on the push-twist setting: the idle right hand 1-3 cm into the left arm's
+            # approach poses in every frozen phase 2, which then failed)
+            frozen[sl] = ws2.x_roles.get(name) != "idle"
     seeded = [(rec, aux) for rec in records2 for aux in rec.aux
               # not an earlier keyframe's configuration (a continued contact)
               if f"q_{aux.robot}_k{rec.index}_{aux.role}" in s2]

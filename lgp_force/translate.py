@@ -449,7 +449,7 @@ class KeyframeTranslator:
                 if robot is None or other == robot or other in busy:
                     continue
                 qv = ws.var(f"q_{other}_k{k}", rm.nq, rm.q_lower + 1e-3, rm.q_upper - 1e-3,
-                            rm.q_home)
+                            rm.q_home, role="idle")
                 ws.add_cost(f"{name}/{other}_idle_displacement", qv - q_cur[other], 0.05)
                 q_cur[other] = qv
             # the keyframe's clearance is the same in both phases, with the fingers at their
