@@ -127,3 +127,29 @@ def test_compare_end_to_end_on_a_local_cluster(tmp_path):
     # resume: nothing left to run, the same results
     compare.main(args)
     assert json.loads(out.read_text())["results"] == res
+
+
+def test_one_arm_nut_weight_strategy_solved_and_checked():
+    """The one-arm nut through the sampler: the weight strategies (a weight carried onto
+    the beam, the spanner picked from its rack). Its skeletons that put a weight on the
+    rack, too small for the weight's footprint (0.05 m square, a 0.035 m disc), fail
+    their placement samples instead of raising (numpy's ``high - low < 0``)."""
+    plan = lgp_force.solve(nut.problem("fixturing", without=("second_arm",), seed=0), seed=0,
+                           planner="sampling", time_limit_s=120)
+    assert plan.status is Status.SOLVED, plan.reason
+    assert any(s.startswith("place(") and "beam_top" in s for s in plan.strategy)
+    assert plan.strategy[-1].startswith("twist_nut_tool(")
+    assert any("placement" in t.reason for t in plan.tried if "rack)" in " ".join(t.strategy))
+    assert_executable(plan)
+
+
+def test_placement_on_a_surface_without_room_is_a_failed_sample():
+    from lgp_force.sampling.streams import sample_placement
+
+    problem = nut.problem("fixturing", without=("second_arm",), seed=0)
+    scene = problem.scene
+    weight = scene.movable("weight_light")
+    rng = np.random.default_rng(0)
+    assert sample_placement(scene, "rack", None, weight, weight.X_W_init, {}, rng) is None
+    X = sample_placement(scene, "table", None, weight, weight.X_W_init, {}, rng)
+    assert X is not None and abs(X.translation[2] - scene.surface("table").top_z) < 1e-12
