@@ -689,10 +689,10 @@ class DecisionDistanceCallback(ca.Callback):
         self._poses = BufferedFunction(pose_fn, dense=True)
         self._jac_poses = BufferedFunction(jac_pose_fn)
         sp_pose = jac_pose_fn.sparsity_out(0)
-        self._jp_rows, self._jp_cols = triplets(sp_pose)
         ones = ca.DM(model.jacobian_sparsity, 1.0) @ ca.DM(sp_pose, 1.0)
         self.jac_sparsity = ones.sparsity()
-        self._jac_rows, self._jac_cols = triplets(self.jac_sparsity)
+        self._product = _product_plan(model.jacobian_sparsity, sp_pose, self.jac_sparsity)
+        self._n_out = self.jac_sparsity.nnz()
         self._keep: list = []
         self.construct("coal_distances_x", {})
 
@@ -738,14 +738,10 @@ class DecisionDistanceCallback(ca.Callback):
         """Nonzeros of dd/dx at ``(x[, p])`` in the CCS order of ``jac_sparsity``."""
         m = self.model
         poses = self._poses(*args)[0]
-        w = self.ws.evaluate(poses)
-        J_pose = np.zeros((m.npose, self.nx))
-        J_pose[self._jp_rows, self._jp_cols] = self._jac_poses(*args)[0]
-        J_pose = J_pose.reshape(m.nsources, POSE_SIZE, self.nx)
-        G = np.zeros((m.npairs, self.nx))
-        for _, mask, src, vals in m.pose_gradients(poses, w):
-            G[mask] += np.einsum("kc,kcn->kn", vals, J_pose[src])
-        return G[self._jac_rows, self._jac_cols]
+        J_cb = m.jacobian_nonzeros(poses, self.ws.evaluate(poses))
+        J_pose = self._jac_poses(*args)[0]
+        a, b, out = self._product
+        return np.bincount(out, weights=J_cb[a] * J_pose[b], minlength=self._n_out)
 
     def jacobian_value(self, *args) -> ca.DM:
         """dd/dx at ``(x[, p])`` as a sparse DM (checks and tests)."""
@@ -759,6 +755,28 @@ class DecisionDistanceCallback(ca.Callback):
         cb = DistanceJacobianX(name, self)
         self._keep.append(cb)
         return cb
+
+
+def _product_plan(sp_a: ca.Sparsity, sp_b: ca.Sparsity, sp_ab: ca.Sparsity):
+    """The sparse product ``A B`` as index arrays: nonzero ``k`` of ``A B`` (CCS order of
+    ``sp_ab``) is ``sum(A_nz[a] * B_nz[b])`` over the entries with ``out == k``, so one
+    multiply and one ``np.bincount`` evaluate it (the distance Jacobian ``dd/dx = dd/dposes
+    dposes/dx`` at every iterate, no dense intermediate)."""
+    ra, ca_ = triplets(sp_a)
+    rb, cb = triplets(sp_b)
+    by_row: dict[int, list[int]] = {}
+    for j, r in enumerate(rb.tolist()):
+        by_row.setdefault(r, []).append(j)
+    rab, cab = triplets(sp_ab)
+    index = {(int(r), int(c)): k for k, (r, c) in enumerate(zip(rab, cab, strict=True))}
+    a_idx, b_idx, out = [], [], []
+    for i, (r, c) in enumerate(zip(ra.tolist(), ca_.tolist(), strict=True)):
+        for j in by_row.get(c, ()):
+            a_idx.append(i)
+            b_idx.append(j)
+            out.append(index[(r, int(cb[j]))])
+    return (np.array(a_idx, dtype=int), np.array(b_idx, dtype=int),
+            np.array(out, dtype=int))
 
 
 class DistanceJacobianX(_ZeroJacobian, ca.Callback):
