@@ -31,12 +31,10 @@ from types import MappingProxyType
 
 import numpy as np
 
+from lgp_force.errors import ParameterError
+
 #: Admissible range of any Coulomb friction coefficient (DESIGN / issue 2).
 FRICTION_RANGE = (0.0, 3.0)
-
-
-class ParameterError(ValueError):
-    """A parameter key is unknown or its value is out of range (message names both)."""
 
 
 @dataclass(frozen=True)
@@ -516,13 +514,18 @@ def mu_param_name(friction_key: str) -> str:
 
 
 def parse_overrides(items: Iterable[str]) -> dict[str, str]:
-    """Parse ``KEY=VALUE`` strings (the CLI's ``--set``); malformed items raise."""
+    """Parse ``KEY=VALUE`` strings (the CLI's ``--set``); malformed items and a key given
+    twice (which value was meant?) raise ``ParameterError`` naming them."""
     out: dict[str, str] = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise ParameterError(f"--set {item!r}: expected KEY=VALUE")
-        out[key.strip()] = value.strip()
+        key = key.strip()
+        if key in out:
+            raise ParameterError(f"--set {_shown(key)} is given twice ({_shown(out[key])} "
+                                 f"and {_shown(value)}); give each key once")
+        out[key] = value.strip()
     return out
 
 

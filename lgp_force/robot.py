@@ -308,3 +308,88 @@ def _locked_q(full: pin.Model, finger_opening: float) -> np.ndarray:
     for jn in ("panda_finger_joint1", "panda_finger_joint2"):
         q_full[full.joints[full.getJointId(jn)].idx_q] = finger_opening / 2.0
     return q_full
+
+
+# ------------------------------------------------------------------ the hand's contacts
+# The Panda hand's contact data, shared by every domain (a domain's ParamTable carries the
+# numbers under these keys, so they stay overridable per domain and problem).
+
+#: friction materials of the hand's contacts: ``friction.<material>.<face material>``
+PAD_MATERIAL = "pad"
+PALM_MATERIAL = "palm"
+FINGERTIP_MATERIAL = "fingertip"
+#: the keys ``gripper`` and the patches read (N, m)
+HAND_KEYS = {"grip_min": "grip.min", "grip_max": "grip.max", "pad": "radius.pad",
+             "palm": "radius.palm", "fingertips": "radius.fingertips"}
+
+
+def hand_params(*, grip_min: float = 2.0, grip_max: float = 70.0, pad_radius: float = 0.008,
+                palm_radius: float | None = None, fingertips_radius: float | None = None,
+                grip_max_doc: str = "Panda hand: largest grip force per pad") -> list:
+    """The hand's parameters for a domain's ``ParamTable`` (``params.Param``): least and
+    largest grip force per pad [N] (the Panda hand: 70 N), the effective pad contact
+    radius [m], and -- when given -- the palm's and the closed fingertips' patch radii [m]."""
+    from lgp_force.params import Param
+
+    pos = (1e-6, 10.0)
+    out = [Param("grip.min", grip_min, "N", 0.0, 500.0, "least grip force per pad"),
+           Param("grip.max", grip_max, "N", 0.0, 500.0, grip_max_doc),
+           Param("radius.pad", pad_radius, "m", *pos, "effective finger-pad contact radius")]
+    if palm_radius is not None:
+        out.append(Param("radius.palm", palm_radius, "m", *pos, "palm patch radius"))
+    if fingertips_radius is not None:
+        out.append(Param("radius.fingertips", fingertips_radius, "m", *pos,
+                         "fingertips pressed together, one patch"))
+    return out
+
+
+def gripper(P):
+    """The parallel-jaw hand (``tasks.GripperSpec``): pads of ``PAD_MATERIAL`` with radius
+    ``radius.pad`` [m], grip per pad in [``grip.min``, ``grip.max``] [N]."""
+    from lgp_force.tasks import GripperSpec
+
+    return GripperSpec(PAD_MATERIAL, P[HAND_KEYS["pad"]], P[HAND_KEYS["grip_min"]],
+                       P[HAND_KEYS["grip_max"]])
+
+
+#: the palm patch behind the TCP [m]: ``PALM_DEPTH`` to 0.1 mm
+PALM_FACE = 0.0234
+
+
+def palm_patch(radius: float):
+    """The palm: the hand's face between the open fingers, as a patch of ``radius`` [m]
+    (``tasks.HandPatch`` in the TCP frame T, normal z_T).
+
+    From ``panda_collision.urdf``: the hand's cylinder (radius 0.05) lies at z = 0.03 in
+    ``panda_hand``, so its face toward the fingers is at z = 0.08, i.e. ``PALM_DEPTH`` =
+    0.0234 m behind the TCP (z = 0.1034). It pushes with the fingers fully open
+    (``MAX_OPENING_M``), so they straddle a face of up to 0.08 m diameter."""
+    from lgp_force.tasks import HandPatch
+
+    return HandPatch("palm", pin.SE3(np.eye(3), np.array([0.0, 0.0, -PALM_FACE])),
+                     radius, PALM_MATERIAL, MAX_OPENING_M)
+
+
+#: the closed fingertips' patch ahead of the TCP [m]: the finger cylinders end in spheres of
+#: radius 0.015 centred at the TCP's height, so closed fingers touch a face 0.015 m ahead
+FINGERTIP_AHEAD = 0.015
+
+
+def fingertips_patch(radius: float):
+    """The fingertips pressed together (opening 0) as one patch of ``radius`` [m],
+    ``FINGERTIP_AHEAD`` ahead of the TCP (``tasks.HandPatch`` in T, normal z_T)."""
+    from lgp_force.tasks import HandPatch
+
+    return HandPatch("fingertips", pin.SE3(np.eye(3), np.array([0.0, 0.0, FINGERTIP_AHEAD])),
+                     radius, FINGERTIP_MATERIAL, 0.0)
+
+
+def hand_patches(P, names: tuple[str, ...] = ("palm", "fingertips")) -> dict:
+    """The hand patches ``names`` (palm, fingertips) with their radii from ``P``
+    (``radius.palm``, ``radius.fingertips``): contact name -> ``HandPatch``."""
+    makers = {"palm": palm_patch, "fingertips": fingertips_patch}
+    unknown = [n for n in names if n not in makers]
+    if unknown:
+        raise ValueError(f"unknown hand patch {unknown[0]!r}; the Panda hand has "
+                         f"{', '.join(makers)}")
+    return {n: makers[n](P[HAND_KEYS[n]]) for n in names}

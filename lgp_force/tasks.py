@@ -177,7 +177,11 @@ class ForcefulTask:
     of the worked face), reached by the ``grasp`` contact (a grasp on the worked part),
     hand patches or a tool on the face (``face_radius`` [m], ``face_material``,
     ``face_part``: the body touched). ``what`` describes the fixed part of the stage for
-    messages (e.g. "twist"), with its size ``required`` in ``required_unit``."""
+    messages (e.g. "twist"), with its size ``required`` in ``required_unit``, given
+    explicitly: "N" when the fixed part is a force, "N m" when it is a torque (checked; a
+    fixed part that mixes a force and a torque has no one unit and is refused -- give one
+    of them as a stage parameter). A stage without a fixed part (a band alone) takes any
+    unit; its messages use the band's."""
 
     obj: str
     frame: str
@@ -187,7 +191,7 @@ class ForcefulTask:
     grasp: GraspSpec | None
     face_part: str
     what: str
-    required_unit: str = "N m"
+    required_unit: str
     #: the task frame slides along ``offset_axis`` (unit, in its own axes) by a decision
     #: variable u in this range [m] (where along the part the task acts, e.g. a cut's
     #: position); None: fixed
@@ -207,6 +211,21 @@ class ForcefulTask:
     #: False: the effector stays in contact for the action that follows this one (no
     #: retreat pose after it)
     retreat: bool = True
+
+    def __post_init__(self) -> None:
+        w0 = np.asarray(self.stage.w0, float)
+        force, torque = bool(np.any(w0[:3] != 0.0)), bool(np.any(w0[3:] != 0.0))
+        expected = {(True, False): "N", (False, True): "N m"}.get((force, torque))
+        if force and torque:
+            raise ValueError(f"task on {self.obj!r}: the fixed part of stage "
+                             f"{self.stage.name!r} mixes a force and a torque (its size has no "
+                             "unit); make one of them a stage parameter")
+        if expected is not None and self.required_unit != expected:
+            raise ValueError(f"task on {self.obj!r}: the fixed part of stage "
+                             f"{self.stage.name!r} is a {'force' if force else 'torque'}, so "
+                             f"required_unit must be {expected!r}, not {self.required_unit!r}")
+        if not isinstance(self.required_unit, str) or not self.required_unit:
+            raise ValueError(f"task on {self.obj!r}: required_unit must be a unit")
 
 
 @dataclass(frozen=True)

@@ -83,6 +83,8 @@ def _problems(items):
     for key, value in items:
         if not key.strip() or not value.strip():
             bad.append((repr(f"{key}={value}"),))  # parse_overrides names the item
+        elif key.strip() in final:  # a key given twice: which value was meant?
+            bad.append((f"--set {key.strip()} is given twice",))
         else:
             final[key.strip()] = value.strip()
     for key, value in final.items():

@@ -1,5 +1,11 @@
-"""Childproof push-and-twist bottle domain: scene data, symbolic schemas, settings."""
+"""Childproof push-and-twist bottle domain: scene data, symbolic schemas, settings.
 
-from domains.bottle.problems import REMOVABLE, SETTINGS, ProblemError, problem
+A domain plug-in (``lgp_force.domain.Domain``), registered as ``bottle`` under the entry
+point group ``lgp_force.domains``.
+"""
 
-__all__ = ["REMOVABLE", "SETTINGS", "ProblemError", "problem"]
+from domains.bottle.problems import MAX_DEPTH, NAME, REMOVABLE, SETTINGS, ProblemError, problem
+from domains.bottle.scene import default_params
+
+__all__ = ["MAX_DEPTH", "NAME", "REMOVABLE", "SETTINGS", "ProblemError", "default_params",
+           "problem"]

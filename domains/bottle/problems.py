@@ -15,7 +15,7 @@
 
 ``without`` removes scene elements: ``second_arm`` (the right arm), ``mats``, ``vise``,
 ``tool``. ``distractors=N`` adds N 4 x 4 x 6 cm boxes at seeded random spots of the free
-table area (``domains.common.clutter``): 18 cm from the bottle's (and pusher's) start, off
+table area (``lgp_force.clutter``): 18 cm from the bottle's (and pusher's) start, off
 the mats, the vise and the tool rack, from their own random stream so the bottle's pose
 for a seed does not depend on N.
 """
@@ -30,25 +30,28 @@ import numpy as np
 
 from domains.bottle import scene as bscene
 from domains.bottle.actions import bottle_domain, bottle_symbolic_problem
-from domains.common.clutter import Disc, ProblemError, Rect, distractor_boxes
-from domains.common.settings import checked_arguments
-from lgp_force.params import ParameterError
-from lgp_force.problem import DomainData, Problem
+from lgp_force.clutter import Disc, Rect
+from lgp_force.errors import ParameterError, ProblemError
+from lgp_force.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
 
+NAME = "bottle"
 SETTINGS = ("fixturing", "push-twist", "robust")
 #: the robust setting's friction distributions (overridable by ``overrides``)
 ROBUST_FRICTION = {"friction.bottle.table": "normal(0.26,0.03)",
                    "friction.bottle.blue_mat": "normal(0.32,0.05)",
                    "friction.bottle.red_mat": "normal(0.9,0.1)"}
 REMOVABLE = ("second_arm", "mats", "vise", "tool")
-#: distractor boxes' random stream: default_rng([seed, CLUTTER_STREAM])
-CLUTTER_STREAM = 7
+#: skeleton length each setting's strategies need: the vise (pick ; place_in_vise ;
+#: close_vise ; push_twist), a mat (pick ; place ; push_twist), the pusher (pick ;
+#: push_twist_tool)
+MAX_DEPTH = MappingProxyType({"fixturing": 4, "push-twist": 2, "robust": 3})
 #: least bottle body height: the side grasp's h range (0.06, height - 0.03) must be non-empty
 MIN_BODY_HEIGHT = 0.09
 _RACK_SIZE = (0.08, 0.08)  # the tool rack's footprint [m] (the rack itself is not modelled)
 _VISE_MARGIN = 0.03  # kept free around the vise jaws [m]
 
-__all__ = ["REMOVABLE", "SETTINGS", "ProblemError", "problem"]
+__all__ = ["CLUTTER_STREAM", "MAX_DEPTH", "NAME", "REMOVABLE", "SETTINGS", "ProblemError",
+           "problem"]
 
 
 def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
@@ -61,17 +64,16 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
     >>> [r.name for r in p.scene.robots]
     ['left']
     """
-    without = checked_arguments(setting, without, seed, distractors, settings=SETTINGS,
-                                removable=REMOVABLE)
-    overrides = dict(overrides or {})
-    if setting == "robust":
-        without = tuple(dict.fromkeys((*without, "second_arm", "vise")))
-        overrides = {**ROBUST_FRICTION, **overrides}
+    args = ProblemArgs.checked(NAME, setting, without=without, overrides=overrides, seed=seed,
+                               distractors=distractors, settings=SETTINGS, removable=REMOVABLE)
+    if args.setting == "robust":
+        args = replace(args, without=tuple(dict.fromkeys((*args.without, "second_arm", "vise"))),
+                       overrides=MappingProxyType({**ROBUST_FRICTION, **args.overrides}))
+    setting, without = args.setting, args.without
     P0 = bscene.default_params()
-    for key in overrides:
-        P0.param(key)  # unknown keys fail here, naming the key
-    rng = np.random.default_rng(seed)
-    pose = {k: rng.uniform(*r) for k, r in bscene.RANDOM_POSE_RANGES.items()}
+    args.check_keys(P0)
+    rng = args.rng()
+    pose = args.draw_pose(rng, bscene.RANDOM_POSE_RANGES)
     mats = () if "mats" in without else tuple(bscene.MATS)
     if setting == "push-twist":
         if "red_mat" not in mats:
@@ -80,7 +82,7 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         cx, cy = bscene.MATS["red_mat"]
         pose["pose.bottle.x"] = cx + rng.uniform(-0.02, 0.02)
         pose["pose.bottle.y"] = cy + rng.uniform(-0.02, 0.02)
-    params = P0.with_overrides({**pose, **overrides})
+    params = args.parameters(P0, pose)
     robots = ("left",) if "second_arm" in without else ("left", "right")
     vise = "vise" not in without
     _check_consistent(params, vise=vise)
@@ -88,10 +90,7 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
     bottle_on = "red_mat" if setting == "push-twist" else "table"
     scene = bscene.build_scene(params, robots=robots, mats=mats, vise=vise, pusher=pusher)
     scene = _rest_bottle(scene, bottle_on)
-    if distractors:
-        boxes = distractor_boxes(distractors, seed=[seed, CLUTTER_STREAM], table=scene.table,
-                                 keep_clear=_keep_clear(scene, params))
-        scene = replace(scene, static_parts=scene.static_parts + boxes)
+    scene = args.clutter(scene, _keep_clear(scene, params))
     sym = bottle_symbolic_problem(
         arms=robots, surfaces=tuple(s.name for s in scene.surfaces),
         vises=("vise",) if vise else (), tools=("pusher",) if pusher else (),
@@ -104,8 +103,7 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         task=bscene.push_twist_task(params), grasps=MappingProxyType(bscene.grasps(params)),
         tool=bscene.tool(params) if pusher else None,
     )
-    return Problem("bottle", setting, scene, bottle_domain(), sym, data, without,
-                   MappingProxyType(overrides), seed)
+    return args.problem(scene, bottle_domain(), sym, data)
 
 
 def _check_consistent(params, *, vise: bool) -> None:

@@ -25,10 +25,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from lgp_force import robot, workcell
 from lgp_force.geometry import Shape
 from lgp_force.params import FRICTION_RANGE, Param, ParameterError, ParamTable, friction_param
-from lgp_force.robot import MAX_OPENING_M, PALM_DEPTH
-from lgp_force.scene import Footprint, Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
+from lgp_force.robot import PALM_DEPTH
+from lgp_force.scene import Footprint, Movable, Part, Scene, SurfaceRegion, Vise
 from lgp_force.tasks import (
     ContactModel,
     ForcefulTask,
@@ -56,11 +57,8 @@ def default_params() -> ParamTable:
         Param("task.push_min", 10.0, "N", 0.0, 500.0, "push-twist: least downward push"),
         Param("task.push_max", 40.0, "N", 0.0, 500.0, "controller's commanded-force limit"),
         Param("task.twist", 0.25, "N m", 0.0, 50.0, "push-twist: torque about the cap axis"),
-        Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
-        Param("grip.max", 70.0, "N", 0.0, 500.0, "Panda hand: largest grip force per pad"),
-        Param("radius.pad", 0.008, "m", *POS, "effective finger-pad contact radius"),
-        Param("radius.palm", 0.03, "m", *POS, "palm patch radius"),
-        Param("radius.fingertips", 0.012, "m", *POS, "fingertips pressed together, one patch"),
+        *robot.hand_params(grip_max=70.0, pad_radius=0.008, palm_radius=0.03,
+                           fingertips_radius=0.012),
         Param("radius.pusher_tip", 0.02, "m", *POS, "pusher rubber tip radius"),
         Param("radius.pusher_rod", 0.012, "m", *POS, "pusher rod radius (grasped)"),
         Param("vise.force", 150.0, "N", 0.0, 5000.0, "vise jaw clamping force"),
@@ -92,14 +90,12 @@ RANDOM_POSE_RANGES = {
     "pose.bottle.yaw": (-np.pi, np.pi),
 }
 
-ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
-TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
+ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.workcell``)
 MATS = {"blue_mat": (0.40, 0.25), "red_mat": (0.40, -0.22)}
 MAT_SIZE = (0.14, 0.14)
 MAT_THICKNESS = 0.005
 VISE_XY = (0.62, 0.30)
 PUSHER_XY = (0.30, 0.0)
-PEDESTAL_SIZE = (0.24, 0.24, 0.70)
 PUSHER_ROD = 0.14  # [m] length of the pusher's rod above its 0.01 m tip
 
 
@@ -144,7 +140,7 @@ def pusher_object(P: ParamTable) -> Movable:
 
 def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...],
                 vise: bool, pusher: bool) -> Scene:
-    table = SurfaceRegion("table", "table", *TABLE_SIZE, top_z=0.0, thickness=0.04)
+    table = workcell.table()
     surfaces = [table]
     for m in mats:
         surfaces.append(SurfaceRegion(m, m, MATS[m], MAT_SIZE, MAT_THICKNESS, MAT_THICKNESS))
@@ -174,34 +170,21 @@ def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...]
     movables = [bottle_object(P, X_bottle, "table")]
     if pusher:
         movables.append(pusher_object(P))
-    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0), f"pedestal_{r}") for r in robots)
     # each arm stands on a steel pedestal whose top is level with the table top
-    pedestals = tuple(
-        Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
-             _tr(*ROBOT_BASES[r], -PEDESTAL_SIZE[2] / 2), "steel") for r in robots)
-    return Scene(robot_specs, table, tuple(surfaces), tuple(vises), tuple(movables), P,
-                 static_parts=pedestals)
+    return Scene(workcell.robot_specs(robots), table, tuple(surfaces), tuple(vises),
+                 tuple(movables), P, static_parts=workcell.pedestals(robots))
 
 
 def gripper(P: ParamTable) -> GripperSpec:
-    return GripperSpec("pad", P["radius.pad"], P["grip.min"], P["grip.max"])
+    """The Panda hand (``lgp_force.robot.gripper``)."""
+    return robot.gripper(P)
 
 
 def hand_patches(P: ParamTable) -> dict[str, HandPatch]:
-    """Palm (hand face between the open fingers) and the closed fingertips, in the TCP frame.
-
-    From ``panda_collision.urdf``: the hand's cylinder (radius 0.05) lies at z = 0.03 in
-    ``panda_hand``, so its face toward the fingers is at z = 0.08, i.e. 0.0234 m behind the
-    TCP (z = 0.1034): the palm patch. The finger cylinders end in spheres of radius 0.015
-    centred at the TCP's height, so closed fingers (opening 0) touch a face 0.015 m ahead of
-    the TCP: the fingertip patch. The palm pushes with the fingers fully open (0.08 m), so
-    the fingers straddle a cap of up to 0.08 m diameter.
-    """
-    return {
-        "palm": HandPatch("palm", _tr(0, 0, -0.0234), P["radius.palm"], "palm", MAX_OPENING_M),
-        "fingertips": HandPatch("fingertips", _tr(0, 0, 0.015), P["radius.fingertips"],
-                                "fingertip", 0.0),
-    }
+    """Palm (hand face between the open fingers) and the closed fingertips, in the TCP
+    frame (``lgp_force.robot.hand_patches``: the palm 0.0234 m behind the TCP, the
+    fingertips 0.015 m ahead of it)."""
+    return robot.hand_patches(P, ("palm", "fingertips"))
 
 
 def push_twist_task(P: ParamTable) -> ForcefulTask:
@@ -221,7 +204,7 @@ def push_twist_task(P: ParamTable) -> ForcefulTask:
                         bounds=((P["task.push_min"], P["task.push_max"]),), units=("N",),
                         band="push")
     return ForcefulTask("bottle", "cap_top", stage, P["radius.cap"], "cap", cap_grasp,
-                        "bottle/cap", "twist")
+                        "bottle/cap", "twist", "N m")
 
 
 def grasps(P: ParamTable) -> dict[str, GraspSpec]:

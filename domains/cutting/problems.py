@@ -19,15 +19,13 @@ from collections.abc import Iterable, Mapping
 from dataclasses import replace
 from types import MappingProxyType
 
-import numpy as np
-
-from domains.common.clutter import Disc, ProblemError, Rect, distractor_boxes
-from domains.common.settings import checked_arguments
 from domains.cutting import scene as cscene
 from domains.cutting.actions import cutting_domain, cutting_symbolic_problem
-from lgp_force.params import ParameterError
-from lgp_force.problem import DomainData, Problem
+from lgp_force.clutter import Disc, Rect
+from lgp_force.errors import ParameterError, ProblemError
+from lgp_force.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
 
+NAME = "cutting"
 SETTINGS = ("vise", "board", "board-two-arm")
 #: ``side_grasp``: the knife is picked with the top grasp only (the robust benchmark's
 #: "top grasps": where along the handle a robust plan holds the knife)
@@ -35,10 +33,10 @@ REMOVABLE: tuple[str, ...] = ("side_grasp",)
 #: skeleton length the settings need (vise: pick_from_vise ; place ; pick ; place_in_vise
 #: ; close_vise ; pick_knife ; press ; slice)
 MAX_DEPTH = 8
-CLUTTER_STREAM = 7
 DEFAULT_VEGETABLE = {"vise": "cucumber", "board": "banana", "board-two-arm": "cucumber"}
 
-__all__ = ["MAX_DEPTH", "REMOVABLE", "SETTINGS", "ProblemError", "problem"]
+__all__ = ["CLUTTER_STREAM", "MAX_DEPTH", "NAME", "REMOVABLE", "SETTINGS", "ProblemError",
+           "problem"]
 
 
 def problem(setting: str = "vise", *, without: Iterable[str] = (),
@@ -51,21 +49,20 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
     >>> [r.name for r in p.scene.robots], p.data.task.obj
     (['left'], 'banana')
     """
-    without = checked_arguments(setting, without, seed, distractors, settings=SETTINGS,
-                                removable=REMOVABLE,
-                                hint=" (board or board-two-arm for one or two arms)")
-    overrides = dict(overrides or {})
+    args = ProblemArgs.checked(NAME, setting, without=without, overrides=overrides, seed=seed,
+                               distractors=distractors, settings=SETTINGS, removable=REMOVABLE,
+                               hint=" (board or board-two-arm for one or two arms)")
+    setting, without = args.setting, args.without
+    overrides = dict(args.overrides)
     kind = str(overrides.pop("vegetable", DEFAULT_VEGETABLE[setting]))
     if kind not in cscene.VEGETABLES:
         raise ProblemError(f"vegetable={kind!r}; choose one of {', '.join(cscene.VEGETABLES)}")
+    args = replace(args, overrides=MappingProxyType(overrides))
     P0 = cscene.default_params()
-    for key in overrides:
-        P0.param(key)  # unknown keys fail here, naming the key
+    args.check_keys(P0)
     board = setting != "vise"
-    rng = np.random.default_rng(seed)
     ranges = cscene.RANDOM_POSE_RANGES["board" if board else "table"]
-    pose = {k: rng.uniform(*r) for k, r in ranges.items()}
-    params = P0.with_overrides({**pose, **overrides})
+    params = args.parameters(P0, args.draw_pose(args.rng(), ranges))
     for lo, hi in (("grip.min", "grip.max"),
                    (f"task.press.{kind}", f"task.press_max.{kind}")):
         if params[lo] > params[hi]:
@@ -76,13 +73,10 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
     robots = ("left", "right") if setting == "board-two-arm" else ("left",)
     scene = cscene.build_scene(params, kind=kind, robots=robots, vise=not board, board=board,
                                holder=setting)
-    if distractors:
-        keep = (*(Disc(tuple(m.X_W_init.translation[:2]), 0.26 if m.name == kind else None)
-                  for m in scene.movables),
-                Rect(cscene.BOARD_XY, cscene.BOARD_SIZE), Rect(cscene.VISE_XY, (0.16, 0.16)))
-        boxes = distractor_boxes(distractors, seed=[seed, CLUTTER_STREAM], table=scene.table,
-                                 keep_clear=keep)
-        scene = replace(scene, static_parts=scene.static_parts + boxes)
+    scene = args.clutter(scene, (
+        *(Disc(tuple(m.X_W_init.translation[:2]), 0.26 if m.name == kind else None)
+          for m in scene.movables),
+        Rect(cscene.BOARD_XY, cscene.BOARD_SIZE), Rect(cscene.VISE_XY, (0.16, 0.16))))
     surface = "board" if board else "table"
     sym = cutting_symbolic_problem(arms=robots, vegetable=kind, vegetable_on=surface,
                                    surfaces=(surface,) if board else ("tray", "table"),
@@ -97,6 +91,5 @@ def problem(setting: str = "vise", *, without: Iterable[str] = (),
         tasks=MappingProxyType(tasks),
         grasp_options=MappingProxyType({"knife": MappingProxyType(cscene.knife_grasps(params))}),
     )
-    overrides["vegetable"] = kind
-    return Problem("cutting", setting, scene, cutting_domain(), sym, data, without,
-                   MappingProxyType(overrides), seed)
+    return args.problem(scene, cutting_domain(), sym, data,
+                        overrides={**overrides, "vegetable": kind})

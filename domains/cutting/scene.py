@@ -72,9 +72,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from lgp_force import robot, workcell
 from lgp_force.geometry import Shape
 from lgp_force.params import Param, ParamTable, friction_param
-from lgp_force.scene import Footprint, Movable, Part, RobotSpec, Scene, SurfaceRegion, Vise
+from lgp_force.scene import Footprint, Movable, Part, Scene, SurfaceRegion, Vise
 from lgp_force.tasks import (
     ContactModel,
     ForcefulTask,
@@ -111,9 +112,7 @@ HOLDER_H = 0.12
 TRAY_XY, TRAY_SIZE = (0.27, -0.25), (0.12, 0.12)  # a free spot of the table (the blocker's)
 VISE_XY, VISE_BED = (0.48, 0.25), 0.10  # the vise on a 0.04 x 0.09 m column, bed 0.10 m up
 JAW = (0.04, 0.02, 0.02)  # jaw box [m]; its bottom 3 mm above the bed
-ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
-TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
-PEDESTAL_SIZE = (0.24, 0.24, 0.70)
+ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.workcell``)
 
 #: seeded start poses of the vegetable: on the table (vise setting) or on the board
 RANDOM_POSE_RANGES = {
@@ -139,9 +138,8 @@ def default_params() -> ParamTable:
         Param("task.press_max.banana", 8.0, "N", 0.0, 200.0, "press bound (controller)"),
         Param("task.slice.banana", 0.5, "N", 0.0, 100.0, "slice: force along the edge"),
         Param("task.slice_down.banana", 0.1, "N", 0.0, 100.0, "slice: its downward part"),
-        Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
-        Param("grip.max", 40.0, "N", 0.0, 500.0, "grip force per pad (the paper's code)"),
-        Param("radius.pad", 0.02, "m", *POS, "effective finger-pad contact radius"),
+        *robot.hand_params(grip_max=40.0, pad_radius=0.02,
+                           grip_max_doc="grip force per pad (the paper's code)"),
         Param("radius.edge", 0.003, "m", *POS, "the blade's edge on the skin, as a patch"),
         Param("vise.force", 60.0, "N", 0.0, 5000.0, "vise jaw clamping force"),
         Param("vise.open_width", 0.08, "m", 0.01, 0.3,
@@ -221,7 +219,7 @@ def vise_fixture(P: ParamTable, kind: str) -> Vise:
 def build_scene(P: ParamTable, *, kind: str, robots: tuple[str, ...], vise: bool,
                 board: bool, holder: str) -> Scene:
     """The scene of a setting (``holder``: the key of ``HOLDERS``)."""
-    table = SurfaceRegion("table", "table", *TABLE_SIZE, top_z=0.0, thickness=0.04)
+    table = workcell.table()
     (hx, hy), yaw = HOLDERS[holder]
     d = (np.cos(yaw), np.sin(yaw))  # under the blade only
     size = (0.03 + 0.10 * abs(d[0]), 0.03 + 0.10 * abs(d[1]))
@@ -240,16 +238,13 @@ def build_scene(P: ParamTable, *, kind: str, robots: tuple[str, ...], vise: bool
         movables.append(blocker_object(P))
         statics = (Part("vise_bed", Shape("box", (0.04, 0.09, VISE_BED)),
                         _tr(*VISE_XY, VISE_BED / 2), "steel"),)
-    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0), f"pedestal_{r}") for r in robots)
-    pedestals = tuple(
-        Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
-             _tr(*ROBOT_BASES[r], -PEDESTAL_SIZE[2] / 2), "steel") for r in robots)
-    return Scene(robot_specs, table, tuple(surfaces), vises, tuple(movables), P,
-                 static_parts=pedestals + statics)
+    return Scene(workcell.robot_specs(robots), table, tuple(surfaces), vises, tuple(movables),
+                 P, static_parts=workcell.pedestals(robots) + statics)
 
 
 def gripper(P: ParamTable) -> GripperSpec:
-    return GripperSpec("pad", P["radius.pad"], P["grip.min"], P["grip.max"])
+    """The Panda hand (``lgp_force.robot.gripper``)."""
+    return robot.gripper(P)
 
 
 def knife_grasps(P: ParamTable) -> dict[str, GraspSpec]:

@@ -11,23 +11,23 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import replace
 from types import MappingProxyType
 
-import numpy as np
-
-from domains.common.clutter import ProblemError, distractor_boxes
-from domains.common.settings import checked_arguments
 from domains.nut import scene as nscene
 from domains.nut.actions import nut_domain, nut_symbolic_problem
-from lgp_force.params import ParameterError
-from lgp_force.problem import DomainData, Problem
+from lgp_force.clutter import Disc
+from lgp_force.errors import ParameterError, ProblemError
+from lgp_force.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
 
+NAME = "nut"
 SETTINGS = ("fixturing",)
 REMOVABLE = ("second_arm", "weights", "spanner")
-CLUTTER_STREAM = 7
+#: skeleton length the setting's strategies need (one arm: pick(weight) ; place(weight,
+#: beam_top) ; pick(spanner) ; twist_nut_tool)
+MAX_DEPTH = 4
 
-__all__ = ["REMOVABLE", "SETTINGS", "ProblemError", "problem"]
+__all__ = ["CLUTTER_STREAM", "MAX_DEPTH", "NAME", "REMOVABLE", "SETTINGS", "ProblemError",
+           "problem"]
 
 
 def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
@@ -40,15 +40,13 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
     >>> [r.name for r in p.scene.robots], p.data.tool.name
     (['left'], 'spanner')
     """
-    without = checked_arguments(setting, without, seed, distractors, settings=SETTINGS,
-                                removable=REMOVABLE)
-    overrides = dict(overrides or {})
+    args = ProblemArgs.checked(NAME, setting, without=without, overrides=overrides, seed=seed,
+                               distractors=distractors, settings=SETTINGS, removable=REMOVABLE)
+    without = args.without
     P0 = nscene.default_params()
-    for key in overrides:
-        P0.param(key)  # unknown keys fail here, naming the key
-    rng = np.random.default_rng(seed)
-    pose = {k: rng.uniform(*r) for k, r in nscene.RANDOM_POSE_RANGES.items()}
-    params = P0.with_overrides({**pose, **overrides})
+    args.check_keys(P0)
+    pose = args.draw_pose(args.rng(), nscene.RANDOM_POSE_RANGES)
+    params = args.parameters(P0, pose)
     if params["grip.min"] > params["grip.max"]:
         raise ParameterError(f"grip.min={params['grip.min']} N exceeds "
                              f"grip.max={params['grip.max']} N")
@@ -56,14 +54,9 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
     weights = () if "weights" in without else tuple(nscene.WEIGHTS)
     spanner = "spanner" not in without
     scene = nscene.build_scene(params, robots=robots, weights=weights, spanner=spanner)
-    if distractors:
-        from domains.common.clutter import Disc
-
-        keep = tuple(Disc(tuple(m.X_W_init.translation[:2]), 0.26 if m.name == "beam" else None)
-                     for m in scene.movables)
-        boxes = distractor_boxes(distractors, seed=[seed, CLUTTER_STREAM], table=scene.table,
-                                 keep_clear=keep)
-        scene = replace(scene, static_parts=scene.static_parts + boxes)
+    scene = args.clutter(scene, tuple(
+        Disc(tuple(m.X_W_init.translation[:2]), 0.26 if m.name == "beam" else None)
+        for m in scene.movables))
     sym = nut_symbolic_problem(
         arms=robots, weights=weights, tools=("spanner",) if spanner else (),
         surfaces=tuple(s.name for s in scene.surfaces) + tuple(r.name for r in scene.regions),
@@ -73,5 +66,4 @@ def problem(setting: str = "fixturing", *, without: Iterable[str] = (),
         task=nscene.tighten_task(params), grasps=MappingProxyType(nscene.grasps(params)),
         tool=nscene.tool(params) if spanner else None,
     )
-    return Problem("nut", setting, scene, nut_domain(), sym, data, without,
-                   MappingProxyType(overrides), seed)
+    return args.problem(scene, nut_domain(), sym, data)

@@ -44,6 +44,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from lgp_force import robot, workcell
 from lgp_force.geometry import Shape
 from lgp_force.params import Param, ParamTable, friction_param
 from lgp_force.robot import PALM_DEPTH
@@ -52,7 +53,6 @@ from lgp_force.scene import (
     Movable,
     ObjectRegion,
     Part,
-    RobotSpec,
     Scene,
     SurfaceRegion,
 )
@@ -82,9 +82,7 @@ SPANNER_T = 0.008  # spanner thickness [m]
 RACK_XY = (0.22, -0.06)  # the spanner's jaw centre on the rack
 RACK_HEIGHT = 0.04
 
-ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
-TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
-PEDESTAL_SIZE = (0.24, 0.24, 0.70)
+ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.workcell``)
 
 RANDOM_POSE_RANGES = {
     "pose.beam.x": (0.47, 0.53),
@@ -102,9 +100,7 @@ def default_params() -> ParamTable:
         Param("mass.spanner", 0.2, "kg", 1e-3, 5.0, "open-end spanner"),
         Param("task.torque", 1.2, "N m", 0.0, 50.0, "tightening torque about the bolt"),
         Param("radius.nut", 0.012, "m", *POS, "hex nut: inscribed radius (across flats / 2)"),
-        Param("grip.min", 2.0, "N", 0.0, 500.0, "least grip force per pad"),
-        Param("grip.max", 70.0, "N", 0.0, 500.0, "Panda hand: largest grip force per pad"),
-        Param("radius.pad", 0.008, "m", *POS, "effective finger-pad contact radius"),
+        *robot.hand_params(grip_max=70.0, pad_radius=0.008),
         friction_param("beam", "table", "normal(0.3,0.05)", "wooden beam on the wooden table"),
         friction_param("pad", "nut", 0.5, "finger pads on the steel nut"),
         friction_param("pad", "steel", "normal(0.42,0.05)",
@@ -177,7 +173,7 @@ def spanner_object(P: ParamTable) -> Movable:
 
 def build_scene(P: ParamTable, *, robots: tuple[str, ...], weights: tuple[str, ...],
                 spanner: bool) -> Scene:
-    table = SurfaceRegion("table", "table", *TABLE_SIZE, top_z=0.0, thickness=0.04)
+    table = workcell.table()
     surfaces = [table]
     statics = []
     if spanner:
@@ -189,18 +185,15 @@ def build_scene(P: ParamTable, *, robots: tuple[str, ...], weights: tuple[str, .
     movables = [beam_object(P), *(weight_object(P, w) for w in weights)]
     if spanner:
         movables.append(spanner_object(P))
-    robot_specs = tuple(RobotSpec(r, _tr(*ROBOT_BASES[r], 0.0), f"pedestal_{r}") for r in robots)
-    pedestals = tuple(
-        Part(f"pedestal_{r}", Shape("box", PEDESTAL_SIZE),
-             _tr(*ROBOT_BASES[r], -PEDESTAL_SIZE[2] / 2), "steel") for r in robots)
     regions = (ObjectRegion("beam_top", "beam", "top", (0.05, -0.002), (0.10, 0.002),
                             "beam"),) if weights else ()
-    return Scene(robot_specs, table, tuple(surfaces), (), tuple(movables), P,
-                 static_parts=pedestals + tuple(statics), regions=regions)
+    return Scene(workcell.robot_specs(robots), table, tuple(surfaces), (), tuple(movables), P,
+                 static_parts=workcell.pedestals(robots) + tuple(statics), regions=regions)
 
 
 def gripper(P: ParamTable) -> GripperSpec:
-    return GripperSpec("pad", P["radius.pad"], P["grip.min"], P["grip.max"])
+    """The Panda hand (``lgp_force.robot.gripper``)."""
+    return robot.gripper(P)
 
 
 def tighten_task(P: ParamTable) -> ForcefulTask:
@@ -212,7 +205,7 @@ def tighten_task(P: ParamTable) -> ForcefulTask:
     nut_grasp = GraspSpec("beam", "nut", GraspKind.TOP, (-0.002, 0.002), R, "nut", "beam/nut")
     stage = WrenchStage("tighten", (0.0, 0.0, 0.0, 0.0, 0.0, -P["task.torque"]))
     return ForcefulTask("beam", "nut_top", stage, R, "nut", nut_grasp, "beam/nut",
-                        "tightening torque")
+                        "tightening torque", "N m")
 
 
 def grasps(P: ParamTable) -> dict[str, GraspSpec]:
