@@ -68,6 +68,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+import lgp_force.inputs as inputs  # the input contract's leaf modules: no planner code
+import lgp_force.plan_schema as plan_schema
+from lgp_force.errors import InputError, PlanFormatError
 from lgp_force.robot import example_robot_data_share, panda_urdf_path
 
 PLAN_FORMAT = "lgp-force/plan@2"
@@ -101,10 +104,6 @@ MARGIN_TOL = 1e-5  # planner term margins >= -this
 BROAD_SLACK = 1e-5  # [m] broad phase skips a pair only if its bound > threshold + this
 
 _HUGE = 1e9
-
-
-class PlanFormatError(ValueError):
-    """The input is not a readable solved ``lgp-force/plan@2`` plan (message says why)."""
 
 
 # ------------------------------------------------------------------------------ results
@@ -1546,11 +1545,13 @@ def check_plan(plan: dict, *, step_rad: float = 0.02,
         panda: a loaded :class:`PandaDescription` to reuse (loaded from disk if None).
 
     Raises:
-        PlanFormatError: the plan is not a structurally complete solved plan@2.
+        PlanFormatError: the plan is not a structurally complete, well-typed solved plan@2
+            (``lgp_force.plan_schema``).
+        InputError: ``step_rad`` is not in (0, ``inputs.STEP_RAD_MAX``].
     """
     t0 = time.perf_counter()
-    if not step_rad > 0:
-        raise ValueError(f"step_rad must be > 0, got {step_rad}")
+    inputs.step_rad(step_rad, "step_rad")
+    plan_schema.validate(plan)
     _validate(plan)
     run = _Run(plan, panda or PandaDescription.load(), step_rad)
     for f in range(len(run.frames)):
@@ -1563,18 +1564,22 @@ def check_plan(plan: dict, *, step_rad: float = 0.02,
 
 
 def load_plan(path: str) -> dict:
-    """Read a plan JSON file; PlanFormatError naming the path if it cannot be read."""
+    """Read a plan JSON file and type-check it (``plan_schema.validate``); PlanFormatError
+    naming the path if it cannot be read or a field is mistyped."""
     try:
         with open(path) as fh:
-            return json.load(fh)
+            plan = json.load(fh)
     except (OSError, ValueError) as exc:
         raise PlanFormatError(f"cannot read plan {path!r}: {exc}") from exc
+    plan_schema.validate(plan, where=repr(path))
+    return plan
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("plan", help="plan JSON (lgp-force/plan@2, status solved)")
     p.add_argument("--step", type=float, default=0.02, metavar="RAD",
-                   help="max joint step between collision samples [rad] (default 0.02)")
+                   help="max joint step between collision samples [rad] (default 0.02, at "
+                        "most pi)")
     p.add_argument("--quiet", action="store_true", help="print the summary line only")
     p.add_argument("--mc", type=int, nargs="?", const=10_000, default=None, metavar="N",
                    help="also estimate, with N friction samples (10000 if N is left out) "
@@ -1597,24 +1602,22 @@ def run(args: argparse.Namespace) -> int:
     (with ``--mc``: a plan without a usable friction map too). The Monte-Carlo estimate is
     printed after the summary; it does not change the exit code."""
     mc, n_mc, seed = None, getattr(args, "mc", None), getattr(args, "seed", 0)
-    for ok, msg in ((args.step > 0, f"--step must be > 0, got {args.step}"),
-                    (n_mc is None or n_mc >= 1, f"--mc must be >= 1 samples, got {n_mc}"),
-                    (seed >= 0, f"--seed must be >= 0, got {seed}")):
-        if not ok:
-            print(f"lgp-force check: error: {msg}", file=sys.stderr)
-            return 2
-    try:
+    try:  # the same checks as the API's (lgp_force.inputs): one line, exit 2
+        inputs.step_rad(args.step, "--step")
+        if n_mc is not None:
+            inputs.at_least_one(n_mc, "--mc")
+        inputs.non_negative_int(seed, "--seed")
         plan = load_plan(args.plan)
         if n_mc is not None:
             from lgp_force.montecarlo import monte_carlo
 
             mc = monte_carlo(plan, n=n_mc, seed=seed)
-    except PlanFormatError as exc:
+    except InputError as exc:
         print(f"lgp-force check: error: {exc}", file=sys.stderr)
         return 2
     try:
         report = check_plan(plan, step_rad=args.step)
-    except PlanFormatError as exc:
+    except InputError as exc:
         print(f"lgp-force check: error: {args.plan!r} is not a solved {PLAN_FORMAT} plan: {exc}",
               file=sys.stderr)
         return 2

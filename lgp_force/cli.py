@@ -11,91 +11,79 @@
     lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]
 
 Exit codes: 0 solved, 1 no feasible plan (infeasible / timeout), 2 bad input (one line
-naming the offending value). Every input -- option ranges, output paths (their directory
-must exist and be writable), parameter overrides, the domain's problem construction -- is
-checked by ``build_problem`` before any planning starts.
+naming the offending value), 141 when stdout is a closed pipe (``| head -1``: the files
+asked for are written first, then the command ends quietly), 143 after SIGTERM (a live
+meshcat server is ended first, as on Ctrl-C). Every input -- option ranges, output paths
+(their directory must exist and be writable), parameter overrides, the domain's problem
+construction and its names -- is checked by ``build_problem`` before any planning starts,
+with the same checks as the API (``lgp_force.inputs``; ``lgp_force.errors.InputError``).
+Domains are plug-ins found through the ``lgp_force.domains`` entry points
+(``lgp_force.domain``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
+import signal
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 
-DOMAINS = ("bottle", "nut", "cutting")
+from lgp_force import inputs
+from lgp_force.errors import InputError
 
+#: ``solve`` searches skeletons of at least this length (or the domain's ``MAX_DEPTH``)
+SOLVE_DEPTH = 4
 
-class InputError(Exception):
-    """Bad command-line input (the message names the option and its value)."""
+__all__ = ["InputError", "build_parser", "build_problem", "check_output_path", "main",
+           "validate_args"]
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse's own errors (unknown option, not an int...) on one line, exit 2."""
 
     def error(self, message):
-        self.exit(2, f"lgp-force: error: {message} (see `{self.prog} --help`)\n")
+        self.exit(2, f"lgp-force: error: {' '.join(message.splitlines())} (see "
+                     f"`{self.prog} --help`)\n")
 
 
 def _domain_module(name: str):
-    if name not in DOMAINS:
-        raise InputError(f"unknown domain {name!r}; available: {', '.join(DOMAINS)}")
-    import importlib
+    """The registered domain ``name`` (``lgp_force.domain.load_domain``: ``DomainError``
+    listing the available ones for an unknown name)."""
+    from lgp_force.domain import load_domain
 
-    return importlib.import_module(f"domains.{name}")
+    return load_domain(name)
 
 
 def _shown(text: str) -> str:
-    return text if text.isprintable() else repr(text)
+    return inputs.shown(text)
 
 
 def check_output_path(flag: str, path: str | None) -> None:
     """``path`` can be written: its directory exists and is writable, it is no directory."""
-    if path is None:
-        return
-    if not path.strip():
-        raise InputError(f"{flag} {path!r}: empty path")
-    shown = _shown(path)
-    if os.path.isdir(path):
-        raise InputError(f"{flag} {shown}: is a directory")
-    d = os.path.dirname(path) or "."
-    if not os.path.isdir(d):
-        what = "is not a directory" if os.path.exists(d) else "does not exist"
-        raise InputError(f"{flag} {shown}: directory {_shown(d)} {what}")
-    if not os.access(d, os.W_OK | os.X_OK):
-        raise InputError(f"{flag} {shown}: directory {_shown(d)} is not writable")
-    if os.path.exists(path) and not os.access(path, os.W_OK):
-        raise InputError(f"{flag} {shown}: the file is not writable")
+    inputs.output_path(flag, path)
 
 
 def validate_args(args) -> None:
     """Range and path checks of the parsed options (no domain needed); ``InputError``."""
-    def at_least(name, lo, what):
+    def check(name, fn):
         v = getattr(args, name.lstrip("-").replace("-", "_"), None)
-        if v is not None and v < lo:
-            raise InputError(f"{name}={v} must be {what}")
+        if v is not None:
+            fn(v, f"--{name.lstrip('-')}")
 
-    at_least("--seed", 0, "a non-negative integer")
-    at_least("--distractors", 0, "a non-negative integer")
-    at_least("--max-depth", 1, ">= 1")
-    at_least("--limit", 1, ">= 1")
-    p = getattr(args, "min_success", None)
-    if p is not None:
-        if not (math.isfinite(p) and 0.0 < p < 1.0):
-            raise InputError(f"--min-success={p:g} must lie strictly between 0 and 1")
-        if getattr(args, "robust", False):
-            raise InputError("--min-success and --robust exclude each other")
+    check("--seed", inputs.non_negative_int)
+    check("--distractors", inputs.non_negative_int)
+    check("--max-depth", inputs.at_least_one)
+    check("--limit", inputs.at_least_one)
+    check("--min-success", inputs.probability)
+    if getattr(args, "min_success", None) is not None and getattr(args, "robust", False):
+        raise InputError("--min-success and --robust exclude each other")
     if getattr(args, "robust", False) and getattr(args, "planner", "lgp") == "sampling":
         raise InputError("--robust is the LGP planner's (the sampling planner takes "
                          "--min-success)")
-    t = getattr(args, "time_limit", None)
-    if t is not None:
-        if not math.isfinite(t):
-            raise InputError(f"--time-limit={t:g} must be a finite number > 0 s")
-        if t <= 0:
-            raise InputError(f"--time-limit={t:g} must be > 0 s")
+    check("--time-limit", inputs.time_limit)
     outputs = [(f, getattr(args, f.lstrip("-"), None)) for f in ("--json", "--html")]
     for flag, path in outputs:
         check_output_path(flag, path)
@@ -107,34 +95,31 @@ def validate_args(args) -> None:
 def build_problem(args):
     """Validate every input of ``solve`` / ``strategies`` and build the problem.
 
-    Raises ``InputError``, ``ParameterError`` or ``ProblemError`` (each naming the bad
-    value); nothing is planned here, so the commands call it before planning.
-    """
+    Raises ``InputError`` (``ParameterError``, ``ProblemError`` and ``DomainError`` are
+    kinds of it), naming the bad value; nothing is planned here, so the commands call it
+    before planning. ``--without`` goes to the domain as given: the problem builder
+    splits it on commas, as it does a string given through the API."""
+    from lgp_force.domain import default_setting
     from lgp_force.params import parse_overrides
 
     validate_args(args)
     mod = _domain_module(args.domain)
-    without = [w for w in (args.without or "").split(",") if w.strip()]
     overrides = parse_overrides(args.set or [])
     setting = args.setting
     if setting is None:  # the command's default when the domain has it, else its first
-        setting = args.default_setting if args.default_setting in mod.SETTINGS else \
-            mod.SETTINGS[0]
-    return mod.problem(setting, without=without, overrides=overrides, seed=args.seed,
-                       distractors=getattr(args, "distractors", 0))
+        setting = default_setting(mod, args.default_setting)
+    return mod.problem(setting, without=args.without or "", overrides=overrides,
+                       seed=args.seed, distractors=getattr(args, "distractors", 0))
 
 
 def _user_errors() -> tuple[type[Exception], ...]:
-    from domains.common.clutter import ProblemError
-    from lgp_force.params import ParameterError
-
-    return (InputError, ProblemError, ParameterError)
+    return (InputError,)
 
 
 @contextmanager
 def _planning():
-    """Past input validation a ParameterError / ProblemError is a bug, not bad input: let
-    it surface with its traceback instead of being reported as exit 2."""
+    """Past input validation an ``InputError`` is a bug, not bad input: let it surface
+    with its traceback instead of being reported as exit 2."""
     try:
         yield
     except _user_errors() as exc:
@@ -148,18 +133,19 @@ def _write(flag: str, path: str, write) -> None:
         raise InputError(f"{flag} {_shown(path)}: {exc.strerror or exc}") from exc
 
 
-def _write_outputs(plan, args):
+def _write_files(plan, args) -> list[str]:
+    """Write the files asked for (before anything is printed, so a closed stdout cannot
+    cost them); returns the lines that say so."""
+    said = []
     if getattr(args, "json", None):
         _write("--json", args.json, plan.dump)
-        print(f"plan written to {args.json}")
-    if getattr(args, "html", None) or getattr(args, "open", False):
+        said.append(f"plan written to {args.json}")
+    if plan.solved and getattr(args, "html", None):
         from lgp_force import viz
 
-        if args.html:
-            _write("--html", args.html, lambda p: viz.write_html(plan, p))
-            print(f"replay written to {args.html}")
-        if args.open:
-            viz.replay(plan)
+        _write("--html", args.html, lambda p: viz.write_html(plan, p))
+        said.append(f"replay written to {args.html}")
+    return said
 
 
 def cmd_solve(args) -> int:
@@ -173,17 +159,21 @@ def cmd_solve(args) -> int:
         sampling = SamplingOptions(min_success=args.min_success)
     with _planning():
         plan = lgp_force.solve(problem, seed=args.seed, time_limit_s=args.time_limit,
-                               max_depth=_max_depth(args, 4), progress=not args.quiet,
-                               planner=args.planner, sampling=sampling,
+                               max_depth=_max_depth(args, problem, "solve"),
+                               progress=not args.quiet, planner=args.planner,
+                               sampling=sampling,
                                min_success=None if sampling else args.min_success,
                                robust=args.robust)
+    said = _write_files(plan, args)
     print(plan.summary())
-    if plan.solved:
-        _write_outputs(plan, args)
-        return 0
-    if args.json:
-        _write("--json", args.json, plan.dump)
-    return 1
+    for line in said:
+        print(line)
+    if plan.solved and args.open:
+        from lgp_force import viz
+
+        sys.stdout.flush()
+        viz.replay(plan)
+    return 0 if plan.solved else 1
 
 
 def cmd_strategies(args) -> int:
@@ -191,12 +181,19 @@ def cmd_strategies(args) -> int:
     from lgp_force.plan import _json_default
 
     problem = build_problem(args)
+    max_depth = _max_depth(args, problem, "strategies")
     with _planning():
-        max_depth = _max_depth(args, 2)
         plans = lgp_force.enumerate_strategies(problem, max_depth=max_depth,
                                                seed=args.seed, limit=args.limit,
                                                time_limit_s=args.time_limit,
                                                progress=not args.quiet)
+    if args.json:
+        def dump(path):
+            with open(path, "w") as f:
+                json.dump({"plans": [p.to_json() for p in plans]}, f, indent=1,
+                          default=_json_default)
+
+        _write("--json", args.json, dump)
     print(f"{len(plans)} feasible strategies (up to {max_depth} actions), ranked:")
     for i, p in enumerate(plans):
         forceful = [a for a in p.data["actions"] if a.get("contact")]
@@ -212,45 +209,62 @@ def cmd_strategies(args) -> int:
         c = forceful[-1]["contact"] if forceful else "-"
         print(f"  {i + 1}. [{c}, {len(p.strategy)} actions] {' ; '.join(p.strategy)}{extra}")
     if args.json:
-        def dump(path):
-            with open(path, "w") as f:
-                json.dump({"plans": [p.to_json() for p in plans]}, f, indent=1,
-                          default=_json_default)
-
-        _write("--json", args.json, dump)
         print(f"strategies written to {args.json}")
     return 0 if plans else 1
 
 
-def _max_depth(args, default: int) -> int:
-    """``--max-depth``, else the domain's ``MAX_DEPTH`` (the skeleton length its settings
-    need), else ``default``."""
+def _max_depth(args, problem, command: str) -> int:
+    """``--max-depth``, else the domain's depth for the problem's setting (``MAX_DEPTH``,
+    the skeleton length its strategies need): ``strategies`` enumerates to it, ``solve``
+    searches to at least ``SOLVE_DEPTH``."""
+    from lgp_force.domain import depth_of
+
     if args.max_depth is not None:
         return args.max_depth
-    return max(default, getattr(_domain_module(args.domain), "MAX_DEPTH", default))
+    depth = depth_of(_domain_module(args.domain), problem.setting)
+    return max(SOLVE_DEPTH, depth) if command == "solve" else depth
 
 
 def cmd_params(args) -> int:
     """``KEY VALUE UNIT``, and a friction pair's distribution as a fourth column."""
     mod = _domain_module(args.domain)
-    for p in mod.scene.default_params():
+    for p in mod.default_params():
         dist = "" if p.dist is None else f" {p.dist}"
         print(f"{p.key} {p.value:g} {p.unit}{dist}")
     return 0
 
 
+def _replay_html_path(plan_path: str) -> str:
+    """Where ``replay PLAN.json`` writes its HTML without ``--html``: ``PLAN.html``."""
+    p = Path(plan_path)
+    out = p.with_suffix(".html")
+    return str(out if out != p else p.with_name(p.name + ".replay.html"))
+
+
 def cmd_replay(args) -> int:
+    """Without ``--html`` and ``--open``: write ``PLAN.html`` next to the plan (and say
+    so); ``--html PATH`` writes there; ``--open`` serves a live meshcat viewer (until the
+    animation has played with a browser connected, Ctrl-C or SIGTERM; its server is
+    always ended)."""
     from lgp_force import viz
 
-    check_output_path("--html", args.html)
+    html = args.html
+    if html is None and not args.open:
+        html = _replay_html_path(args.plan)
+    check_output_path("--html", html)
     try:
         plan = viz.load_plan_json(args.plan)
+    except InputError:
+        raise
     except (OSError, ValueError) as exc:
         raise InputError(f"cannot read plan {args.plan!r}: {exc}") from exc
-    if args.html:
-        _write("--html", args.html, lambda p: viz.write_html(plan, p))
-        print(f"replay written to {args.html}")
-    if args.open or not args.html:
+    if html:
+        _write("--html", html, lambda p: viz.write_html(plan, p))
+        how = "" if args.html or args.open else (" (open it in a browser; --open serves a "
+                                                 "live meshcat viewer)")
+        print(f"replay written to {html}{how}")
+    if args.open:
+        sys.stdout.flush()
         viz.replay(plan)
     return 0
 
@@ -311,19 +325,58 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None) -> int:
-    """Run the CLI; bad input (argparse's, ``InputError``, ``ParameterError``,
-    ``ProblemError``) prints ONE line and returns 2. Anything else is a bug and raises."""
-    args = build_parser().parse_args(argv)
+@contextmanager
+def _terminable():
+    """SIGTERM raises ``KeyboardInterrupt`` in the main thread, as Ctrl-C does, so every
+    ``finally`` runs (a live meshcat server is ended, its port freed); yields the list the
+    signals received are appended to. Outside the main thread nothing is installed."""
+    received: list[int] = []
+
+    def interrupt(signum, frame):
+        received.append(signum)
+        raise KeyboardInterrupt
+
     try:
-        return args.fn(args)
-    except _user_errors() as exc:
-        msg = str(exc.args[0]) if exc.args else type(exc).__name__
-        print("lgp-force: error: " + " ".join(msg.splitlines()), file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("lgp-force: interrupted", file=sys.stderr)
-        return 130
+        old = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread
+        yield received
+        return
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null (after a closed pipe, so the exit flush cannot fail)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real stdout (captured)
+        pass
+
+
+def main(argv=None) -> int:
+    """Run the CLI; bad input (argparse's, any ``InputError``: ``ParameterError``,
+    ``ProblemError``, ``DomainError``, ``PlanFormatError``) prints ONE line and returns 2.
+    A closed stdout ends the command quietly (141); SIGTERM ends it as Ctrl-C does (143).
+    Anything else is a bug and raises."""
+    args = build_parser().parse_args(argv)
+    with _terminable() as received:
+        try:
+            code = args.fn(args)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            _quiet_stdout()
+            return 141
+        except _user_errors() as exc:
+            msg = str(exc.args[0]) if exc.args else type(exc).__name__
+            print("lgp-force: error: " + " ".join(msg.splitlines()), file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("lgp-force: interrupted", file=sys.stderr)
+            return 128 + (received[0] if received else signal.SIGINT)
+    return 128 + received[0] if received else code
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from lgp_force.motion import (
 from lgp_force.nlp import FEASIBLE_ABS, NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
+from lgp_force.problem import planning_arguments
 from lgp_force.relaxation import (
     SUCCESS_BISECTIONS,
     check_action,
@@ -1335,6 +1336,7 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
     # the most robust plan (``--robust``): branch and bound on the success probability
     bnb = collect and ctx.chance is not None and ctx.chance.min_success is None
     candidates = []  # (order, skeleton, strategy, band) of the most robust search
+    abstained: dict[tuple, str] = {}  # strategy -> why the relaxation proved nothing
 
     def attempt(skel, strat, band, first: int) -> _Outcome:
         """Keyframes (restarts ``first`` on), motions, bands and the plan of one skeleton."""
@@ -1451,6 +1453,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             rel = _relax(ctx, f[0], state, a.schema_name,
                          tool_grasp_of(problem, skel, i) if f[0] == "tool" else None)
             timing["nlp_solve_s"] += time.perf_counter() - t0
+            if not rel.proven:  # the relaxation abstained: it proves nothing; say why
+                if strat not in abstained:
+                    _say(ctx, f"    statics relaxation abstained: {rel.reason}")
+                abstained.setdefault(strat, rel.reason)
             if not rel.feasible:
                 tree.label_infeasible(tuple(skel[: i + 1]))
                 tried.append(Tried(strat, Status.INFEASIBLE, rel.reason))
@@ -1498,6 +1504,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
                 break
     timing["total_s"] = time.perf_counter() - t_start
     timing["search_s"] = timing["total_s"] - timing["nlp_build_s"] - timing["nlp_solve_s"]
+    # a skeleton the relaxation could not bound says so in ``tried``, whatever came of it
+    tried[:] = [replace(t, reason="; ".join(filter(None, (
+        t.reason, f"statics relaxation abstained ({abstained[t.strategy]})"))))
+        if t.strategy in abstained else t for t in tried]
     return found, tried, timing, status
 
 
@@ -1530,8 +1540,12 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     ('solved', True)
 
     Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
-    reasons of every skeleton tried.
+    reasons of every skeleton tried. Bad arguments raise ``InputError`` naming the value
+    (``lgp_force.problem.planning_arguments``, the command line's checks).
     """
+    planning_arguments(problem, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth,
+                       progress=progress, min_success=min_success, robust=robust,
+                       planner=planner, planners=PLANNERS, sampling=sampling)
     if planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
     if planner == "sampling":
@@ -1583,6 +1597,8 @@ def enumerate_strategies(problem, *, max_depth: int = 2, limit: int = 20, seed: 
     >>> plans = lgp_force.enumerate_strategies(domains.bottle.problem("push-twist"),
     ...                                        max_depth=2)
     """
+    planning_arguments(problem, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth,
+                       progress=progress, limit=limit)
     found, tried, timing, _ = _search(problem, seed=seed, time_limit_s=time_limit_s,
                                       max_depth=max_depth, progress=progress, collect=True,
                                       limit=limit)

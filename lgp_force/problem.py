@@ -182,8 +182,9 @@ def planning_arguments(problem, *, seed, time_limit_s, max_depth, progress,
     from lgp_force.names import check_names
 
     if not isinstance(problem, Problem):
-        raise InputError(f"problem={inputs.shown(problem)} is not a Problem (build one with a "
-                         "domain's problem(...) or lgp_force.make_problem)")
+        given = repr(problem) if isinstance(problem, str) else f"a {type(problem).__name__}"
+        raise InputError(f"problem={given} is not a Problem (build one with a domain's "
+                         "problem(...) or lgp_force.make_problem)")
     inputs.non_negative_int(seed, "seed")
     inputs.time_limit(time_limit_s, "time_limit_s", zero=True)
     inputs.at_least_one(max_depth, "max_depth")
@@ -203,5 +204,5 @@ def planning_arguments(problem, *, seed, time_limit_s, max_depth, progress,
         from lgp_force.sampling import SamplingOptions
 
         if not isinstance(sampling, SamplingOptions):
-            raise InputError(f"sampling={inputs.shown(sampling)} is not a SamplingOptions")
+            raise InputError(f"sampling=a {type(sampling).__name__} is not a SamplingOptions")
     check_names(problem)

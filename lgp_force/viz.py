@@ -173,6 +173,10 @@ def _check_plan(data: Any, where: str = "plan") -> dict:
     if fmt not in PLAN_FORMATS:
         raise ValueError(f"{where}: format {fmt!r} is not one of "
                          f"{', '.join(repr(f) for f in PLAN_FORMATS)}")
+    # every field typed, and a solved plan's parts there (PlanFormatError, a ValueError)
+    from lgp_force import plan_schema
+
+    plan_schema.validate(data, where=where)
     missing = [k for k in ("scene", "actions") if k not in data]
     if missing and data.get("status") not in (None, "solved"):
         reason = f": {data['reason']}" if data.get("reason") else ""
@@ -1430,6 +1434,9 @@ def _mainminjs() -> str:
 
 def plan_html(plan: Any, *, speed: float = 1.0, loop: bool = True) -> str:
     """The self-contained HTML page that plays ``plan`` (see :func:`write_html`)."""
+    from lgp_force import inputs
+
+    inputs.positive_finite(speed, "speed")
     data = _as_plan_dict(plan)
     scene = _build_scene(data, speed, loop)
     payload = {"commands": _html_commands(scene),
@@ -1567,6 +1574,9 @@ def replay(plan: Any, *, viewer: Any = None, speed: float = 1.0, open_browser: b
     scene, its loop and meshcat's animation controls after the server has stopped.
     ``speed`` scales the pace (2.0 = twice as fast).
     """
+    from lgp_force import inputs
+
+    inputs.positive_finite(speed, "speed")
     data = _as_plan_dict(plan)
     scene = _build_scene(data, speed, loop)
     if viewer is not None:

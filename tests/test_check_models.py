@@ -155,12 +155,22 @@ def test_lp_agrees_with_the_planners_hull():
 
 def test_checker_does_not_import_the_planners_code():
     import ast
+    import importlib
 
     tree = ast.parse(open(check.__file__).read())
     mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     mods |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     ours = {m for m in mods if m and m.startswith("lgp_force")}
-    assert ours <= {"lgp_force.robot", "lgp_force.montecarlo"}, ours
+    # the input contract (issue 26): its error types, value checks and the plan JSON's
+    # types, shared with the API -- leaf modules that import nothing but the errors
+    contract = {"lgp_force.errors", "lgp_force.inputs", "lgp_force.plan_schema"}
+    assert ours <= {"lgp_force.robot", "lgp_force.montecarlo"} | contract, ours
+    for name in contract:
+        tree = ast.parse(open(importlib.import_module(name).__file__).read())
+        used = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
+            a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert {m for m in used if m and m.startswith("lgp_force")} <= {"lgp_force.errors"}, \
+            (name, used)
 
 
 # ------------------------------------------------------------------ link_terms
