@@ -46,11 +46,12 @@ import pinocchio as pin
 from lgp_force import chain
 from lgp_force.chain import Body, FixtureState, Friction
 from lgp_force.conic import ConicStatus, NotConicError, conic_rows, solve_conic
-from lgp_force.frames import Pose, const
+from lgp_force.frames import Pose, const, move_wrench
 from lgp_force.kinematics import GRAVITY_W
 from lgp_force.nlp import NLPWorkspace, TermKind, smooth_margins
 from lgp_force.params import mu_param_name
 from lgp_force.placement import clear_place
+from lgp_force.tasks import GraspKind
 
 #: largest stage scale the relaxation looks for (100 x the required wrench)
 SCALE_MAX = 100.0
@@ -190,13 +191,194 @@ def _symmetric(stage) -> bool:
     return all(abs(w[i]) < 1e-12 for w in (stage.w0, *stage.basis) for i in (0, 1, 3, 4))
 
 
+# --------------------------------------------------------- the exerter's free angle
+#: the first cover of the exerter's free angle: 4 intervals of pi / 2 over [-pi, pi)
+COVER_START = 4
+#: an interval that still holds at this width keeps the action (pi / 64 = 2.8 degrees)
+COVER_MIN_WIDTH = math.pi / 64
+#: label of the turn's rows (part of the exertion chain)
+TURN = "relax/exerter_turn"
+
+
+@dataclass(frozen=True)
+class _Axis:
+    """The exerter's free angle theta: a turn about the line through ``point`` along
+    ``direction`` (world axes, nominal frames; unit), e.g. a top grasp's yaw about the cap
+    axis. ``what`` names it for messages."""
+
+    point: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    what: str
+
+
+def _free_angle(problem, contact: str, state: FixtureState, task):
+    """How the relaxation treats the free angles it fixes when the stage is not
+    symmetric about the task axis (and the task not ``aligned``): ``(None, "")`` -- fixing
+    them loses nothing; ``(_Axis, "")`` -- the exerter's angle about that axis must be
+    covered (``_cover``); ``(None, why)`` -- abstain.
+
+    * A hand patch on the face (palm, fingertips) is exact: the patch model depends on the
+      wrench only through f_z, f_x^2 + f_y^2, tau_z and tau_x^2 + tau_y^2, all invariant
+      under a turn about its normal z_F (and the arm is dropped).
+    * A BAR / BAR_SIDE grasp's flips (x_T = +-x_F, z_T = +-y_F) negate pairs of components,
+      which the grasp model meets only squared or in absolute value: exact.
+    * A TOP / SIDE grasp on the task part turns about its frame's z axis: covered.
+    * A tool turns about the task axis with its weight: covered when that axis is vertical
+      (the weight's direction relative to the tool does not change), else abstain.
+    * A holding arm's or the vise's grasp of the object with a free angle (TOP / SIDE) is
+      fixed too: abstain (only one angle is covered). A footprint on its support turns
+      with the object about the vertical, which changes nothing.
+    """
+    data = problem.data
+    obj = problem.scene.movable(task.obj)
+    holder = state.held_by or state.vise
+    if holder is not None and data.grasps[obj.name].kind in (GraspKind.TOP, GraspKind.SIDE):
+        return None, (f"{holder}'s {data.grasps[obj.name].kind.value} grasp on the {obj.name} "
+                      "has a free angle about its axis that the relaxation would fix")
+    if contact in data.patches:
+        return None, ""
+    if task.offset_range is not None or task.stroke is not None:
+        return None, ("the task's position along the part and the exerter's free angle "
+                      "would both be variables")
+    if contact == "grasp":
+        spec = task.grasp
+        if spec.kind in (GraspKind.BAR, GraspKind.BAR_SIDE):
+            return None, ""
+        X = _clean(obj.frame(spec.frame))
+        return _Axis(tuple(X.translation), tuple(X.rotation[:, 2]),
+                     f"angle of the {spec.kind.value} grasp about the "
+                     f"{spec.part.split('/')[-1]}'s axis"), ""
+    X = _clean(obj.frame(task.frame))
+    axis = X.rotation[:, 2]
+    if np.linalg.norm(np.cross(axis, [0.0, 0.0, 1.0])) > 1e-9:
+        return None, (f"the {data.tool.name} turns about a task axis that is not vertical, "
+                      "so its weight's direction relative to it changes with the angle")
+    return _Axis(tuple(X.translation), tuple(axis),
+                 f"angle of the {data.tool.name} about the task axis"), ""
+
+
+class _Turn:
+    """The task wrench as the exerter sees it when turned by theta about ``axis``: the
+    wrench turned by -theta about the axis (equivalent for the exertion chain, whose only
+    other load -- a tool's weight -- is along a vertical axis, ``_free_angle``). With
+    ``(c, s) = (cos theta, sin theta)`` decision variables and ``e1, e2, a`` an orthonormal
+    basis (a the axis), a wrench ``(f, tau)`` about the axis point A becomes
+
+        f' = a f_a + e1 (c f_1 + s f_2) + e2 (c f_2 - s f_1)     (tau the same way)
+
+    Each product ``r q`` (r in {c, s}, q one of f_1, f_2, tau_1, tau_2, affine in the
+    variables) is a variable z within its McCormick envelope over the interval of r and of
+    q; (c, s) lies in the convex hull of the arc of the angle interval [lo, hi] (width <=
+    pi): ``c^2 + s^2 <= 1`` and ``n . (c, s) >= cos(w / 2)``, n the midpoint's direction.
+    Every true (theta, wrench) satisfies all of these, so the program is an outer bound of
+    the interval. The interval's numbers are symbols (``params``) a ``_Model`` sets
+    (``values``); the products' own bounds (needed where a later envelope multiplies
+    them, e.g. by a grasp offset) are set in the model's variable bounds."""
+
+    def __init__(self, ws: NLPWorkspace, axis: _Axis, rec):
+        self.axis = axis
+        self.c = ws.var("turn_cos", 1, -1.0, 1.0, 1.0)
+        self.s = ws.var("turn_sin", 1, -1.0, 1.0, 0.0)
+        self.chord = ca.SX.sym("turn_chord", 3)  # (n_x, n_y, cos(w / 2))
+        self.products: list[tuple[str, str, ca.SX, ca.SX]] = []  # (z name, r, q, bounds sym)
+        with ws.statics():
+            ws.ineq(f"{TURN}/disc", 1.0 - self.c ** 2 - self.s ** 2, 0)
+            ws.ineq(f"{TURN}/chord", self.chord[0] * self.c + self.chord[1] * self.s
+                    - self.chord[2], 0)
+        rec.chain_of[TURN] = "exertion"
+        rec.what[TURN] = axis.what
+        self.ws = ws
+
+    def _product(self, r: str, q: ca.SX, name: str) -> ca.SX:
+        ws = self.ws
+        rv = self.c if r == "c" else self.s
+        lo, hi = affine_range(q, ca.vertcat(*ws.x), np.concatenate(ws.lbx),
+                              np.concatenate(ws.ubx))
+        m = max(abs(lo), abs(hi))  # |r q| <= |q| at the build's bounds (models narrow it)
+        z = ws.var(f"turn_{r}_{name}", 1, -m, m, 0.0)
+        b = ca.SX.sym(f"turn_bounds_{r}_{name}", 4)  # (rL, rU, qL, qU)
+        rL, rU, qL, qU = b[0], b[1], b[2], b[3]
+        env = ca.vertcat(z - (rL * q + rv * qL - rL * qL), z - (rU * q + rv * qU - rU * qU),
+                         (rU * q + rv * qL - rU * qL) - z, (rL * q + rv * qU - rL * qU) - z)
+        with ws.statics():
+            ws.ineq(f"{TURN}/mccormick_{r}_{name}", env, 0, scale=max(hi - lo, 1e-6))
+        self.products.append((f"turn_{r}_{name}", r, q, b))
+        return z
+
+    def rotate(self, w_W, p_W):
+        """``w_W`` (world axes, about ``p_W``) turned by -theta about the axis, about the
+        axis point; returns (wrench, point)."""
+        a = np.asarray(self.axis.direction, float)
+        e1 = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(e1) < 0.5:
+            e1 = np.cross(a, [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(a, e1)
+        A = ca.DM(np.asarray(self.axis.point, float))
+        u = move_wrench(w_W, p_W, A)
+        out = []
+        for part, v in (("f", u[0:3]), ("t", u[3:6])):
+            q1, q2 = ca.dot(ca.DM(e1), v), ca.dot(ca.DM(e2), v)
+            qa = ca.dot(ca.DM(a), v)
+            cq1, sq2 = (self._product(r, q, f"{part}{i}")
+                        for r, q, i in (("c", q1, 1), ("s", q2, 2)))
+            cq2, sq1 = (self._product(r, q, f"{part}{i}")
+                        for r, q, i in (("c", q2, 2), ("s", q1, 1)))
+            out.append(ca.DM(a) * qa + ca.DM(e1) * (cq1 + sq2) + ca.DM(e2) * (cq2 - sq1))
+        return ca.vertcat(*out), A
+
+
+def affine_range(q, X: ca.SX, lb, ub) -> tuple[float, float]:
+    """The range of the affine expression ``q(X)`` over the box ``lb <= X <= ub`` (interval
+    arithmetic, exact for an affine q); ``NotConicError`` if q is not affine or an
+    unbounded variable enters it."""
+    g, q0 = _affine(q, X)
+    return _affine_range(g, q0, lb, ub)
+
+
+def _affine(q, X: ca.SX) -> tuple[np.ndarray, float]:
+    """``q = g . X + q0`` (``NotConicError`` if q is not affine in X)."""
+    q = ca.SX(q)
+    J = ca.jacobian(q, X)
+    if ca.depends_on(J, X):
+        raise NotConicError("a turned wrench component is not affine in the variables")
+    fn = ca.Function("affine", [X], [J, q])
+    J0, q00 = fn(np.zeros(X.numel()))
+    return np.array(ca.densify(J0)).ravel(), float(q00)
+
+
+def _affine_range(g, q0, lb, ub) -> tuple[float, float]:
+    nz = np.abs(g) > 0
+    if not np.all(np.isfinite(lb[nz])) or not np.all(np.isfinite(ub[nz])):
+        raise NotConicError("a turned wrench component has an unbounded variable")
+    lo = q0 + float(np.sum(np.minimum(g[nz] * lb[nz], g[nz] * ub[nz])))
+    hi = q0 + float(np.sum(np.maximum(g[nz] * lb[nz], g[nz] * ub[nz])))
+    return lo, hi
+
+
+def _interval_values(lo: float, hi: float) -> tuple[tuple[float, float], tuple[float, float],
+                                                     tuple[float, float, float]]:
+    """For theta in [lo, hi] (width <= pi): the ranges of cos and sin, and the chord row's
+    (n_x, n_y, cos(w / 2)) (module ``_Turn``)."""
+    def extremes(fn, shift):
+        vals = [fn(lo), fn(hi)]
+        k0, k1 = math.ceil((lo - shift) / math.pi), math.floor((hi - shift) / math.pi)
+        vals += [fn(shift + k * math.pi) for k in range(k0, k1 + 1)]
+        return min(vals), max(vals)
+
+    c_rng = extremes(math.cos, 0.0)
+    s_rng = extremes(math.sin, math.pi / 2)
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    return c_rng, s_rng, (math.cos(mid), math.sin(mid), math.cos(half))
+
+
 class _NoPlaceError(Exception):
     """A load has no placement clear of the tool at its contact (``placement``)."""
 
 
 def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_grasp=None,
-           lifter=None, notes: list | None = None, places: dict | None = None
-           ) -> tuple[dict, dict]:
+           lifter=None, notes: list | None = None, places: dict | None = None,
+           axis: _Axis | None = None) -> tuple[dict, dict]:
     """The chains on nominal frames into ``ws``; returns (stage parameters, descriptions).
     With a tool contact, each load's place shrinks to the outer box of its placements
     clear of the tool (``placement.clear_place``, memoised in ``places``; a note for each
@@ -204,7 +386,9 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     ``task``'s frame slides by a variable u along its x (``offset_range``); a continued
     contact's tool sits a variable stroke s along the contact frame's x; ``tool_grasp``:
     the grasp the tool is carried with (default ``ToolSpec.grasp``); ``lifter``: lift the
-    joints' bilinear monomials (``_Lifter``)."""
+    joints' bilinear monomials (``_Lifter``). ``axis``: the exerter's free angle to cover
+    (``_Turn``: the exertion chain gets the task wrench turned). Returns (stage parameters,
+    the chains' record, the ``_Turn`` or None)."""
     data, scene = problem.data, problem.scene
     notes = [] if notes is None else notes
     places = {} if places is None else places
@@ -253,7 +437,11 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     pF = ca.DM(X_WF.translation) + d_task
     effector = _lifted(chain.exertion_joint(fr, problem, contact, "exerter", obj.name, frames,
                                             grip, "relax", task=task), lifter)
-    chain.exertion_chain(ws, 0, w_task_W=w_task, p_task=pF, contact=effector,
+    w_ex, p_ex, turn = w_task, pF, None
+    if axis is not None:  # the exerter turned by theta: it sees the task wrench turned back
+        turn = _Turn(ws, axis, rec)
+        w_ex, p_ex = turn.rotate(w_task, pF)
+    chain.exertion_chain(ws, 0, w_task_W=w_ex, p_task=p_ex, contact=effector,
                          X_WT=frames["T"], tool=tool_body, tool_grasp=tool_grasp_joint,
                          rec=rec)
     # -- the fixture
@@ -300,7 +488,7 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     chain.fixturing_chain(ws, 0, obj=Body(obj.name, obj.mass, ca.DM(obj.com_O)),
                           w_task_W=w_task, p_task=pF, loads=loads, supports=supports,
                           closing=closing, rec=rec)
-    return forces, rec
+    return forces, rec, turn
 
 
 class _Chains:
@@ -310,15 +498,16 @@ class _Chains:
     scale is a variable within [0, ``SCALE_MAX``] that band programs fix at 1 by its
     bounds (and a lifted model's envelopes with it)."""
 
-    def __init__(self, problem, contact, state, task, tool_grasp, lift, places=None):
+    def __init__(self, problem, contact, state, task, tool_grasp, lift, places=None,
+                 axis: _Axis | None = None):
         self.ws = ws = NLPWorkspace()
         self.band = task.stage.band
         self.lifter = _Lifter() if lift else None
         scale = ws.var("scale", 1, 0.0, SCALE_MAX, 1.0)
         #: what the relaxation assumed beyond the statics (a load's place clear of the tool)
         self.notes: list[str] = []
-        _, rec = _build(ws, problem, contact, state, scale, task, tool_grasp, self.lifter,
-                        self.notes, places)
+        _, rec, self.turn = _build(ws, problem, contact, state, scale, task, tool_grasp,
+                                   self.lifter, self.notes, places, axis)
         self.chain_of, self.what = rec.chain_of, rec.what
         self.X = ca.vertcat(*ws.x)
         self.P = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
@@ -326,9 +515,16 @@ class _Chains:
         self.bound_index = list(bounds)
         self.B = ca.vertcat(*(v for i in self.bound_index for v in bounds[i])) if bounds \
             else ca.SX(0, 1)
-        # per term: whether an envelope bound enters it; the analysed rows of the others
-        # per friction values (``_Model``)
-        self.bounded = [bool(bounds) and ca.depends_on(gt, self.B) for gt in ws.g]
+        # the turn's interval symbols (chord, each product's factor ranges) and, per
+        # product, its factor q = g . X + q0 (``_Model`` sets them per angle interval)
+        t = self.turn
+        self.T = ca.vertcat(t.chord, *(b for *_, b in t.products)) if t else ca.SX(0, 1)
+        self.turn_products = [(self.index_of(z), r, *_affine(q, self.X))
+                              for z, r, q, _ in t.products] if t else []
+        # per term: whether an envelope bound (or the turn's interval) enters it; the
+        # analysed rows of the others per friction values (``_Model``)
+        BT = ca.vertcat(self.B, self.T)
+        self.bounded = [bool(bounds or t) and ca.depends_on(gt, BT) for gt in ws.g]
         self.analysed: dict[tuple, dict[int, list]] = {}
         self.g, self.g_scale = ca.vertcat(*ws.g), ca.vertcat(*ws.g_scale)
         self.x0 = np.concatenate(ws.x0)
@@ -336,6 +532,15 @@ class _Chains:
         self.split = np.cumsum([v.numel() for v in ws.x])[:-1]
         self.scales = np.split(np.concatenate(ws.x_scale), self.split)
         self.index = dict(zip(ws.x_names, [0, *self.split.tolist()], strict=True))
+
+    def index_of(self, name: str) -> int:
+        """Position of the (scalar) variable ``name`` in X."""
+        i = 0
+        for n, v in zip(self.ws.x_names, self.ws.x, strict=True):
+            if n == name:
+                return i
+            i += v.numel()
+        raise KeyError(name)
 
     def lifts(self, chains) -> bool:
         """A row of the terms of ``chains`` has a lifted monomial (a McCormick variable):
@@ -364,10 +569,17 @@ class _Model:
     band's ends; over both chains or one) is a linear objective and a subset of these rows,
     solved without building anything again. A lifted model's envelopes at the build's
     bounds, with ``unit`` the scale's at 1, with ``relaxed`` the band's lower bound at 0
-    (the programs' variable bounds as well: ``program``)."""
+    (the programs' variable bounds as well: ``program``).
+
+    A build with the exerter's free angle (``_Chains.turn``) is modelled on one interval
+    ``angle`` = (lo, hi) of it [rad]: cos and sin within their ranges there, the arc's
+    chord, each turned product's envelope over its factors' ranges -- and the products'
+    own bounds, which later envelopes use -- all at this model's variable bounds, the
+    scale within [0, ``scale_hi``] (these bounds are also the programs' own)."""
 
     def __init__(self, chains: _Chains, problem, success, *, unit: bool = False,
-                 relaxed: bool = False):
+                 relaxed: bool = False, angle: tuple[float, float] | None = None,
+                 scale_hi: float | None = None):
         self.chains = ch = chains
         self.ws, self.lifter, self.what = ch.ws, ch.lifter, ch.what
         self.p = mu_values(problem, ch.ws, success=success)
@@ -376,8 +588,18 @@ class _Model:
             lb[ch.index["scale"]] = ub[ch.index["scale"]] = 1.0
         if relaxed:
             lb[ch.index[f"{ch.band}_k0"]] = 0.0
-        values = ca.DM([*self.p, *(v for i in ch.bound_index for v in (lb[i], ub[i]))])
-        PB = ca.vertcat(ch.P, ch.B)
+        self.solve_lbx, self.solve_ubx = ch.lbx, ch.ubx
+        turn_values: list[float] = []
+        if ch.turn is not None:
+            if angle is None:
+                raise ValueError("a build with the exerter's free angle needs an interval")
+            if scale_hi is not None and not unit:
+                ub[ch.index["scale"]] = scale_hi
+            turn_values = self._turn_bounds(lb, ub, *angle)
+            self.solve_lbx, self.solve_ubx = lb, ub
+        values = ca.DM([*self.p, *(v for i in ch.bound_index for v in (lb[i], ub[i])),
+                        *turn_values])
+        PB = ca.vertcat(ch.P, ch.B, ch.T)
         g = ca.substitute(ch.g, PB, values)
         sizes = np.cumsum([0] + [t.size for t in ch.ws.terms])
         # a term without an envelope bound is the same at every bound set: analysed once
@@ -392,6 +614,23 @@ class _Model:
         self._margin_fn = ca.Function("m", [ch.X], [g, ca.substitute(ch.g_scale, PB,
                                                                       values)])
 
+    def _turn_bounds(self, lb, ub, lo: float, hi: float) -> list[float]:
+        """Set cos, sin and the turned products' bounds for theta in [lo, hi] (in place,
+        in ``lb`` / ``ub``); returns the values of ``_Chains.T``."""
+        ch = self.chains
+        c_rng, s_rng, chord = _interval_values(lo, hi)
+        ic, is_ = ch.index_of("turn_cos"), ch.index_of("turn_sin")
+        lb[ic], ub[ic] = c_rng
+        lb[is_], ub[is_] = s_rng
+        out = list(chord)
+        for zi, r, g, q0 in ch.turn_products:
+            rL, rU = c_rng if r == "c" else s_rng
+            qL, qU = _affine_range(g, q0, lb, ub)
+            corners = (rL * qL, rL * qU, rU * qL, rU * qU)
+            lb[zi], ub[zi] = min(corners), max(corners)
+            out += [rL, rU, qL, qU]
+        return out
+
     def program(self, chains, mode: str, band_lo: float | None = None):
         """``mode`` max_scale | min_band | max_band over the terms of ``chains``;
         ``band_lo``: the band parameter's lower bound replaced (physical units). Returns
@@ -399,8 +638,11 @@ class _Model:
         ch = self.chains
         keep = [lb for lb, c in ch.chain_of.items() if c in chains]
         kept = [any(t.name.startswith(lb) for lb in keep) for t in ch.ws.terms]
-        lbx, ubx = ch.lbx.copy(), ch.ubx.copy()
+        lbx, ubx = self.solve_lbx.copy(), self.solve_ubx.copy()
         c = np.zeros(ch.X.numel())
+        if band_lo is not None:
+            band = f"{ch.band}_k0"
+            lbx[ch.index[band]] = band_lo / ch.scales[ch.ws.x_names.index(band)][0]
         if mode == "max_scale":
             c[ch.index["scale"]] = -1.0
         else:
@@ -410,8 +652,6 @@ class _Model:
             i = ch.index[band]
             s_band = ch.scales[ch.ws.x_names.index(band)][0]
             c[i] = (1.0 if mode == "min_band" else -1.0) * s_band
-            if band_lo is not None:
-                lbx[i] = band_lo / s_band
         res = solve_conic(c, lbx, ubx, [r for rows, k in zip(self.rows, kept, strict=True)
                                         if k for r in rows])
         if not res.x.size:
@@ -422,7 +662,8 @@ class _Model:
         # the lifting's envelopes say nothing about the physics: never the binding term
         margins = [(t.name, float(np.min(m))) for (t, m), k in zip(
             smooth_margins(ch.ws.terms, gv, sv), kept, strict=True)
-            if k and t.kind is TermKind.INEQ and "_mccormick_" not in t.name]
+            if k and t.kind is TermKind.INEQ and "_mccormick_" not in t.name
+            and not t.name.startswith(TURN)]
         return res, names, margins
 
 
@@ -480,9 +721,17 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
     """``check_action`` with the chains' builds kept in ``built`` (``success_bound`` calls
     it at many friction values; the builds do not depend on them)."""
     stage = task.stage
+    only = None  # the chain sets a nominal-angle build still bounds (None: all)
     if not _symmetric(stage) and not task.aligned:
-        return _abstain(task, f"the {stage.name} stage is not symmetric about the task axis "
-                              "(the exerter's free angle would have to be fixed)")
+        axis, why = _free_angle(problem, contact, state, task)
+        if why:
+            return _abstain(task, f"the {stage.name} stage is not symmetric about the task "
+                                  f"axis and {why}")
+        if axis is not None:  # cover the exerter's angle; the fixturing chain alone below
+            res = _cover(problem, contact, state, task, tool_grasp, success, built, axis)
+            if res is not None:
+                return res
+            only = (("fixturing",),)
     ex_key = (contact, task, tool_grasp, success)
     if exertion is not None and ex_key in exertion:
         return exertion[ex_key]
@@ -519,6 +768,8 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
                          (("exertion", "fixturing"), True)):
         if lift and len(chains) == 1 and (lifted is None or not lifted.lifts(chains)):
             continue  # unlifted above (the same terms), or no lifted build
+        if only is not None and chains not in only:
+            continue  # the exertion chain at a fixed angle bounds nothing (``_cover``)
         try:
             if not lift and lifted is not None and lifted.lifts(chains):
                 raise NotConicError(f"{'+'.join(chains)}: a bilinear monomial (lifted "
@@ -535,6 +786,144 @@ def _check_action(problem, contact, state, task, tool_grasp, success, built: dic
     return _abstain(task, f"{why} (an object-relative frame multiplies a variable force; no "
                           "convex outer bound of both chains is claimed, and neither chain "
                           "alone is infeasible)")
+
+
+def _cover(problem, contact, state, task, tool_grasp, success, built: dict,
+           axis: _Axis) -> RelaxationResult | None:
+    """The relaxation over every value of the exerter's free angle ``axis`` (``_Turn``):
+    both chains with the angle covered, else the exertion chain alone (its certificate
+    prunes for any fixture). None when neither is conic (the caller tries the fixturing
+    chain alone, which the angle does not enter)."""
+    stage = task.stage
+    key = ("turn", axis)
+    try:
+        if key not in built:
+            built[key] = _Chains(problem, contact, state, task, tool_grasp, True,
+                                 built.setdefault("places", {}), axis)
+    except NotConicError:
+        return None
+    except _NoPlaceError as exc:
+        return RelaxationResult(False, True, 0.0, stage.required, np.nan, "", None,
+                                f"{exc} (certified by branch and bound over its place and "
+                                "the tool's free angle)")
+    for chains in (("exertion", "fixturing"), ("exertion",)):
+        try:
+            res = _cover_chains(problem, built[key], chains, task, success, axis)
+        except NotConicError:
+            continue
+        if len(chains) == 2 or not res.feasible:
+            return res
+    return None
+
+
+def _cover_chains(problem, ch: _Chains, chains, task, success, axis: _Axis
+                  ) -> RelaxationResult:
+    """Cover theta in [-pi, pi) by intervals, ``COVER_START`` of them first, each a
+    conic program of ``chains`` (``_Model(angle=)``) with the scale within [0, 1]: an
+    interval is pruned when its program is certified infeasible or its largest scale is
+    certified below 1 (no angle in it holds the stage); one that holds is halved, depth
+    first, down to ``COVER_MIN_WIDTH`` -- where it still holds, the action is kept (its
+    band the hull of the bands of the intervals not pruned, its capacity their largest
+    scale). Every interval pruned prunes the action: the certificate is the union of the
+    intervals' certificates."""
+    stage = task.stage
+    width = 2.0 * math.pi / COVER_START
+    todo = [(-math.pi + k * width, -math.pi + (k + 1) * width) for k in range(COVER_START)]
+    pruned: list[tuple] = []  # (scale, lo, hi, model, margins)
+    kept: list[tuple[float, float]] = []
+    while todo:
+        lo, hi = todo.pop(0)
+        m = _Model(ch, problem, success, angle=(lo, hi), scale_hi=1.0)
+        res, parts, margins = m.program(chains, "max_scale")
+        if res.status is ConicStatus.INFEASIBLE or (
+                res.status is ConicStatus.OPTIMAL and parts["scale"][0] < 1.0 - 1e-6):
+            sv = float(parts["scale"][0]) if res.status is ConicStatus.OPTIMAL else 0.0
+            pruned.append((sv, lo, hi, m, margins, parts))
+            continue
+        if hi - lo <= COVER_MIN_WIDTH * (1.0 + 1e-9):
+            kept.append((lo, hi))
+            break
+        mid = 0.5 * (lo + hi)
+        todo[:0] = [(lo, mid), (mid, hi)]
+    n = len(pruned) + len(kept)
+    if kept:
+        return _cover_kept(problem, ch, chains, task, success, kept + todo)
+    sv, lo, hi, m, margins, parts = max(pruned, key=lambda p: p[0])
+    binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
+    label = max((lb for lb in m.what if binding.startswith(lb)), key=len, default="")
+    desc = m.what.get(label, binding) if label or binding else "the chains"
+    keys = _friction_keys(problem, m.ws, label or binding, success) if label or binding else ""
+    any_angle = f"at any {axis.what} (a cover of {n} angle intervals, each certified)"
+    band_name = stage.band
+    if sv > 0.0 or not band_name:
+        unit = task.required_unit
+        at = ""
+        if band_name and parts:
+            b_unit = stage.units[stage.params.index(band_name)]
+            at = f" at the largest feasible {band_name} of {parts[f'{band_name}_k0'][0]:.1f} " \
+                 f"{b_unit}"
+        reason = (f"{desc} resists at most {sv * stage.required:.3f} {unit}{at} {any_angle}; "
+                  f"{stage.required:.3f} {unit} of {task.what} is required"
+                  + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
+        return RelaxationResult(False, True, sv, stage.required,
+                                float(parts[f"{band_name}_k0"][0]) if band_name and parts
+                                else np.nan, binding, None, reason)
+    # infeasible on every interval even at scale 0: the band's lower bound cannot be held
+    i = stage.params.index(band_name)
+    b_unit, (b_lo, b_hi) = stage.units[i], stage.bounds[i]
+    best, best_desc = -1.0, "the chains"
+    for _, lo, hi, *_ in pruned:
+        mr = _Model(ch, problem, success, unit=True, relaxed=True, angle=(lo, hi))
+        r, x, mg = mr.program(chains, "max_band", band_lo=0.0)
+        if r.status is ConicStatus.OPTIMAL and x[f"{band_name}_k0"][0] > best:
+            best = float(x[f"{band_name}_k0"][0])
+            bnd = min(mg, key=lambda nm: nm[1])[0] if mg else ""
+            lb_ = max((lb for lb in mr.what if bnd.startswith(lb)), key=len, default="")
+            best_desc = mr.what.get(lb_, bnd) or "the chains"
+    if best < 0.0:
+        reason = (f"the chains cannot hold any {band_name} in [0, {b_hi:g}] {b_unit} {any_angle}"
+                  " (certified infeasible by a conic solver)")
+    else:
+        reason = (f"{best_desc} resists at most {best:.3f} {b_unit} of {band_name} "
+                  f"{any_angle}; at least {b_lo:.3f} {b_unit} of {band_name} is required"
+                  + (f" ({keys})" if keys else "") + " (certified by a conic solver)")
+    return RelaxationResult(False, True, 0.0, stage.required, best if best >= 0 else np.nan,
+                            binding, None, reason)
+
+
+def _cover_kept(problem, ch: _Chains, chains, task, success, intervals) -> RelaxationResult:
+    """A covered action that holds on some interval: its band is the hull of the band
+    programs' ends over ``intervals`` (those not pruned), its capacity the largest scale
+    within [0, ``SCALE_MAX``] over them -- both outer bounds."""
+    stage = task.stage
+    band_name = stage.band
+    s_max, F_at, band = 0.0, np.nan, None
+    lows, highs, complete = [], [], True
+    for lo, hi in intervals:
+        m = _Model(ch, problem, success, angle=(lo, hi), scale_hi=SCALE_MAX)
+        res, parts, _ = m.program(chains, "max_scale")
+        if res.status is ConicStatus.INFEASIBLE:
+            continue
+        if res.status is not ConicStatus.OPTIMAL:
+            s_max, complete = np.inf, False
+            continue
+        if parts["scale"][0] > s_max:
+            s_max = float(parts["scale"][0])
+            F_at = float(parts[f"{band_name}_k0"][0]) if band_name else np.nan
+        if band_name:
+            mb = _Model(ch, problem, success, unit=True, angle=(lo, hi))
+            r_lo, x_lo, _ = mb.program(chains, "min_band")
+            r_hi, x_hi, _ = mb.program(chains, "max_band")
+            if r_lo.status is ConicStatus.INFEASIBLE and r_hi.status is ConicStatus.INFEASIBLE:
+                continue
+            if r_lo.status is not ConicStatus.OPTIMAL or r_hi.status is not ConicStatus.OPTIMAL:
+                complete = False
+                continue
+            lows.append(float(x_lo[f"{band_name}_k0"][0]))
+            highs.append(float(x_hi[f"{band_name}_k0"][0]))
+    if band_name and complete and lows:
+        band = (min(lows), max(highs))
+    return RelaxationResult(True, True, s_max, stage.required, F_at, "", band, "")
 
 
 #: bisection steps of ``success_bound`` over v = -log(1 - S) in [0, -log(1e-9)]: the bound
@@ -624,8 +1013,12 @@ def _solve(problem, model, chains, task, lift: bool, success: float | None = Non
     m = model(lift)
     res, parts, margins = m.program(chains, "max_scale")
     band_name = stage.band
-    if res.status is ConicStatus.INFEASIBLE and band_name and stage.required == 0.0:
+    if res.status is ConicStatus.INFEASIBLE and band_name:  # at every scale, even 0
         return _band_infeasible(problem, model, chains, task, lift, success)
+    if res.status is ConicStatus.INFEASIBLE:
+        return RelaxationResult(False, True, 0.0, stage.required, np.nan, "", None,
+                                f"the chains cannot hold the {task.obj} even without its "
+                                f"{task.what} (certified infeasible by a conic solver)")
     proven = res.status is ConicStatus.OPTIMAL
     s_max = float(parts["scale"][0]) if proven else np.inf
     F_at = float(parts[f"{band_name}_k0"][0]) if proven and band_name else np.nan
@@ -659,14 +1052,32 @@ def _solve(problem, model, chains, task, lift: bool, success: float | None = Non
 
 
 def _band_infeasible(problem, model, chains, task, lift, success=None) -> RelaxationResult:
-    """A stage without a fixed part certified infeasible over its band: pruned. The reason
-    gives the largest band value the chains hold with the band's lower bound dropped
-    (itself a certified optimum), and the binding joint there."""
+    """A stage certified infeasible over its band at every scale of its fixed part (even
+    0): pruned. The reason gives, when the fixed part itself cannot be held with the
+    band's lower bound dropped, how much of it can; else the largest band value the
+    chains hold with the band's lower bound dropped (each a certified optimum), and the
+    binding joint there."""
     stage = task.stage
     name = stage.band
     i = stage.params.index(name)
     unit = stage.units[i]
     lo, hi = stage.bounds[i]
+    if stage.required > 0.0:
+        m = model(lift, relaxed=True)
+        res, parts, margins = m.program(chains, "max_scale", band_lo=0.0)
+        if res.status is ConicStatus.OPTIMAL and parts["scale"][0] < 1.0 - 1e-6:
+            s0 = float(parts["scale"][0])
+            binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
+            label = max((lb for lb in m.what if binding.startswith(lb)), key=len, default="")
+            keys = _friction_keys(problem, m.ws, label or binding, success)
+            r_unit = task.required_unit
+            reason = (f"{m.what.get(label, binding)} resists at most "
+                      f"{s0 * stage.required:.3f} {r_unit} of {task.what} even with the {name}"
+                      f" down to 0 {unit}; {stage.required:.3f} {r_unit} is required, with at "
+                      f"least {lo:.3f} {unit} of {name}" + (f" ({keys})" if keys else "")
+                      + " (certified by a conic solver)")
+            return RelaxationResult(False, True, s0, stage.required,
+                                    float(parts[f"{name}_k0"][0]), binding, None, reason)
     m = model(lift, unit=True, relaxed=True)
     res, parts, margins = m.program(chains, "max_band", band_lo=0.0)
     binding = min(margins, key=lambda nm: nm[1])[0] if margins else ""
