@@ -84,6 +84,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from lgp_force.errors import PlanFormatError
 from lgp_force.plan import PLAN_FORMAT  # the plan JSON format the planner writes
 from lgp_force.robot import MAX_OPENING_M
 
@@ -156,22 +157,25 @@ Pose7 = list  # [x, y, z, qx, qy, qz, qw]
 def load_plan_json(path: str | os.PathLike) -> dict:
     """Read a saved plan (``lgp-force/plan@2`` or ``@1`` JSON) and return it as a dict.
 
-    Raises ``ValueError`` with a readable message when the file is not such a plan.
+    Raises ``PlanFormatError`` (a ``ValueError``, the input contract's ``InputError``) with
+    a readable message when the file cannot be read or is not such a plan.
     """
     p = pathlib.Path(path)
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{p}: not a JSON file ({exc})") from exc
+        raise PlanFormatError(f"{p}: not a JSON file ({exc})") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanFormatError(f"cannot read plan {str(p)!r}: {exc}") from exc
     return _check_plan(data, str(p))
 
 
 def _check_plan(data: Any, where: str = "plan") -> dict:
     if not isinstance(data, dict):
-        raise ValueError(f"{where}: expected a JSON object, got {type(data).__name__}")
+        raise PlanFormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
     fmt = data.get("format", PLAN_FORMAT)
     if fmt not in PLAN_FORMATS:
-        raise ValueError(f"{where}: format {fmt!r} is not one of "
+        raise PlanFormatError(f"{where}: format {fmt!r} is not one of "
                          f"{', '.join(repr(f) for f in PLAN_FORMATS)}")
     # every field typed, and a solved plan's parts there (PlanFormatError, a ValueError)
     from lgp_force import plan_schema
@@ -180,13 +184,13 @@ def _check_plan(data: Any, where: str = "plan") -> dict:
     missing = [k for k in ("scene", "actions") if k not in data]
     if missing and data.get("status") not in (None, "solved"):
         reason = f": {data['reason']}" if data.get("reason") else ""
-        raise ValueError(f"{where}: the plan is {data['status']}{reason}; there is nothing to "
+        raise PlanFormatError(f"{where}: the plan is {data['status']}{reason}; there is nothing to "
                          "replay")
     if missing:
-        raise ValueError(f"{where}: not an {fmt} plan (missing {', '.join(missing)})")
+        raise PlanFormatError(f"{where}: not an {fmt} plan (missing {', '.join(missing)})")
     robots = data["scene"].get("robots") if isinstance(data["scene"], dict) else None
     if not robots:
-        raise ValueError(f"{where}: scene.robots is empty")
+        raise PlanFormatError(f"{where}: scene.robots is empty")
     return data
 
 
