@@ -11,9 +11,17 @@ fixed wrench (the bottle's twist, the nut's torque) is a variable to *maximise*.
 Sound pruning needs an outer bound, and a certificate:
 
 * Fixing the free angle about the task axis (the exerter's yaw about the cap or nut) loses
-  nothing only when the stage is symmetric about z_F (every wrench of the stage along z_F),
-  or when the task has no free angle (``ForcefulTask.aligned``: a blade's edge along x_F):
-  otherwise the action is not pruned.
+  nothing when the stage is symmetric about z_F (every wrench of the stage along z_F),
+  when the task has no free angle (``ForcefulTask.aligned``: a blade's edge along x_F), or
+  when the exerter's model cannot see the angle (a hand patch on the face, a bar grasp:
+  ``_free_angle``). Otherwise -- a top or side grasp on the task part, a tool about a
+  vertical task axis -- the angle is covered by intervals (``_Turn``, ``_cover_chains``):
+  the wrench the exerter sees is turned by (cos, sin) in the convex hull of the interval's
+  arc, each product in its McCormick envelope, and an interval that still holds is halved
+  down to ``COVER_MIN_WIDTH``; the action is pruned only when every interval is certified.
+  Where a second free angle would be fixed too (a holding arm's or the vise's grasp with
+  one), the action is not pruned and the reason says why (the planner prints it and keeps
+  it in ``tried``).
 * Where the task acts along the part (``offset_range``: a cut's position u), how far a
   continued contact moved the tool (``stroke``) and the grasps' offsets are variables; a
   stage with a variable force (or the scale) times such a position is bilinear. When
@@ -29,6 +37,9 @@ Sound pruning needs an outer bound, and a certificate:
   on an object-relative variable that multiplies a variable force (a hand's offset along a
   beam it holds times the support's normal force) the term is bilinear: ``conic.py``
   refuses it (``NotConicError``) and the action is not pruned -- the ``tried`` entry says so.
+* A program certified infeasible at every scale (the band's least value cannot be held with
+  any of the fixed part) prunes too; the reason gives how much of the fixed part the
+  chains hold with the band down to 0, or the largest band value they hold.
 * Clarabel returns a certified optimum or a certificate of infeasibility (``conic.py``);
   only a certified ``s < 1`` (or a certified infeasible program) prunes. The binding term
   names the joint for the readable reason.
