@@ -165,8 +165,9 @@ def _matches(t: _T, v) -> bool:
         return isinstance(v, bool)
     if k == "null":
         return v is None
-    if k == "list":
-        return isinstance(v, list) and (t.n is None or len(v) == t.n)
+    if k == "list":  # a plan in memory (``Plan.to_json()``) may hold tuples or arrays
+        seq = isinstance(v, (list, tuple)) or (type(v).__name__ == "ndarray" and v.ndim >= 1)
+        return seq and (t.n is None or len(v) == t.n)
     if k in ("obj", "map"):
         return isinstance(v, dict)
     return any(_matches(o, v) for o in t.options)

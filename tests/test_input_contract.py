@@ -287,7 +287,11 @@ def _port_free(port: int) -> bool:
         s.close()
 
 
-def test_sigterm_ends_a_live_meshcat_server(plan_json, tmp_path):
+@pytest.mark.parametrize("sig,codes", [(signal.SIGTERM, (128 + signal.SIGTERM,)),
+                                       (signal.SIGINT, (0, 128 + signal.SIGINT))])
+def test_a_signal_ends_a_live_meshcat_server(plan_json, tmp_path, sig, codes):
+    """SIGTERM (143) and Ctrl-C (the documented stop: 0, or 130 when it lands outside the
+    viewer's wait) end the server the replay started: its port is free."""
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(plan_json))
     p = subprocess.Popen([sys.executable, "-m", "lgp_force.cli", "replay", str(path), "--open"],
@@ -300,8 +304,8 @@ def test_sigterm_ends_a_live_meshcat_server(plan_json, tmp_path):
             port = int(m.group(1)) if m else None
             assert line or p.poll() is None, p.stderr.read()
         assert port is not None and not _port_free(port)  # the viewer serves it
-        p.send_signal(signal.SIGTERM)
-        assert p.wait(timeout=30) == 128 + signal.SIGTERM
+        p.send_signal(sig)
+        assert p.wait(timeout=30) in codes
         assert _port_free(port), "the meshcat server kept its port"
     finally:
         if p.poll() is None:
