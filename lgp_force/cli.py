@@ -291,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="plan one strategy")
     common(s, "fixturing")
     s.add_argument("--max-depth", type=int, default=None,
-                   help="longest skeleton (default 4, or the domain's MAX_DEPTH)")
+                   help="longest skeleton (default 4, or the domain's MAX_DEPTH if longer)")
     s.add_argument("--planner", choices=("lgp", "sampling"), default="lgp",
                    help="lgp (skeleton search + NLPs) or sampling (the PDDLStream-style "
                         "baseline: samplers, IK, OMPL RRT-Connect)")
@@ -307,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("strategies", help="enumerate all feasible strategies, ranked")
     common(e, "push-twist")
     e.add_argument("--max-depth", type=int, default=None,
-                   help="longest skeleton (default 2, or the domain's MAX_DEPTH)")
+                   help="longest skeleton (default: the domain's MAX_DEPTH for the setting)")
     e.add_argument("--limit", type=int, default=20)
     e.set_defaults(fn=cmd_strategies)
     p = sub.add_parser("params", help="list overridable parameters: KEY VALUE UNIT "
@@ -316,8 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=cmd_params)
     r = sub.add_parser("replay", help="replay a saved plan JSON")
     r.add_argument("plan")
-    r.add_argument("--html", metavar="PATH")
-    r.add_argument("--open", action="store_true")
+    r.add_argument("--html", metavar="PATH",
+                   help="write the replay here (default without --open: PLAN.html)")
+    r.add_argument("--open", action="store_true",
+                   help="serve a live meshcat viewer (Ctrl-C or SIGTERM ends its server)")
     r.set_defaults(fn=cmd_replay)
     from lgp_force import check
 

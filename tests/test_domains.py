@@ -240,3 +240,27 @@ def test_a_missing_name_fails_in_one_line_naming_it_and_the_keys_that_exist():
     # solve checks the names of a problem built by hand, before planning
     with pytest.raises(ProblemError, match="frame 'top_face'"):
         lgp_force.solve(bad)
+
+
+# ------------------------------------------------------------------ the example's shipping
+
+
+def test_the_tutorials_example_is_shipped_and_installed_by_ci():
+    """docs/new_domain.md walks through examples/button; its package registers the entry
+    point the tutorial shows, and .ci/run installs it before the README's test command (so
+    its tests, collected from examples/, run in CI)."""
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    meta = tomllib.loads((root / "examples/button/pyproject.toml").read_text())
+    assert meta["project"]["entry-points"]["lgp_force.domains"] == {"button": "lgp_button"}
+    assert "lgp-force" not in " ".join(meta["project"]["dependencies"])
+    doc = (root / "docs/new_domain.md").read_text()
+    assert 'button = "lgp_button"' in doc and "examples/button" in doc
+    run = (root / ".ci/run").read_text().splitlines()
+    readme_cmd = 'pip install -q -e ".[test]" && ruff check . && python -m pytest -q'
+    assert readme_cmd in run
+    assert run.index("pip install -q -e examples/button") < run.index(readme_cmd)
+    top = tomllib.loads((root / "pyproject.toml").read_text())
+    assert "examples" in top["tool"]["pytest"]["ini_options"]["testpaths"]
