@@ -176,7 +176,7 @@ def _check_plan(data: Any, where: str = "plan") -> dict:
     fmt = data.get("format", PLAN_FORMAT)
     if fmt not in PLAN_FORMATS:
         raise PlanFormatError(f"{where}: format {fmt!r} is not one of "
-                         f"{', '.join(repr(f) for f in PLAN_FORMATS)}")
+                              f"{', '.join(repr(f) for f in PLAN_FORMATS)}")
     # every field typed, and a solved plan's parts there (PlanFormatError, a ValueError)
     from lgp_force import plan_schema
 
@@ -184,8 +184,8 @@ def _check_plan(data: Any, where: str = "plan") -> dict:
     missing = [k for k in ("scene", "actions") if k not in data]
     if missing and data.get("status") not in (None, "solved"):
         reason = f": {data['reason']}" if data.get("reason") else ""
-        raise PlanFormatError(f"{where}: the plan is {data['status']}{reason}; there is nothing to "
-                         "replay")
+        raise PlanFormatError(f"{where}: the plan is {data['status']}{reason}; there is "
+                              "nothing to replay")
     if missing:
         raise PlanFormatError(f"{where}: not an {fmt} plan (missing {', '.join(missing)})")
     robots = data["scene"].get("robots") if isinstance(data["scene"], dict) else None
