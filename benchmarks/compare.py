@@ -70,18 +70,18 @@ def run_case(case: dict) -> dict:
     from lgp_force.sweep import pin_threads
 
     pin_threads()
-    import importlib
 
     import numpy as np
 
     import lgp_force
     from lgp_force.check import check_plan
+    from lgp_force.domain import depth_of, load_domain
     from lgp_force.montecarlo import monte_carlo
     from lgp_force.params import friction_table_json
 
-    mod = importlib.import_module(f"domains.{case['domain']}")
+    mod = load_domain(case["domain"])
     problem = mod.problem(case["setting"], without=tuple(case["without"]), seed=case["seed"])
-    kwargs = {"max_depth": getattr(mod, "MAX_DEPTH", 4)}
+    kwargs = {"max_depth": depth_of(mod, case["setting"])}
     if case["mode"] == "robust":
         if case["planner"] == "sampling":
             from lgp_force.sampling import SamplingOptions

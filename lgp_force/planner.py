@@ -37,7 +37,7 @@ from lgp_force.motion import (
 from lgp_force.nlp import FEASIBLE_ABS, NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
 from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
-from lgp_force.problem import family_key
+from lgp_force.problem import family_key, planning_arguments
 from lgp_force.relaxation import (
     SUCCESS_BISECTIONS,
     check_action,
@@ -1487,6 +1487,7 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
     # the most robust plan (``--robust``): branch and bound on the success probability
     bnb = collect and ctx.chance is not None and ctx.chance.min_success is None
     candidates = []  # (order, skeleton, strategy, band) of the most robust search
+    abstained: dict[tuple, str] = {}  # strategy -> why the relaxation proved nothing
 
     def attempt(skel, strat, band, first: int) -> _Outcome:
         """Keyframes (restarts ``first`` on), motions, bands and the plan of one skeleton."""
@@ -1600,6 +1601,10 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
             rel = _relax(ctx, f[0], state, a.schema_name,
                          tool_grasp_of(problem, skel, i) if f[0] == "tool" else None)
             timing["nlp_solve_s"] += time.perf_counter() - t0
+            if not rel.proven:  # the relaxation abstained: it proves nothing; say why
+                if strat not in abstained:
+                    _say(ctx, f"    statics relaxation abstained: {rel.reason}")
+                abstained.setdefault(strat, rel.reason)
             if not rel.feasible:
                 tree.label_infeasible(tuple(skel[: i + 1]))
                 tried.append(Tried(strat, Status.INFEASIBLE, rel.reason))
@@ -1647,6 +1652,10 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
                 break
     timing["total_s"] = time.perf_counter() - t_start
     timing["search_s"] = timing["total_s"] - timing["nlp_build_s"] - timing["nlp_solve_s"]
+    # a skeleton the relaxation could not bound says so in ``tried``, whatever came of it
+    tried[:] = [replace(t, reason="; ".join(filter(None, (
+        t.reason, f"statics relaxation abstained ({abstained[t.strategy]})"))))
+        if t.strategy in abstained else t for t in tried]
     return found, tried, timing, status
 
 
@@ -1721,8 +1730,12 @@ class Planner:
         skeletons, physics, plan format and checker.
 
         Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
-        reasons of every skeleton tried."""
+        reasons of every skeleton tried. Bad arguments raise ``InputError`` naming the
+        value (``lgp_force.problem.planning_arguments``, the command line's checks)."""
         t_start = time.perf_counter()
+        planning_arguments(problem, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth,
+                           progress=progress, min_success=min_success, robust=robust,
+                           planner=planner, planners=PLANNERS, sampling=sampling)
         if planner not in PLANNERS:
             raise ValueError(f"unknown planner {planner!r}; choose one of "
                              f"{', '.join(PLANNERS)}")
@@ -1770,6 +1783,8 @@ class Planner:
                              progress: bool = False) -> list[Plan]:
         """All feasible strategies up to ``max_depth`` actions, ranked (shortest first,
         then search order), each with its plan; at most ``limit``."""
+        planning_arguments(problem, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth,
+                           progress=progress, limit=limit)
         ctx = self.context(problem, progress=progress)
         found, tried, timing, _ = _search(ctx, seed=seed, time_limit_s=time_limit_s,
                                           max_depth=max_depth, collect=True, limit=limit)
@@ -1787,6 +1802,9 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     >>> plan = lgp_force.solve(domains.bottle.problem("fixturing"), seed=0)
     >>> plan.status.value, plan.strategy[-1].startswith("push_twist")
     ('solved', True)
+
+    Bad arguments raise ``InputError`` naming the value
+    (``lgp_force.problem.planning_arguments``, the command line's checks).
     """
     return Planner().solve(problem, seed=seed, time_limit_s=time_limit_s,
                            max_depth=max_depth, progress=progress, min_success=min_success,
