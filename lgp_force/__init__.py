@@ -7,14 +7,40 @@
 
 Bad input to any of these raises ``lgp_force.InputError`` (``lgp_force.errors``) with one
 line naming the value.
+
+The names below are imported on first use (PEP 562): ``import lgp_force`` (and a command
+that needs only part of the package, such as ``lgp-force check`` or ``--help``) does not
+pay for the planner's imports (casadi, coal, pinocchio, scipy: about 0.4 s here).
 """
 
-from lgp_force import check
-from lgp_force.check import check_plan
-from lgp_force.domain import available_domains, load_domain, make_problem
-from lgp_force.errors import InputError
-from lgp_force.plan import Plan, Status
-from lgp_force.planner import Planner, enumerate_strategies, solve
+from importlib import import_module
 
-__all__ = ["InputError", "Plan", "Planner", "Status", "available_domains", "check",
-           "check_plan", "enumerate_strategies", "load_domain", "make_problem", "solve"]
+#: public name -> the module that defines it
+_EXPORTS = {
+    "InputError": "lgp_force.errors",
+    "Plan": "lgp_force.plan",
+    "Planner": "lgp_force.planner",
+    "Status": "lgp_force.plan",
+    "available_domains": "lgp_force.domain",
+    "check": "lgp_force.check",
+    "check_plan": "lgp_force.check",
+    "enumerate_strategies": "lgp_force.planner",
+    "load_domain": "lgp_force.domain",
+    "make_problem": "lgp_force.domain",
+    "solve": "lgp_force.planner",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'lgp_force' has no attribute {name!r}")
+    if name == "check":  # the submodule itself
+        return import_module(module)
+    return getattr(import_module(module), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
