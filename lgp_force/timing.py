@@ -1,12 +1,12 @@
-"""Time parameterisation of a joint-space polyline within velocity and acceleration limits.
+"""Rest-to-rest timing of a joint-space polyline within velocity and acceleration limits.
 
-A motion is executed as the straight joint-space segments between its waypoints (the path
-the planner and the checker verify). A polyline has a corner at every interior waypoint,
-where the direction of motion jumps, so any non-zero speed there needs an infinite
-acceleration: the time-optimal traversal of a polyline under box limits stops at every
-waypoint, and within a segment ``q(s) = q_a + s (q_b - q_a)`` it is bang-coast-bang in s.
-This is what TOPP-RA would return on the polyline itself; a spline through the waypoints
-would be faster but would leave the checked path, so we time the polyline exactly.
+The reference a plan's executed trajectories (``trajectory.py``, ``schedule.py``) are
+measured against (``benchmarks/execution.py``: "before"): the motions executed as the
+straight joint-space segments between their waypoints, one motion after another. A
+polyline has a corner at every interior waypoint, where the direction of motion jumps, so
+any non-zero speed there needs an infinite acceleration: the time-optimal traversal of a
+polyline under box limits stops at every waypoint, and within a segment ``q(s) = q_a + s
+(q_b - q_a)`` it is bang-coast-bang in s (what TOPP-RA returns on the polyline itself).
 
 Per segment, joint j travels ``d_j = |dq_j|``; with limits ``v_j`` [rad/s], ``a_j`` [rad/s^2]
 the rest-to-rest minimum time of that joint alone is
