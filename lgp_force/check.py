@@ -1,20 +1,32 @@
-"""Independent checker of solved plans (``lgp-force/plan@2``, contract: ``docs/plan_format.md``).
+"""Independent checker of solved plans (``lgp-force/plan@3``, contract: ``docs/plan_format.md``).
 
-``check_plan(plan)`` re-verifies, from first principles, every promise a solved plan makes:
+``check_plan(plan)`` re-verifies, from first principles, every promise a solved plan makes.
+What it checks along motions is the executed trajectory (``motions[].traj``: joints and
+speeds every ``dt``, on the plan's clock, several arms at once), not the waypoints:
 
-1. joint limits (URDF) at every keyframe and waypoint, finger joints at ``opening / 2``;
+1. joint limits (URDF) at every keyframe, waypoint and trajectory sample, finger joints at
+   ``opening / 2``;
 2. keyframe joint torques ``tau = g(q) + J(q)^T w`` (recomputed) and their limits;
-3. collisions at every keyframe and densely along every motion (the URDF's own collision
-   cylinders and spheres, the SRDF's self-collision pairs, every body, every other robot,
-   carried objects riding on the hand), with the exemptions of the contract;
-4. approach / retreat motions are straight TCP lines with the orientation held;
+3. collisions at every keyframe, and at every trajectory sample and every ``step_rad``
+   between two samples (the URDF's own collision cylinders and spheres, the SRDF's
+   self-collision pairs, every body as it is at that time -- the state after the last
+   action, carried objects riding on their hands --, every other robot where it is then,
+   and what it carries), with the exemptions of the contract;
+4. approach / retreat motions are straight TCP lines with the orientation held, at every
+   sample;
 5. contact geometry (grasp pads and patch contacts lie on the part's surface);
 6. carried objects ride rigidly and nothing else moves between keyframes (a world-fixed
    body only when the next action names its owner, e.g. ``close_vise(vise, ...)`` moving
    ``vise/jaw_*``; a shape turned about its own symmetry axis, e.g. a twisted cap, has not
    moved);
-7. timing (velocity limits and rest-to-rest trapezoid minimum times);
-8. payload along carrying motions (joint torques and the grasp limit surface, DESIGN 3(a));
+7. execution: per arm over the whole plan, speeds ``qd`` and the samples' finite
+   differences (velocity, acceleration, jerk) within the URDF / Franka datasheet limits,
+   ``qd`` consistent with ``q``; joint torques by RNEA at every sample (payload on the
+   hand); at each action its participants at their keyframe, at rest, their motions
+   before it over and after it not begun; an arm's motions in order and apart in time;
+   ``execution_time_s`` the makespan;
+8. payload along carrying motions: the grasp limit surface (DESIGN 3(a)) under the wrench
+   ``m (a_c - g)`` the hand exerts on it (a_c by finite differences), and the torques;
 9. the planner's own term margins;
 10. the forceful chains (``keyframe.chains``): every link's model (grasp, patch, support,
     cone hull with its load model, rigid) and every listed body's equilibrium.
@@ -35,8 +47,9 @@ Collision rules as implemented (signed distance >= -1e-4 m unless said otherwise
   approach / retreat vs world bodies, ``touch`` and the objects it is in contact with at
   either end keyframe;
 * along a motion only what moves is checked: the moving arm against everything (bodies,
-  other arms, itself) and its carried object against everything; pairs of things standing
-  still are exactly those of an already checked state.
+  other arms, itself) and its carried object against everything; an arm standing away
+  from its keyframe configuration when an action changes the world is checked against
+  the new world; pairs of things standing still are those of an already checked state.
 
 A contact element (``contacts``, ``touch``, ``carried``) names the bodies whose ``object``
 equals it, whose name equals it, or whose name starts with it and a ``/``.
@@ -47,7 +60,7 @@ seconds, newtons, newton metres, kilograms. Poses in the JSON are ``[x, y, z, qx
 qw]``; internally they are 4x4 homogeneous matrices.
 
 Command line: ``lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]``
-(exit 0 clean, 1 on any violation, 2 if the file is not a readable solved plan@2);
+(exit 0 clean, 1 on any violation, 2 if the file is not a readable solved plan@3);
 ``--mc`` adds :mod:`lgp_force.montecarlo`'s estimate of the probability that the chains hold
 under the plan's friction distributions (N samples, default 10^4).
 """
@@ -62,7 +75,7 @@ import sys
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import coal
 import numpy as np
@@ -70,7 +83,9 @@ import pinocchio as pin
 
 from lgp_force.robot import example_robot_data_share, panda_urdf_path
 
-PLAN_FORMAT = "lgp-force/plan@2"
+PLAN_FORMAT = "lgp-force/plan@3"
+#: the rest-to-rest polyline format before executed trajectories (not checked any more)
+PLAN_FORMAT_V2 = "lgp-force/plan@2"
 EE_FRAME = "panda_hand_tcp"
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
@@ -82,6 +97,10 @@ BASE_LINKS = ("panda_link0", "panda_link1")
 #: Interface datasheet ("Robot and interface specifications", limits for Panda:
 #: https://frankaemika.github.io/docs/control_parameters.html#limits-for-panda).
 FRANKA_ACC_MAX = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+#: Joint jerk limits [rad/s^3] of the Franka Emika Panda, same table.
+FRANKA_JERK_MAX = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
+#: Largest trajectory step [s].
+MAX_DT = 0.01
 GRAVITY = 9.81  # [m/s^2], Pinocchio's default |g|
 
 PENETRATION_TOL = 1e-4  # [m] signed distance >= -this for every checked pair
@@ -99,12 +118,13 @@ STILL_TOL = 1e-6  # [m] bodies not carried do not move between keyframes
 SURFACE_TOL = 1e-6  # limit surface utilisation <= 1 + this
 MARGIN_TOL = 1e-5  # planner term margins >= -this
 BROAD_SLACK = 1e-5  # [m] broad phase skips a pair only if its bound > threshold + this
+FD_REL_TOL, FD_ABS_TOL = 1e-6, 1e-6  # finite-difference limit checks: x <= lim (1 + rel) + abs
 
 _HUGE = 1e9
 
 
 class PlanFormatError(ValueError):
-    """The input is not a readable solved ``lgp-force/plan@2`` plan (message says why)."""
+    """The input is not a readable solved ``lgp-force/plan@3`` plan (message says why)."""
 
 
 # ------------------------------------------------------------------------------ results
@@ -147,6 +167,13 @@ class CheckReport:
     seconds: float
     #: indices of the motions with a collision somewhere along them
     failed_motions: frozenset = frozenset()
+    #: pairs (i, j), i < j, of motions of different arms that collide with each other (or
+    #: with what the other carries) while their timing disagrees with the plan's sequence
+    #: (running at once, or one ahead of the other)
+    conflicts: frozenset = frozenset()
+    #: (motion, plan time [s]) of every failing sample along a motion (collisions, lines,
+    #: limits): where a trajectory needs repair
+    fault_times: tuple = ()
 
     @property
     def ok(self) -> bool:
@@ -178,6 +205,7 @@ class PandaDescription:
         arm_q / finger_q: configuration indices (== velocity indices) of the joints.
         q_lower / q_upper / effort / velocity: URDF limits of the 7 arm joints.
         finger_upper: URDF upper limit of a finger joint [m].
+        arm_rz: every arm joint turns about its own z axis (batched kinematics).
     """
 
     model: pin.Model
@@ -197,6 +225,7 @@ class PandaDescription:
     effort: np.ndarray
     velocity: np.ndarray
     finger_upper: float
+    arm_rz: bool = False
 
     @staticmethod
     def load() -> PandaDescription:
@@ -242,6 +271,9 @@ class PandaDescription:
             effort=np.array(model.effortLimit)[arm_q],
             velocity=np.array(model.velocityLimit)[arm_q],
             finger_upper=float(model.upperPositionLimit[model.joints[fid[0]].idx_q]),
+            arm_rz=all(model.joints[j].shortname() == "JointModelRZ" and
+                       model.parents[j] == (jid[i - 1] if i else 0)
+                       for i, j in enumerate(jid)),
         )
 
 
@@ -279,8 +311,51 @@ def _full_q(panda: PandaDescription, q7: np.ndarray, opening: float) -> np.ndarr
 
 
 def _forward(panda: PandaDescription, arm: _Arm, data: pin.Data, Q: np.ndarray,
-             opening: float) -> tuple[np.ndarray, np.ndarray]:
-    """World poses of every collision geometry (S, G, 4, 4) and of the TCP (S, 4, 4)."""
+             opening) -> tuple[np.ndarray, np.ndarray]:
+    """World poses of every joint (S, nj, 4, 4) (:func:`_robot_shapes` places the
+    collision geometries on them) and of the TCP (S, 4, 4) at the arm configurations ``Q``
+    (S, 7), fingers at ``opening / 2`` (a number, or one per sample). Batched: the URDF's
+    arm joints turn about their z axes (``PandaDescription.arm_rz``; else one sample at a
+    time, :func:`_forward_reference`), so each joint's pose is its parent's times its
+    placement times Rz(q) for all samples at once (numpy); the fingers' placements in
+    the hand come from Pinocchio at each distinct opening (a test holds this equal to
+    ``pin.forwardKinematics``)."""
+    Q = np.atleast_2d(np.asarray(Q, float))
+    S = len(Q)
+    model = arm.model
+    if not panda.arm_rz:
+        ops = np.broadcast_to(np.asarray(opening, float), (S,))
+        J, T = np.empty((S, model.njoints, 4, 4)), np.empty((S, 4, 4))
+        for op in np.unique(ops):
+            sel = ops == op
+            J[sel], T[sel] = _forward_reference(panda, arm, data, Q[sel], float(op))
+        return J, T
+    ops = np.broadcast_to(np.asarray(opening, float), (S,))
+    oMi = np.empty((S, model.njoints, 4, 4))
+    oMi[:, 0] = np.eye(4)
+    for j in range(1, model.njoints):
+        if model.joints[j].idx_q not in panda.arm_q:
+            continue
+        c, sn = np.cos(Q[:, j - 1]), np.sin(Q[:, j - 1])
+        Rz = np.zeros((S, 4, 4))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = c, -sn, sn, c
+        Rz[:, 2, 2] = Rz[:, 3, 3] = 1.0
+        oMi[:, j] = (oMi[:, model.parents[j]] @ model.jointPlacements[j].homogeneous) @ Rz
+    fingers = [j for j in range(1, model.njoints) if model.joints[j].idx_q in panda.finger_q]
+    for op in np.unique(ops):
+        qf = _full_q(panda, Q[0], float(op))
+        pin.forwardKinematics(model, data, qf)
+        sel = ops == op
+        for j in fingers:
+            oMi[sel, j] = oMi[sel, model.parents[j]] @ data.liMi[j].homogeneous
+    W = arm.X_W_base @ oMi
+    return W, W[:, arm.tcp_joint] @ arm.tcp_X_J
+
+
+def _forward_reference(panda: PandaDescription, arm: _Arm, data: pin.Data, Q: np.ndarray,
+                       opening: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_forward` one sample at a time with ``pin.forwardKinematics`` (the
+    reference a test compares the batched version with): joint and TCP poses."""
     nj = arm.model.njoints
     oMi = np.empty((len(Q), nj, 4, 4))
     qf = _full_q(panda, Q[0], opening)
@@ -290,7 +365,7 @@ def _forward(panda: PandaDescription, arm: _Arm, data: pin.Data, Q: np.ndarray,
         for j in range(nj):
             oMi[s, j] = data.oMi[j].homogeneous
     W = arm.X_W_base @ oMi
-    return W[:, panda.geom_joint] @ panda.geom_X_J, W[:, arm.tcp_joint] @ arm.tcp_X_J
+    return W, W[:, arm.tcp_joint] @ arm.tcp_X_J
 
 
 def _gravity_jacobian(panda: PandaDescription, arm: _Arm, data: pin.Data, q7: np.ndarray,
@@ -755,43 +830,191 @@ def _link_terms(model: str | None, w: np.ndarray, prm: dict) -> tuple[LinkTerm, 
 
 @dataclass(frozen=True)
 class _Shapes:
-    """Named collision shapes with world poses ``T`` (S or 1, E, 4, 4); ``bodies`` is set
-    when the shapes are plan bodies (closed-form point distances for the broad phase)."""
+    """Named collision shapes at S (or 1) samples: ``C`` (S, E, 3) their origins (the
+    centres of their bounding spheres) in the world. A robot's shapes keep its joints'
+    world poses ``J`` (S, nj, 4, 4) and each shape's joint ``gj`` and placement in it
+    ``XJ`` (E, 4, 4), and compute a shape's pose only for an exact distance; plan bodies
+    keep their poses ``T`` (S, E, 4, 4) and ``bodies`` (closed-form point distances for the
+    broad phase)."""
 
     labels: tuple[str, ...]
     geoms: tuple
-    T: np.ndarray
+    C: np.ndarray
     radius: np.ndarray
     bodies: tuple[_Body, ...] | None = None
+    T: np.ndarray | None = None
+    J: np.ndarray | None = None
+    gj: np.ndarray | None = None
+    XJ: np.ndarray | None = None
+
+    def pose(self, s: int, e: int) -> np.ndarray:
+        """World pose (4, 4) of shape e at sample s."""
+        if self.T is not None:
+            return self.T[s if self.T.shape[0] > 1 else 0, e]
+        return self.J[s if self.J.shape[0] > 1 else 0, self.gj[e]] @ self.XJ[e]
+
+    def at(self, idx) -> _Shapes:
+        """The same shapes at the samples ``idx`` only."""
+        if self.T is not None:
+            T = self.T if self.T.shape[0] == 1 else self.T[idx]
+            return replace(self, T=T, C=T[..., :3, 3])
+        J = self.J if self.J.shape[0] == 1 else self.J[idx]
+        C = self.C if self.C.shape[0] == 1 else self.C[idx]
+        return replace(self, J=J, C=C)
 
 
-def _robot_shapes(panda: PandaDescription, arm: _Arm, T: np.ndarray) -> _Shapes:
-    return _Shapes(tuple(f"{arm.name}/{n}" for n in panda.geom_names), panda.geoms, T,
-                   panda.geom_radius)
+def _robot_shapes(panda: PandaDescription, arm: _Arm, J: np.ndarray) -> _Shapes:
+    """A robot's collision shapes from its joints' world poses ``J`` (S, nj, 4, 4)
+    (:func:`_forward`)."""
+    C = np.empty((J.shape[0], len(panda.geoms), 3))
+    off = panda.geom_X_J[:, :3, 3]
+    for j in np.unique(panda.geom_joint):
+        sel = np.nonzero(panda.geom_joint == j)[0]
+        C[:, sel] = np.swapaxes(J[:, j, :3, :3] @ off[sel].T, 1, 2) + J[:, j, None, :3, 3]
+    return _Shapes(tuple(f"{arm.name}/{n}" for n in panda.geom_names), panda.geoms, C,
+                   panda.geom_radius, J=J, gj=panda.geom_joint, XJ=panda.geom_X_J)
 
 
 def _body_shapes(bodies: Sequence[_Body], T: np.ndarray | None = None,
                  suffix: str = "") -> _Shapes:
     if T is None:
         T = np.array([b.X for b in bodies]).reshape(1, len(bodies), 4, 4)
-    return _Shapes(tuple(b.name + suffix for b in bodies), tuple(b.geometry for b in bodies), T,
-                   np.array([b.radius for b in bodies]), tuple(bodies))
+    return _Shapes(tuple(b.name + suffix for b in bodies), tuple(b.geometry for b in bodies),
+                   T[..., :3, 3], np.array([b.radius for b in bodies]), tuple(bodies), T=T)
 
 
-def _lower_bounds(a: _Shapes, b: _Shapes) -> np.ndarray:
-    """Conservative lower bounds (S, Ea, Eb) of the signed distances between a's and b's
-    shapes: a's bounding spheres against b's exact shapes (bodies) or bounding spheres."""
-    ca = a.T[..., :3, 3]  # (Sa, Ea, 3)
-    if b.bodies is None:
-        diff = ca[:, :, None, :] - b.T[:, None, :, :3, 3]
-        d = np.sqrt(np.einsum("sabk,sabk->sab", diff, diff))
-        return d - a.radius[None, :, None] - b.radius[None, None, :]
-    cols = []
+#: samples per chunk of the broad phase's swept bounds
+BROAD_CHUNK = 8
+
+
+def _chunked(C: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners (K, E, 3) of the boxes ``C`` (S, E, 3) sweeps over K chunks
+    of BROAD_CHUNK samples (the last one padded with its last sample)."""
+    pad = K * BROAD_CHUNK - len(C)
+    Cp = np.concatenate([C, np.repeat(C[-1:], pad, axis=0)]) if pad else C
+    Cp = Cp.reshape(K, BROAD_CHUNK, *C.shape[1:])
+    return Cp.min(axis=1), Cp.max(axis=1)
+
+
+def _world_extents(b: _Shapes) -> np.ndarray:
+    """Half extents (Sb, Eb, 3) of the bodies' world-axis bounding boxes about their
+    origins: a box ``|R| d/2``; a cylinder / capsule of radius r and length h along its z
+    axis ``|z| h/2 + r sqrt(1 - z^2)`` / ``|z| h/2 + r``; a sphere r."""
+    R = b.T[..., :3, :3]
+    out = np.empty(R.shape[:-1])
     for j, body in enumerate(b.bodies):
-        R, t = b.T[:, j, :3, :3], b.T[:, j, :3, 3]  # (Sb, 3, 3), (Sb, 3)
-        p = np.einsum("sji,saj->sai", R, ca - t[:, None, :])
-        cols.append(_point_sd(p, body.kind, body.dims) - a.radius[None, :])
-    return np.stack(cols, axis=-1)
+        d = body.dims
+        if body.kind == "box":
+            out[:, j] = np.einsum("sik,k->si", np.abs(R[:, j]), 0.5 * np.asarray(d))
+        elif body.kind in ("cylinder", "capsule"):
+            z = np.abs(R[:, j, :, 2])
+            side = d[0] * np.sqrt(np.clip(1.0 - z * z, 0.0, 1.0)) if body.kind == "cylinder" \
+                else d[0]
+            out[:, j] = z * d[1] / 2 + side
+        else:
+            out[:, j] = d[0]
+    return out
+
+
+def _lower_bounds(a: _Shapes, b: _Shapes, cutoff: float | None = None) -> np.ndarray:
+    """Conservative lower bounds (S, Ea, Eb) of the signed distances between a's and b's
+    shapes: a's bounding spheres against b's exact shapes (bodies) or bounding spheres.
+
+    With ``cutoff``, a pair whose shapes stay apart over a chunk of BROAD_CHUNK samples --
+    the boxes swept by their centres, less both bounding radii, farther than ``cutoff`` --
+    gets that swept bound at each of those samples instead (still a lower bound; only
+    pairs that may come within ``cutoff`` are bounded sample by sample)."""
+    ca, cb = a.C, b.C  # (Sa, Ea, 3), (Sb, Eb, 3)
+    S = max(ca.shape[0], cb.shape[0])
+    if cutoff is None:  # every pair at every sample
+        if b.bodies is None:
+            diff = ca[:, :, None, :] - cb[:, None, :, :]
+            d = np.sqrt(np.einsum("sabk,sabk->sab", diff, diff))
+            return d - a.radius[None, :, None] - b.radius[None, None, :]
+        cols = []
+        for j, body in enumerate(b.bodies):
+            R, t = b.T[:, j, :3, :3], b.T[:, j, :3, 3]  # (Sb, 3, 3), (Sb, 3)
+            p = np.einsum("sji,saj->sai", R, ca - t[:, None, :])
+            cols.append(_point_sd(p, body.kind, body.dims) - a.radius[None, :])
+        return np.stack(cols, axis=-1)
+
+    def boxes(C):  # one box per chunk of samples
+        if C.shape[0] == 1:
+            return C, C
+        return _chunked(C, K)
+
+    if ca.shape[0] == 1 and cb.shape[0] == 1:
+        K, ch = 1, np.zeros(S, int)
+    else:
+        ch = np.arange(S) // BROAD_CHUNK
+        K = int(ch[-1]) + 1
+    lo_a, hi_a = boxes(ca)
+    lo_b, hi_b = boxes(cb)
+    r_b = b.radius
+    if b.bodies is not None:  # the bodies' own world boxes, not their bounding spheres
+        ext = _world_extents(b)  # (Sb, Eb, 3)
+        ext_hi = boxes(ext)[1] if ext.shape[0] > 1 else ext
+        lo_b, hi_b = lo_b - ext_hi, hi_b + ext_hi
+        r_b = np.zeros_like(r_b)
+    gap = np.maximum(np.maximum(lo_a[:, :, None] - hi_b[:, None], lo_b[:, None] - hi_a[
+        :, :, None]), 0.0)
+    coarse = np.sqrt(np.einsum("kabx,kabx->kab", gap, gap)) - a.radius[None, :, None] \
+        - r_b[None, None, :]  # (K, Ea, Eb)
+    near_k = coarse <= cutoff
+    out = coarse[ch]
+    if not near_k.any():
+        return out
+    near = near_k[ch]
+    if b.bodies is None:
+        s_i, a_i, b_i = np.nonzero(near)
+        d = np.linalg.norm(ca[s_i if ca.shape[0] > 1 else 0, a_i]
+                           - cb[s_i if cb.shape[0] > 1 else 0, b_i], axis=-1)
+        out[s_i, a_i, b_i] = d - a.radius[a_i] - b.radius[b_i]
+        return out
+    for j, body in enumerate(b.bodies):
+        s_i, a_i = np.nonzero(near[:, :, j])
+        if not len(s_i):
+            continue
+        Tj = b.T[s_i if b.T.shape[0] > 1 else 0, j]  # (n, 4, 4) or (4, 4)
+        R, t = Tj[..., :3, :3], Tj[..., :3, 3]
+        x = ca[s_i if ca.shape[0] > 1 else 0, a_i] - t
+        p = np.einsum("...ji,...j->...i", R, x)
+        out[s_i, a_i, j] = _point_sd(p, body.kind, body.dims) - a.radius[a_i]
+    return out
+
+
+def _pair_bounds(blk, cutoff: float | None) -> np.ndarray:
+    """:func:`_lower_bounds` of a block's pairs only (S, P). Sphere pairs (robot shapes
+    against robot shapes) pair by pair: with ``cutoff``, first on the boxes each shape's
+    centre sweeps over a chunk of BROAD_CHUNK samples, then sample by sample for the
+    pairs whose boxes come within ``cutoff``."""
+    if blk.b.bodies is not None:
+        return _lower_bounds(blk.a, blk.b, cutoff)[:, blk.pairs[:, 0], blk.pairs[:, 1]]
+    a, b, i, j = blk.a, blk.b, blk.pairs[:, 0], blk.pairs[:, 1]
+    S = max(a.C.shape[0], b.C.shape[0])
+    r = a.radius[i] + b.radius[j]
+
+    def per_sample(rows, cols):
+        ca = a.C[rows if a.C.shape[0] > 1 else 0, i[cols]]
+        cb = b.C[rows if b.C.shape[0] > 1 else 0, j[cols]]
+        return np.sqrt(np.einsum("...k,...k->...", ca - cb, ca - cb)) - r[cols]
+
+    if cutoff is None or S == 1:
+        return per_sample(np.arange(S)[:, None], np.arange(len(i))[None, :])
+    K = (S - 1) // BROAD_CHUNK + 1
+
+    def boxes(C):
+        return (C, C) if C.shape[0] == 1 else _chunked(C, K)
+
+    (la, ha), (lb, hb) = boxes(a.C), boxes(b.C)
+    gap = np.maximum(np.maximum(la[:, i] - hb[:, j], lb[:, j] - ha[:, i]), 0.0)
+    coarse = np.sqrt(np.einsum("kpx,kpx->kp", gap, gap)) - r  # (K, P)
+    ch = np.arange(S) // BROAD_CHUNK
+    out = coarse[ch] if coarse.shape[0] == K else np.repeat(coarse, S, axis=0)
+    s_i, p_i = np.nonzero(out <= cutoff)
+    if len(s_i):
+        out[s_i, p_i] = per_sample(s_i, p_i)
+    return out
 
 
 @dataclass(frozen=True)
@@ -826,8 +1049,11 @@ class _Scope:
     seg: np.ndarray | None = None  # (S,) segment index of each sample
     frac: np.ndarray | None = None  # (S,) position in the segment
     motion: int | None = None  # index of the motion checked
+    times: np.ndarray | None = None  # (S,) plan time of each sample [s]
 
     def at(self, s: int) -> str:
+        if self.times is not None:
+            return f"{self.label} at t = {float(self.times[s]):.3f} s"
         if self.seg is None:
             return self.label
         f = float(self.frac[s])
@@ -852,6 +1078,8 @@ class _Run:
         self.frame_bodies = [[_make_body(b) for b in f["bodies"]] for f in self.frames]
         self.violations: list[str] = []
         self.collided_motions: set[int] = set()
+        self.conflicts: set[tuple[int, int]] = set()
+        self.fault_times: list[tuple[int, float]] = []
         self.clearance: dict[bool, Clearance | None] = {False: None, True: None}
         self.n_samples = 0
         self.n_calls = 0
@@ -887,49 +1115,60 @@ class _Run:
         return [m for m in self.plan["motions"] if m["after_action"] == f - 1]
 
     # ------------------------------------------------------------- collisions
-    def run_blocks(self, blocks: Sequence[_Block], scope: _Scope) -> None:
-        """Broad phase (bounds) + exact coal distances; one violation per failing pair."""
-        for blk in blocks:
+    def run_blocks(self, blocks: Sequence[_Block], scope: _Scope) -> list:
+        """Broad phase (bounds) + exact coal distances; one violation per failing pair.
+        Returns (block index, samples in collision) for every block with a collision."""
+        out = []
+        for b_i, blk in enumerate(blocks):
             if not len(blk.pairs):
                 continue
-            lb = _lower_bounds(blk.a, blk.b)[:, blk.pairs[:, 0], blk.pairs[:, 1]]  # (S, P)
-            near = lb <= blk.threshold[None, :] + BROAD_SLACK
-            exact = np.full(lb.shape, np.nan)
-            for s, p in zip(*np.nonzero(near), strict=True):
-                exact[s, p] = self.exact(blk, s, p)
-            bad = np.nan_to_num(exact, nan=_HUGE) < blk.threshold[None, :]
-            for p in np.nonzero(bad.any(axis=0))[0]:
-                s = int(np.nanargmin(np.where(bad[:, p], exact[:, p], np.nan)))
+            cutoff = float(np.max(blk.threshold)) + BROAD_SLACK
+            if blk.stat.any():  # the clearance statistic needs bounds up to the best so far
+                cur = self.clearance[scope.is_motion]
+                cutoff = max(cutoff, cur.distance if cur is not None else np.inf)
+            lb = _pair_bounds(blk, None if cutoff == np.inf else cutoff)  # (S, P)
+            ss, pp = np.nonzero(lb <= blk.threshold[None, :] + BROAD_SLACK)
+            ex = np.array([self.exact(blk, s, p) for s, p in zip(ss, pp, strict=True)])
+            bad = ex < blk.threshold[pp] if len(ex) else np.zeros(0, bool)
+            if bad.any():
+                out.append((b_i, np.unique(ss[bad])))
+            for p in np.unique(pp[bad]):
+                sel = np.nonzero(bad & (pp == p))[0]
+                k = sel[int(np.argmin(ex[sel]))]
+                s = int(ss[k])
                 i, j = blk.pairs[p]
-                n = int(bad[:, p].sum())
-                more = f" ({n} samples)" if n > 1 else ""
+                more = f" ({len(sel)} samples)" if len(sel) > 1 else ""
                 if scope.motion is not None:
                     self.collided_motions.add(scope.motion)
                 self.fail(f"{scope.at(s)}: collision {blk.a.labels[i]} vs {blk.b.labels[j]}: "
-                          f"signed distance {exact[s, p] * 1e3:.2f} mm < "
+                          f"signed distance {ex[k] * 1e3:.2f} mm < "
                           f"{blk.threshold[p] * 1e3:.2f} mm{more}")
             if blk.stat.any():
-                self.update_clearance(blk, lb, exact, scope)
+                self.update_clearance(blk, lb, (ss, pp, ex), scope)
+        return out
 
     def exact(self, blk: _Block, s: int, p: int) -> float:
         i, j = blk.pairs[p]
-        Ta = blk.a.T[s if blk.a.T.shape[0] > 1 else 0, i]
-        Tb = blk.b.T[s if blk.b.T.shape[0] > 1 else 0, j]
         self.n_calls += 1
-        return _distance(blk.a.geoms[i], Ta, blk.b.geoms[j], Tb)
+        return _distance(blk.a.geoms[i], blk.a.pose(s, i), blk.b.geoms[j], blk.b.pose(s, j))
 
-    def update_clearance(self, blk: _Block, lb: np.ndarray, exact: np.ndarray,
+    def update_clearance(self, blk: _Block, lb: np.ndarray, known: tuple,
                          scope: _Scope) -> None:
-        """Exact minimum over the block's stat pairs (branch and bound on the bounds)."""
+        """Exact minimum over the block's stat pairs (branch and bound on the bounds);
+        ``known``: (samples, pairs, distances) computed already."""
         cur = self.clearance[scope.is_motion]
         best = cur.distance if cur is not None else np.inf
         where = None
-        known = np.where(blk.stat[None, :], exact, np.nan)
-        if np.isfinite(known).any():
-            s, p = np.unravel_index(np.nanargmin(known), known.shape)
-            if known[s, p] < best:
-                best, where = float(known[s, p]), (s, p)
-        ss, pp = np.nonzero(blk.stat[None, :] & np.isnan(exact) & (lb < best))
+        ks, kp, kd = known
+        st = blk.stat[kp] if len(kp) else np.zeros(0, bool)
+        if st.any():
+            m = np.nonzero(st)[0][int(np.argmin(kd[st]))]
+            if kd[m] < best:
+                best, where = float(kd[m]), (int(ks[m]), int(kp[m]))
+        cand = blk.stat[None, :] & (lb < best)
+        if len(ks):
+            cand[ks, kp] = False
+        ss, pp = np.nonzero(cand)
         for k in np.argsort(lb[ss, pp]):
             s, p = ss[k], pp[k]
             if lb[s, p] >= best:
@@ -1144,7 +1383,7 @@ class _Run:
         for toucher in (by if isinstance(by, list) else [by]):
             if toucher == "hand":
                 idx = np.nonzero(self.panda.hand)[0]
-                d = min(_distance(robot.geoms[i], robot.T[0, i], part.geometry, part.X)
+                d = min(_distance(robot.geoms[i], robot.pose(0, i), part.geometry, part.X)
                         for i in idx)
                 who = f"{name}'s hand"
             elif toucher in bodies:
@@ -1162,6 +1401,10 @@ class _Run:
 
     # ------------------------------------------------------------------ motions
     def check_motions(self) -> None:
+        """Every motion's executed trajectory (``traj``) on the plan's clock: the sequence
+        of each arm's motions and the bodies between keyframes, the events' participants,
+        each arm's kinematics and dynamics, and collisions at every sample (module
+        docstring)."""
         motions = self.plan["motions"]
         n = len(self.actions)
         last = -1
@@ -1171,11 +1414,29 @@ class _Run:
                 self.fail(f"motion {i}: after_action {k} after a motion with after_action "
                           f"{last} (motions must run in keyframe order)")
             last = max(last, k)
+        self.clock = _Clock.build(self.plan, self)
+        self.ctx: dict[int, _MotionContext] = {}
         for k in range(-1, n):
             window = [(i, m) for i, m in enumerate(motions) if m["after_action"] == k]
             self.check_window(k, window)
+        self.check_events()
+        for name in self.arms:
+            self.check_arm_timeline(name)
+        for i, m in enumerate(motions):
+            if i in self.ctx:
+                self.check_motion_dynamics(i, m)
+                self.check_motion_collisions(i, m)
+        self.check_idle_arms()
+
+    def motion_label(self, i: int) -> str:
+        m = self.plan["motions"][i]
+        return (f"motion {i} ({m['robot']} {m['phase']} after "
+                f"{self.frame_label(m['after_action'] + 1)})")
 
     def check_window(self, k: int, window: list[tuple[int, dict]]) -> None:
+        """The motions after keyframe k in list order: each arm's motions chain from its
+        keyframe configuration to the next keyframe's, carried bodies ride and the others
+        stay (the plan's sequence, independent of when each motion runs)."""
         f0 = k + 1  # frame index of keyframe k (0 = initial state)
         fr = self.frames[f0]
         q = {n: np.asarray(fr["q"][n], float) for n in self.arms}
@@ -1183,7 +1444,7 @@ class _Run:
         bodies = {b.name: b for b in self.frame_bodies[f0]}
         carried_here: dict[str, str] = {}  # body name -> motion label that carried it last
         for i, m in window:
-            self.check_motion(i, m, k, q, opening, bodies, carried_here)
+            self.check_motion_sequence(i, m, k, q, opening, bodies, carried_here)
         if f0 + 1 >= len(self.frames):
             return
         nxt, label = self.frames[f0 + 1], self.frame_label(f0 + 1)
@@ -1211,27 +1472,33 @@ class _Run:
                 self.fail(f"{label}: body {name} moved since {self.frame_label(f0)} without "
                           f"being carried")
 
-    def check_motion(self, i: int, m: dict, k: int, q: dict, opening: dict, bodies: dict,
-                     carried_here: dict) -> None:
-        """Check motion i (window after keyframe k) against the current state (q, opening,
-        bodies), then advance that state to the motion's end."""
+    def check_motion_sequence(self, i: int, m: dict, k: int, q: dict, opening: dict,
+                              bodies: dict, carried_here: dict) -> None:
+        """Motion i (after keyframe k) in the plan's sequence: it starts where its arm is
+        (q), its trajectory runs from its first waypoint to its last within the joint
+        limits, what it carries agrees with the keyframe, approach / retreat lines are
+        straight; then the state advances to its end."""
         name, phase = m["robot"], m["phase"]
-        label = f"motion {i} ({name} {phase} after {self.frame_label(k + 1)})"
-        arm = self.arms[name]
+        label = self.motion_label(i)
         W = np.asarray(m["q"], float)
+        Q = np.asarray(m["traj"]["q"], float)
         op = float(m["gripper_opening"])
         dq0 = float(np.max(np.abs(W[0] - q[name])))
         if dq0 > START_TOL:
             self.fail(f"{label}: starts at {_fmt_q(W[0])}, but {name} is at {_fmt_q(q[name])} "
                       f"(|dq| {dq0:.2e} rad)")
+        for end, (a, b) in (("first", (Q[0], W[0])), ("last", (Q[-1], W[-1]))):
+            d = float(np.max(np.abs(a - b)))
+            if d > START_TOL:
+                self.fail(f"{label}: traj's {end} sample {_fmt_q(a)} is not its {end} "
+                          f"waypoint {_fmt_q(b)} (|dq| {d:.2e} rad)")
         self.check_limits(label, name, W, op)
-        self.check_timing(label, m, W)
-        Q, seg, frac = _densify(W, self.step)
-        self.n_samples += len(Q)
-        scope = _Scope(label, True, seg, frac, i)
-        T, T_tcp = _forward(self.panda, arm, self.data[name], Q, op)
-        moving = _robot_shapes(self.panda, arm, T)
-
+        lo, hi = self.panda.q_lower - LIMIT_TOL, self.panda.q_upper + LIMIT_TOL
+        for j in np.nonzero(((Q < lo) | (Q > hi)).any(axis=0))[0]:  # every sample
+            s = int(np.argmax((Q[:, j] < lo[j]) | (Q[:, j] > hi[j])))
+            self.fail(f"{label} trajectory sample {s}: {name} {ARM_JOINTS[j]} = "
+                      f"{Q[s, j]:.4f} rad outside [{self.panda.q_lower[j]:.4f}, "
+                      f"{self.panda.q_upper[j]:.4f}]")
         obj = m.get("carried")
         kf_carried = (self.frames[k + 1].get("carried") or {}).get(name)
         if "carried" in self.frames[k + 1] and kf_carried != obj:
@@ -1240,82 +1507,350 @@ class _Run:
         mine = sorted(self.owned_by(bodies.values(), [obj])) if obj else []
         if obj and not mine:
             self.fail(f"{label}: carried object {obj!r} has no bodies")
-        static = [b for n, b in bodies.items() if n not in mine]
-        X_TB = [_inv(T_tcp[0]) @ bodies[n].X for n in mine]
-        T_car = np.einsum("sij,cjk->scik", T_tcp, np.array(X_TB).reshape(-1, 4, 4))
-        carried = _body_shapes([bodies[n] for n in mine], T_car, " (carried)")
-
         straight = phase in ("approach", "retreat")
         touch = m.get("touch") if straight else None
+        self.ctx[i] = _MotionContext(k, obj, tuple(mine), touch, straight)
+        if straight:
+            Qs, tt = self.clock.dense(i, Q, self.step)
+            _, T_tcp = _forward(self.panda, self.arms[name], self.data[name], Qs, op)
+            # the keyframe this segment enters (approach) or leaves (retreat)
+            f = k + 2 if phase == "approach" else k + 1
+            self.check_straight(label, _Scope(label, True, motion=i, times=tt * self.clock.dt),
+                                T_tcp,
+                                self.tool_axes(f, name))
+        _, T_end = _forward(self.panda, self.arms[name], self.data[name],
+                            np.stack([W[0], W[-1]]), op)
+        q[name] = W[-1]
+        opening[name] = op
+        for n in mine:
+            bodies[n] = _moved(bodies[n], T_end[1] @ _inv(T_end[0]) @ bodies[n].X)
+            carried_here[n] = label
+
+    # ------------------------------------------------------------------ events
+    def participants(self, k: int) -> set[str]:
+        """Robots that take part in action k and must stand at its keyframe, at rest, when
+        it happens: the acting robot, every robot in a contact of keyframe k, and every
+        robot carrying something into or out of it."""
+        fr = self.frames[k + 1]
+        out = {self.actions[k].get("robot")}
+        out |= {x for c in fr.get("contacts") or [] for x in c}
+        out |= set((fr.get("carried") or {}).keys())
+        out |= set((self.frames[k].get("carried") or {}).keys())
+        return out & set(self.arms)
+
+    def check_events(self) -> None:
+        """Actions happen in order; at action k every participant is at keyframe k's
+        configuration, at rest, its motions before keyframe k over and those after it not
+        begun; ``execution_time_s`` is the makespan."""
+        ck = self.clock
+        prev = 0
+        for k, step in enumerate(ck.event_step):
+            label = self.frame_label(k + 1)
+            if step < prev:
+                self.fail(f"{label}: t_s {step * ck.dt:.3f} s before the previous action's "
+                          f"{prev * ck.dt:.3f} s")
+            prev = max(prev, step)
+            for r in sorted(self.participants(k)):
+                q_kf = np.asarray(self.frames[k + 1]["q"][r], float)
+                n = min(step, ck.n_steps)
+                dq = float(np.max(np.abs(ck.Q[r][n] - q_kf)))
+                v = float(np.max(np.abs(ck.Qd[r][n])))
+                if dq > START_TOL or v > 1e-9:
+                    self.fail(f"{label} at t = {step * ck.dt:.3f} s: {r} takes part but is at "
+                              f"{_fmt_q(ck.Q[r][n])} (|dq| {dq:.2e} rad from the keyframe) "
+                              f"moving at {v:.3g} rad/s")
+                for i, m in enumerate(self.plan["motions"]):
+                    if m["robot"] != r or i not in ck.start:
+                        continue
+                    a, b = ck.start[i], ck.start[i] + ck.steps[i]
+                    if m["after_action"] < k and b > step:
+                        self.fail(f"{self.motion_label(i)}: ends at t = {b * ck.dt:.3f} s, "
+                                  f"after {label} at {step * ck.dt:.3f} s that {r} takes "
+                                  "part in")
+                    if m["after_action"] >= k and a < step:
+                        self.fail(f"{self.motion_label(i)}: starts at t = {a * ck.dt:.3f} s, "
+                                  f"before {label} at {step * ck.dt:.3f} s that {r} takes "
+                                  "part in")
+        got = self.plan.get("execution_time_s")
+        span = ck.n_steps * ck.dt
+        if got is None or abs(float(got) - span) > TIME_TOL:
+            self.fail(f"plan: execution_time_s {got} != the makespan {span:.6f} s (the last "
+                      "motion's or action's end)")
+
+    # ----------------------------------------------------------- kinematics, dynamics
+    def check_arm_timeline(self, name: str) -> None:
+        """One arm over the whole plan (standing still between its motions): joint speeds
+        ``qd`` and finite differences of the samples against the limits -- velocity
+        ``|dq|/dt``, acceleration ``|d qd|/dt`` and ``|d^2 q|/dt^2``, jerk ``|d^2 qd|/dt^2``
+        and ``|d^3 q|/dt^3`` (each a weighted mean of the true derivative over its
+        stencil, so within the limit when the trajectory is) -- and ``qd`` consistent with
+        ``q`` (``|dq - dt (qd_k + qd_k+1)/2| <= a_max dt^2 / 4``, the trapezoid rule's
+        error bound for an acceleration within a_max)."""
+        ck = self.clock
+        Q, Qd, dt = ck.Q[name], ck.Qd[name], ck.dt
+        if len(Q) < 2:
+            return
+        v, a, j = self.panda.velocity, np.array(FRANKA_ACC_MAX), np.array(FRANKA_JERK_MAX)
+        dQ = np.diff(Q, axis=0)
+        checks = [
+            ("speed qd", np.abs(Qd), v, "rad/s", 0),
+            ("speed |dq|/dt", np.abs(dQ) / dt, v, "rad/s", 0),
+            ("acceleration |d qd|/dt", np.abs(np.diff(Qd, axis=0)) / dt, a, "rad/s^2", 0),
+            ("acceleration |d^2 q|/dt^2", np.abs(np.diff(Q, 2, axis=0)) / dt ** 2, a,
+             "rad/s^2", 1),
+            ("jerk |d^2 qd|/dt^2", np.abs(np.diff(Qd, 2, axis=0)) / dt ** 2, j, "rad/s^3", 1),
+            ("jerk |d^3 q|/dt^3", np.abs(np.diff(Q, 3, axis=0)) / dt ** 3, j, "rad/s^3", 1),
+            ("qd inconsistent with q: |dq - dt (qd + qd')/2|",
+             np.abs(dQ - 0.5 * dt * (Qd[1:] + Qd[:-1])), a * dt * dt / 4.0, "rad", 0),
+        ]
+        for what, x, lim, unit, shift in checks:
+            if not len(x):
+                continue
+            over = x > lim * (1.0 + FD_REL_TOL) + FD_ABS_TOL
+            for jt in np.nonzero(over.any(axis=0))[0]:
+                s = int(np.argmax(x[:, jt]))
+                n = s + shift
+                self.fail(f"{name} at t = {n * dt:.3f} s ({ck.where(name, n)}): "
+                          f"{ARM_JOINTS[jt]} {what} {x[s, jt]:.4g} {unit} > {lim[jt]:.4g} "
+                          f"{unit}")
+                i = ck.motion_at(name, n)
+                if i is not None:
+                    self.fault_times.append((i, n * dt))
+
+    def check_motion_dynamics(self, i: int, m: dict) -> None:
+        """Joint torques ``tau = RNEA(q, qd, qdd)`` at every sample of motion i (qdd the
+        central difference of the samples' ``qd``, one-sided at the motion's ends), the
+        carried payload a point mass at its centre of mass on the hand; and the payload's
+        grasp limit surface (DESIGN 3(a))
+        with the wrench the hand exerts on it, ``f = m (a_c - g)``, ``tau = (p_c - p_T) x
+        f`` about the TCP, ``a_c`` the second difference of the centre of mass positions."""
+        ck = self.clock
+        name = m["robot"]
+        arm = self.arms[name]
+        a, b = ck.start[i], ck.start[i] + ck.steps[i]
+        Q, Qd = ck.Q[name], ck.Qd[name]
+        rng = np.arange(a, b + 1)
+        # central differences inside the motion, one-sided at its ends (what it carries is
+        # on the hand from its first sample to its last only)
+        nxt, prv = np.minimum(rng + 1, b), np.maximum(rng - 1, a)
+        Qdd = (Qd[nxt] - Qd[prv]) / np.maximum(nxt - prv, 1)[:, None] / ck.dt
+        op = float(m["gripper_opening"])
+        pl = m.get("payload")
+        model = arm.model
+        if pl is not None:
+            model = pin.Model(model)
+            X_JC = arm.tcp_X_J.copy()
+            X_JC[:3, 3] = arm.tcp_X_J[:3, :3] @ np.asarray(pl["com_T"], float) + \
+                arm.tcp_X_J[:3, 3]
+            model.inertias[arm.tcp_joint] = model.inertias[arm.tcp_joint] + pin.Inertia(
+                float(pl["mass"]), X_JC[:3, 3], np.zeros((3, 3)))
+        data = model.createData()
+        p = self.panda
+        S = len(rng)
+        qf = np.repeat(_full_q(p, Q[a], op)[None], S, axis=0)
+        vf, af = np.zeros((S, model.nv)), np.zeros((S, model.nv))
+        qf[:, p.arm_q], vf[:, p.arm_q], af[:, p.arm_q] = Q[rng], Qd[rng], Qdd
+        tau = np.array([pin.rnea(model, data, x, v, w) for x, v, w in zip(
+            qf, vf, af, strict=True)])[:, p.arm_q]
+        eff = p.effort
+        s_w, jt = np.unravel_index(np.argmax(np.abs(tau) / eff), tau.shape)
+        n, tau = int(rng[s_w]), float(tau[s_w, jt])
+        label = self.motion_label(i)
+        if abs(tau) > eff[jt] + LIMIT_TOL:
+            self.fail(f"{label} at t = {n * ck.dt:.3f} s: {name} {ARM_JOINTS[jt]} torque "
+                      f"{tau:.3f} N m exceeds +-{eff[jt]:g} N m (RNEA"
+                      + (f", carrying {pl.get('object')})" if pl else ")"))
+            self.fault_times.append((i, n * ck.dt))
+        if pl is not None:
+            self.check_payload(label, i, pl, arm, Q[a:b + 1], op, a, rng)
+
+    def check_payload(self, label: str, i: int, pl: dict, arm: _Arm, Q: np.ndarray,
+                      opening: float, first: int, rng: np.ndarray) -> None:
+        """The grasp limit surface under the wrench the hand exerts on the payload (a point
+        mass ``mass`` at ``com_T`` in the TCP frame): ``f = m (a_c - g)`` with ``a_c`` the
+        second difference of the centre of mass positions over the motion's samples ``Q``
+        (from step ``first``; at its first and last sample the one-sided stencil of the
+        next / previous: every value a weighted mean of the acceleration while it is
+        carried)."""
+        mass, com = float(pl["mass"]), np.asarray(pl["com_T"], float)
+        N, mu = float(pl["grip_N"]), float(pl["mu"])
+        r, c = float(pl["pad_radius"]), float(pl["c"])
+        axis, R_round = pl.get("round_axis"), pl.get("round_radius")
+        if axis not in (None, "x", "z") or (axis is not None and R_round is None) or \
+                min(N, mu, r, c) <= 0:
+            self.fail(f"{label}: payload parameters invalid ({pl})")
+            return
+        ck = self.clock
+        _, T_tcp = _forward(self.panda, arm, self.data[arm.name], Q, opening)
+        P = T_tcp[:, :3, 3] + np.einsum("sij,j->si", T_tcp[:, :3, :3], com)
+        A = np.zeros_like(P)
+        if len(P) >= 3:
+            A[1:-1] = (P[2:] - 2.0 * P[1:-1] + P[:-2]) / ck.dt ** 2
+            A[0], A[-1] = A[1], A[-2]
+        worst_u, worst_n = -np.inf, 0
+        g = np.array([0.0, 0.0, -GRAVITY])
+        sel = rng - first
+        F = mass * np.einsum("sji,sj->si", T_tcp[sel, :3, :3], A[sel] - g)  # TCP frame
+        Wr = np.concatenate([F, np.cross(np.broadcast_to(com, F.shape), F)], axis=1)
+        for n, w in zip(rng, Wr, strict=True):
+            u = grasp_utilisation(w, grip_N=N, mu=mu, pad_radius=r, c=c, round_axis=axis,
+                                  round_radius=None if R_round is None else float(R_round))
+            if u > worst_u:
+                worst_u, worst_n = u, int(n)
+        if worst_u > 1.0 + SURFACE_TOL:
+            self.fail(f"{label} at t = {worst_n * ck.dt:.3f} s: payload {pl.get('object')} "
+                      f"grasp limit surface utilisation {worst_u:.4f} > 1 (weight and inertia)")
+            self.fault_times.append((i, worst_n * ck.dt))
+
+    # ------------------------------------------------------------------ collisions
+    def state_bodies(self, k: int) -> tuple[list[_Body], dict[str, tuple[list[_Body], list]]]:
+        """The world in state k (after keyframe k, before k + 1; k = -1: the initial
+        state): the bodies standing still, and per robot the bodies it carries with their
+        poses in its TCP frame at keyframe k."""
+        f = k + 1
+        bodies = self.frame_bodies[f]
+        carried = (self.frames[f].get("carried") or {}) if k >= 0 else {}
+        riding: dict[str, tuple[list[_Body], list]] = {}
+        taken: set[str] = set()
+        for r, obj in carried.items():
+            if r not in self.arms:
+                continue
+            mine = [b for b in bodies if b.name in self.owned_by(bodies, [obj])]
+            q = np.asarray(self.frames[f]["q"][r], float)
+            op = float(self.frames[f]["gripper_opening"][r])
+            _, T = _forward(self.panda, self.arms[r], self.data[r], q[None], op)
+            riding[r] = (mine, [_inv(T[0]) @ b.X for b in mine])
+            taken |= {b.name for b in mine}
+        return [b for b in bodies if b.name not in taken], riding
+
+    def check_motion_collisions(self, i: int, m: dict) -> None:
+        """Motion i's arm (and what it carries) at every sample of its trajectory, and
+        between samples every ``step_rad`` (joint space, linear between samples), against
+        the world of the state it is in at that time: the bodies standing still, the other
+        arms where they are at that time (linear between their samples) and what they
+        carry; itself. A sample at an action's time is checked in the states before and
+        after it."""
+        ck = self.clock
+        ctx = self.ctx[i]
+        name = m["robot"]
+        arm = self.arms[name]
+        op = float(m["gripper_opening"])
+        Q = np.asarray(m["traj"]["q"], float)
+        Qs, tt = ck.dense(i, Q, self.step)
+        self.n_samples += len(Qs)
+        T_all, Ttcp_all = _forward(self.panda, arm, self.data[name], Qs, op)
+        part = {k: name in self.participants(k) for k in range(len(self.actions))}
+        for k, idx in ck.states(tt, m["after_action"], part.__getitem__):
+            self.check_in_state(i, m, ctx, k, idx, Qs[idx], tt[idx], T_all[idx],
+                                Ttcp_all[idx], op)
+
+    def check_in_state(self, i, m, ctx, k, idx, Qs, tt, T, T_tcp, op) -> None:
+        ck = self.clock
+        name = m["robot"]
+        arm = self.arms[name]
+        G = len(self.panda.geoms)
+        static, riding = self.state_bodies(k)
+        moving = _robot_shapes(self.panda, arm, T)
+        scope = _Scope(self.motion_label(i) + (f" [state after {self.frame_label(k + 1)}]"
+                                                if k != m["after_action"] else ""),
+                       True, motion=i, times=tt * ck.dt)
+        touch = ctx.touch
         blocks = [
             _block(moving, _body_shapes(static),
                    self.robot_body_thresholds(name, static, self.owned_by(static, [touch])),
                    True),
             self.self_block(moving),
         ]
-        G = len(self.panda.geoms)
+        partner = [None, None]  # the other robot of each block (None: the static world)
+        mine, X_TB = riding.get(name, ([], []))
+        carried = None
         if mine:
+            T_car = np.einsum("sij,cjk->scik", T_tcp, np.array(X_TB).reshape(-1, 4, 4))
+            carried = _body_shapes(mine, T_car, " (carried)")
             thr = np.full((G, len(mine)), -PENETRATION_TOL)
             thr[self.panda.hand] = -TOUCH_TOL
             blocks.append(_block(moving, carried, thr, False))
+            obj = (self.frames[k + 1].get("carried") or {}).get(name)
             rests = self.owned_by(static, self.contact_partners(k + 1, obj)
                                   | self.contact_partners(k + 2, obj) | {touch})
             thr = np.full((len(mine), len(static)), -PENETRATION_TOL)
             for j, b in enumerate(static):
                 if b.owner == obj:
                     thr[:, j] = np.nan
-                elif straight and (b.owner is None or b.name in rests):
+                elif ctx.straight and (b.owner is None or b.name in rests):
                     thr[:, j] = -TOUCH_TOL
             blocks.append(_block(carried, _body_shapes(static), thr, False))
+            partner += [None, None]
         for other, oarm in self.arms.items():
             if other == name:
                 continue
-            To, _ = _forward(self.panda, oarm, self.data[other], q[other][None], opening[other])
+            Qo, op_o = ck.q_at(other, tt), ck.opening_at(other, tt)
+            if np.ptp(Qo, axis=0).max() == 0.0 and np.ptp(op_o) == 0.0:
+                Qo, op_o = Qo[:1], op_o[:1]  # standing still: one configuration
+            To, To_tcp = _forward(self.panda, oarm, self.data[other], Qo, op_o)
             oshapes = _robot_shapes(self.panda, oarm, To)
             blocks.append(self.robot_robot_block(moving, oshapes))
-            if mine:
+            partner.append(other)
+            o_mine, o_X = riding.get(other, ([], []))
+            if o_mine:
+                To_car = np.einsum("sij,cjk->scik", To_tcp, np.array(o_X).reshape(-1, 4, 4))
+                ocar = _body_shapes(o_mine, To_car, " (carried)")
+                oobj = (self.frames[k + 1].get("carried") or {}).get(other)
+                thr = np.full((G, len(o_mine)), -PENETRATION_TOL)
+                if oobj in self.contact_partners(k + 1, name) | self.contact_partners(
+                        k + 2, name):
+                    thr[self.panda.hand] = -TOUCH_TOL
+                blocks.append(_block(moving, ocar, thr, False))
+                partner.append(other)
+                if carried is not None:
+                    blocks.append(_block(carried, ocar, np.full(
+                        (len(mine), len(o_mine)), -PENETRATION_TOL), False))
+                    partner.append(other)
+            if carried is not None:
                 thr = np.full((G, len(mine)), -PENETRATION_TOL)
-                if obj in self.contact_partners(k + 1, other):
+                if (self.frames[k + 1].get("carried") or {}).get(name) in \
+                        self.contact_partners(k + 1, other):
                     thr[self.panda.hand] = -TOUCH_TOL
                 blocks.append(_block(oshapes, carried, thr, False))
-        self.run_blocks(blocks, scope)
+                partner.append(other)
+        bad = self.run_blocks(blocks, scope)
+        for b, samples in bad:
+            for s in samples:
+                t = float(tt[s]) * ck.dt
+                self.fault_times.append((i, t))
+                if partner[b] is not None:
+                    for j in ck.conflicting(i, partner[b], float(tt[s])):
+                        self.conflicts.add((min(i, j), max(i, j)))
 
-        if straight:
-            # the keyframe this segment enters (approach) or leaves (retreat)
-            f = k + 2 if phase == "approach" else k + 1
-            self.check_straight(label, scope, T_tcp, self.tool_axes(f, name))
-        if m.get("payload") is not None:
-            self.check_payload(label, scope, m, arm, Q, T_tcp, op)
-
-        q[name] = W[-1]
-        opening[name] = op
-        for c, n in enumerate(mine):
-            bodies[n] = _moved(bodies[n], T_car[-1, c])
-            carried_here[n] = label
-
-    def check_timing(self, label: str, m: dict, W: np.ndarray) -> None:
-        t = np.asarray(m["t"], float)
-        if len(t) != len(W):
-            self.fail(f"{label}: {len(t)} times for {len(W)} waypoints")
-            return
-        if abs(t[0]) > TIME_TOL:
-            self.fail(f"{label}: t[0] = {t[0]:.6f} s, must be 0")
-        if m.get("duration_s") is None or abs(float(m["duration_s"]) - t[-1]) > TIME_TOL:
-            self.fail(f"{label}: duration_s {m.get('duration_s')} != t[-1] = {t[-1]:.6f} s")
-        v = self.panda.velocity
-        for s in range(len(W) - 1):
-            dt, dq = t[s + 1] - t[s], W[s + 1] - W[s]
-            if dt <= 0:
-                self.fail(f"{label}: t not strictly increasing at waypoint {s + 1} "
-                          f"({t[s]:.6f} -> {t[s + 1]:.6f} s)")
-                continue
-            for j in np.nonzero(np.abs(dq) > v * (dt + TIME_TOL))[0]:
-                self.fail(f"{label} segment {s}: {ARM_JOINTS[j]} speed {abs(dq[j]) / dt:.3f} "
-                          f"rad/s > {v[j]:g} rad/s")
-            T_min = trapezoid_min_time(dq, v, FRANKA_ACC_MAX)
-            if dt < T_min - TIME_TOL:
-                self.fail(f"{label} segment {s}: dt {dt:.4f} s < rest-to-rest trapezoid "
-                          f"minimum {T_min:.4f} s")
+    def check_idle_arms(self) -> None:
+        """An arm standing still away from its keyframe configuration when an action
+        changes the world (a vise closing, a body placed) is checked against the world
+        after the action (and what it carries, against the bodies)."""
+        ck = self.clock
+        for k, step in enumerate(ck.event_step):
+            n = min(step, ck.n_steps)
+            static, riding = self.state_bodies(k)
+            for name, arm in self.arms.items():
+                if ck.moving(name, n):
+                    continue
+                q = ck.Q[name][n]
+                q_kf = np.asarray(self.frames[k + 1]["q"][name], float)
+                if np.max(np.abs(q - q_kf)) <= START_TOL:
+                    continue  # the keyframe's own check
+                op = float(ck.opening_at(name, np.array([float(n)]))[0])
+                T, T_tcp = _forward(self.panda, arm, self.data[name], q[None], op)
+                shapes = _robot_shapes(self.panda, arm, T)
+                blocks = [_block(shapes, _body_shapes(static),
+                                 self.robot_body_thresholds(name, static, set()), True)]
+                mine, X_TB = riding.get(name, ([], []))
+                if mine:
+                    T_car = np.einsum("sij,cjk->scik", T_tcp, np.array(X_TB).reshape(-1, 4, 4))
+                    blocks.append(_block(_body_shapes(mine, T_car, " (carried)"),
+                                         _body_shapes(static),
+                                         np.full((len(mine), len(static)), -PENETRATION_TOL),
+                                         False))
+                label = f"{name} standing at t = {n * ck.dt:.3f} s in {self.frame_label(k + 1)}"
+                self.run_blocks(blocks, _Scope(label, True))
 
     def tool_axes(self, f: int, name: str) -> list[np.ndarray]:
         """The axes of the contact frames of ``name``'s tool contacts (patch or rigid
@@ -1357,54 +1892,155 @@ class _Run:
         if dev[s] > LINE_TOL:
             self.fail(f"{scope.at(s)}: TCP is {dev[s] * 1e3:.2f} mm off the straight line "
                       f"(<= {LINE_TOL * 1e3:g} mm)")
+            self.line_fault(scope, s)
         R0 = T_tcp[0, :3, :3]
         ang = np.array([_rot_angle(R0, T_tcp[s, :3, :3]) for s in range(len(T_tcp))])
         s = int(np.argmax(ang))
         if ang[s] > ANGLE_TOL:
             self.fail(f"{scope.at(s)}: TCP orientation {math.degrees(ang[s]):.2f} deg off the "
                       f"first waypoint's (<= 2 deg)")
+            self.line_fault(scope, s)
 
-    def check_payload(self, label: str, scope: _Scope, m: dict, arm: _Arm, Q: np.ndarray,
-                      T_tcp: np.ndarray, opening: float) -> None:
-        pl = m["payload"]
-        mass, com = float(pl["mass"]), np.asarray(pl["com_T"], float)
-        N, mu = float(pl["grip_N"]), float(pl["mu"])
-        r, c = float(pl["pad_radius"]), float(pl["c"])
-        axis, R_round = pl.get("round_axis"), pl.get("round_radius")
-        if axis not in (None, "x", "z") or (axis is not None and R_round is None) or \
-                min(N, mu, r, c) <= 0:
-            self.fail(f"{label}: payload parameters invalid ({pl})")
-            return
-        f = np.array([0.0, 0.0, mass * GRAVITY])
-        worst_u, worst_s = -np.inf, 0
-        worst_tau = (-1.0, 0, 0, 0.0)  # (|tau| / limit, sample, joint, tau)
-        for s, q in enumerate(Q):
-            R = T_tcp[s, :3, :3]
-            tau_W = np.cross(R @ com, f)
-            g, J = _gravity_jacobian(self.panda, arm, self.data[arm.name], q, opening)
-            tau = g + J.T @ np.r_[f, tau_W]
-            ratio = np.abs(tau) / self.panda.effort
-            j = int(np.argmax(ratio))
-            if ratio[j] > worst_tau[0]:
-                worst_tau = (float(ratio[j]), s, j, float(tau[j]))
-            u = grasp_utilisation(np.r_[R.T @ f, R.T @ tau_W], grip_N=N, mu=mu, pad_radius=r,
-                                  c=c, round_axis=axis,
-                                  round_radius=None if R_round is None else float(R_round))
-            if u > worst_u:
-                worst_u, worst_s = u, s
-        if worst_u > 1.0 + SURFACE_TOL:
-            self.fail(f"{scope.at(worst_s)}: payload {pl.get('object')} grasp limit surface "
-                      f"utilisation {worst_u:.4f} > 1")
-        ratio, s, j = worst_tau[:3]
-        if ratio > 1.0 and abs(worst_tau[3]) > self.panda.effort[j] + LIMIT_TOL:
-            self.fail(f"{scope.at(s)}: carrying {pl.get('object')}: {arm.name} {ARM_JOINTS[j]} "
-                      f"torque {worst_tau[3]:.3f} N m exceeds +-{self.panda.effort[j]:g} N m")
+    def line_fault(self, scope: _Scope, s: int) -> None:
+        if scope.motion is not None and scope.times is not None:
+            self.fault_times.append((scope.motion, float(scope.times[s])))
 
-    def check_execution_time(self) -> None:
-        total = sum(float(m.get("duration_s") or 0.0) for m in self.plan["motions"])
-        got = self.plan.get("execution_time_s")
-        if got is None or abs(float(got) - total) > TIME_TOL * max(1, len(self.plan["motions"])):
-            self.fail(f"plan: execution_time_s {got} != sum of motion durations {total:.6f} s")
+
+@dataclass(frozen=True)
+class _MotionContext:
+    """What the plan's sequence says about motion i: its window (after keyframe k), the
+    object it carries and that object's bodies, ``touch`` of an approach / retreat."""
+
+    window: int
+    carried: str | None
+    mine: tuple[str, ...]
+    touch: str | None
+    straight: bool
+
+
+class _Clock:
+    """The plan's clock: every trajectory sampled at one step ``dt``, motion i running
+    from step ``start[i]`` for ``steps[i]`` steps, action k at ``event_step[k]``; each
+    arm's joints ``Q[r]``, ``Qd[r]`` (n_steps + 1, 7) and gripper opening at every step (an
+    arm stands still between its motions). Sequence violations found while building it
+    (an arm's motions overlapping in time, out of list order) go to the run."""
+
+    def __init__(self, dt: float, n_steps: int, event_step: list[int], start: dict,
+                 steps: dict, Q: dict, Qd: dict, opening: dict, spans: dict):
+        self.dt, self.n_steps, self.event_step = dt, n_steps, event_step
+        self.start, self.steps, self.Q, self.Qd, self.opening = start, steps, Q, Qd, opening
+        self.spans = spans  # robot -> [(start, end, motion index)] in time order
+
+    @staticmethod
+    def build(plan: dict, run: _Run) -> _Clock:
+        motions = plan["motions"]
+        dt = float(motions[0]["traj"]["dt"]) if motions else 0.01
+        start = {i: int(round(float(m["t0_s"]) / dt)) for i, m in enumerate(motions)}
+        steps = {i: len(m["traj"]["q"]) - 1 for i, m in enumerate(motions)}
+        event_step = [int(round(float(a["t_s"]) / dt)) for a in plan["actions"]]
+        n_steps = max([start[i] + steps[i] for i in start] + event_step + [0])
+        Q, Qd, opening, spans = {}, {}, {}, {}
+        for name in run.arms:
+            q0 = np.asarray(plan["initial"]["q"][name], float)
+            Qr = np.repeat(q0[None], n_steps + 1, axis=0)
+            Qdr = np.zeros_like(Qr)
+            opr = np.full(n_steps + 1, float(plan["initial"]["gripper_opening"][name]))
+            end_prev, last_i = -1, None
+            mine = [(i, m) for i, m in enumerate(motions) if m["robot"] == name]
+            spans[name] = []
+            for i, m in mine:
+                a, b = start[i], start[i] + steps[i]
+                if a < end_prev:
+                    run.fail(f"{run.motion_label(i)}: starts at t = {a * dt:.3f} s, before "
+                             f"{name}'s previous motion ({last_i}) ends at "
+                             f"{end_prev * dt:.3f} s")
+                qi = np.asarray(m["traj"]["q"], float)
+                qdi = np.asarray(m["traj"]["qd"], float)
+                if a == end_prev:  # continues without a stop: same joints, same speeds
+                    dv = float(np.max(np.abs(Qdr[a] - qdi[0])))
+                    if dv > 1e-9:
+                        run.fail(f"{run.motion_label(i)}: starts at t = {a * dt:.3f} s with "
+                                 f"speeds {_fmt_q(qdi[0])}, motion {last_i} ends with "
+                                 f"{_fmt_q(Qdr[a])}")
+                Qr[a:b + 1], Qdr[a:b + 1] = qi, qdi
+                Qr[b + 1:] = qi[-1]
+                Qdr[b + 1:] = 0.0
+                spans[name].append((a, b, i))
+                end_prev, last_i = max(end_prev, b), i
+            # gripper: an action it takes part in sets the keyframe's opening from then
+            # on; a motion's opening holds at its samples and after it, until the next
+            # action or motion
+            ev = [(event_step[k], float(a["keyframe"]["gripper_opening"][name]))
+                  for k, a in enumerate(plan["actions"]) if name in run.participants(k)]
+            for e, op in ev:
+                opr[e:] = op
+            for a, b, i in spans[name]:
+                op = float(motions[i]["gripper_opening"])
+                opr[a:b + 1] = op
+                nxt = [e for e, _ in ev if e >= b] + [s for s, _, _ in spans[name] if s > b]
+                opr[b + 1:min(nxt + [n_steps + 1])] = op
+            Q[name], Qd[name], opening[name] = Qr, Qdr, opr
+        return _Clock(dt, n_steps, event_step, start, steps, Q, Qd, opening, spans)
+
+    def dense(self, i: int, Q: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """Motion i's samples ``Q`` and, between consecutive ones, points every ``step``
+        [rad] (infinity norm, linear in joint space); with their times in steps."""
+        Qs, seg, frac = _densify(Q, step)
+        return Qs, self.start[i] + seg + frac
+
+    def states(self, tt: np.ndarray, window: int, takes_part
+               ) -> list[tuple[int, np.ndarray]]:
+        """The samples at times ``tt`` [steps] grouped by the state they are in (k: after
+        action k, -1 before the first). A sample at the very time of action k is in the
+        states before and after it -- unless the arm takes part in action k
+        (``takes_part(k)``): it then stands at its keyframe (checked as such), and the
+        sample is in the state on the motion's side of the action (after it for a motion
+        of ``window`` >= k, before it otherwise)."""
+        ev = np.asarray(self.event_step, float)
+        k_of = np.searchsorted(ev, tt + 1e-9, side="right") - 1
+        groups = {int(k): set(np.nonzero(k_of == k)[0].tolist()) for k in np.unique(k_of)}
+        for k in range(len(ev)):
+            at = np.nonzero(np.abs(tt - ev[k]) < 1e-9)[0]
+            if not len(at):
+                continue
+            if takes_part(k):
+                for kk in (k, k - 1):
+                    groups.get(kk, set()).difference_update(at.tolist())
+                groups.setdefault(k if window >= k else k - 1, set()).update(at.tolist())
+            else:
+                groups.setdefault(k - 1, set()).update(at.tolist())
+        return [(k, np.array(sorted(v), int)) for k, v in sorted(groups.items()) if v]
+
+    def q_at(self, robot: str, tt: np.ndarray) -> np.ndarray:
+        """Joints of ``robot`` at times ``tt`` [steps] (linear between samples)."""
+        Q = self.Q[robot]
+        n0 = np.clip(np.floor(tt).astype(int), 0, self.n_steps)
+        n1 = np.minimum(n0 + 1, self.n_steps)
+        f = np.clip(tt - n0, 0.0, 1.0)[:, None]
+        return (1.0 - f) * Q[n0] + f * Q[n1]
+
+    def opening_at(self, robot: str, tt: np.ndarray) -> np.ndarray:
+        return self.opening[robot][np.clip(np.rint(tt).astype(int), 0, self.n_steps)]
+
+    def moving(self, robot: str, n: int) -> bool:
+        return any(a <= n <= b for a, b, _ in self.spans[robot])
+
+    def motion_at(self, robot: str, n: int) -> int | None:
+        return next((i for a, b, i in self.spans[robot] if a <= n <= b), None)
+
+    def where(self, robot: str, n: int) -> str:
+        i = self.motion_at(robot, n)
+        return "standing" if i is None else f"motion {i}"
+
+    def conflicting(self, i: int, robot: str, t: float) -> list[int]:
+        """Motions of ``robot`` whose timing at time t [steps] disagrees with the plan's
+        sequence relative to motion i: running at t, done by t though after i in the
+        list, or not begun by t though before i."""
+        out = []
+        for a, b, j in self.spans[robot]:
+            if a <= t <= b or (b < t and j > i) or (a > t and j < i):
+                out.append(j)
+        return out
 
 
 def _line_angle_signed(u: np.ndarray, v: np.ndarray) -> float:
@@ -1420,15 +2056,17 @@ def _fmt_q(q) -> str:
 def _densify(W: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples of the joint-space polyline W (n, 7) at steps <= ``step`` (infinity norm),
     both ends of every segment included; returns samples, segment index, fraction."""
-    Q, seg, frac = [W[0]], [0], [0.0]
-    for s in range(len(W) - 1):
-        d = W[s + 1] - W[s]
-        n = max(1, math.ceil(float(np.max(np.abs(d))) / step - 1e-9))
-        u = np.arange(1, n + 1) / n
-        Q.extend(W[s] + u[:, None] * d)
-        seg.extend([s] * n)
-        frac.extend(u)
-    return np.array(Q), np.array(seg), np.array(frac)
+    W = np.asarray(W, float)
+    if len(W) < 2:
+        return W.copy(), np.zeros(len(W), int), np.zeros(len(W))
+    D = np.diff(W, axis=0)
+    n = np.maximum(1, np.ceil(np.max(np.abs(D), axis=1) / step - 1e-9).astype(int))
+    seg = np.repeat(np.arange(len(D)), n)
+    start = np.concatenate([[0], np.cumsum(n)[:-1]])
+    frac = (np.arange(len(seg)) - np.repeat(start, n) + 1) / np.repeat(n, n)
+    Q = W[seg] + frac[:, None] * D[seg]
+    return (np.concatenate([W[:1], Q]), np.concatenate([[0], seg]),
+            np.concatenate([[0.0], frac]))
 
 
 # ----------------------------------------------------------------------- validation
@@ -1445,8 +2083,12 @@ def _vec(x, n: int) -> bool:
 
 
 def _validate(plan: dict) -> None:
-    """Raise PlanFormatError unless ``plan`` is a structurally complete solved plan@2."""
+    """Raise PlanFormatError unless ``plan`` is a structurally complete solved plan@3."""
     _require(isinstance(plan, dict), "not a JSON object")
+    _require(plan.get("format") != PLAN_FORMAT_V2,
+             f"format is {PLAN_FORMAT_V2!r}: its motions are rest-to-rest polylines without "
+             f"the executed trajectories this checker verifies; plan it again to get a "
+             f"{PLAN_FORMAT!r} plan (docs/plan_format.md)")
     _require(plan.get("format") == PLAN_FORMAT,
              f"format is {plan.get('format')!r}, expected {PLAN_FORMAT!r}")
     _require(plan.get("status") == "solved",
@@ -1485,6 +2127,12 @@ def _validate(plan: dict) -> None:
     for i, a in enumerate(plan["actions"]):
         _require(isinstance(a.get("name"), str), f"actions[{i}].name missing")
         _require(isinstance(a.get("args") or [], list), f"actions[{i}].args is not a list")
+        t = a.get("t_s")
+        _require(isinstance(t, (int, float)) and math.isfinite(t) and t >= 0,
+                 f"actions[{i}].t_s (the action's time on the plan clock) is {t!r}, not a "
+                 "number >= 0")
+    _require(isinstance(plan.get("execution_time_s"), (int, float)),
+             "execution_time_s missing")
     for i, m in enumerate(plan["motions"]):
         _require(isinstance(m, dict), f"motions[{i}] is not an object")
         _require(m.get("robot") in names, f"motions[{i}].robot {m.get('robot')!r} unknown")
@@ -1493,8 +2141,7 @@ def _validate(plan: dict) -> None:
                  f"motions[{i}].after_action {k!r} out of range")
         _require(isinstance(m.get("q"), list) and m["q"] and all(_vec(q, 7) for q in m["q"]),
                  f"motions[{i}].q is not a list of 7-vectors")
-        _require(isinstance(m.get("t"), list) and all(
-            isinstance(v, (int, float)) for v in m["t"]) and m["t"], f"motions[{i}].t missing")
+        _validate_traj(i, m, plan["motions"][0].get("traj"))
         _require(isinstance(m.get("gripper_opening"), (int, float)),
                  f"motions[{i}].gripper_opening missing")
         _require(m.get("phase") in ("transit", "approach", "retreat", "transfer"),
@@ -1506,6 +2153,30 @@ def _validate(plan: dict) -> None:
             _require(isinstance(pl, dict) and _vec(pl.get("com_T"), 3) and all(
                 isinstance(pl.get(k), (int, float)) for k in
                 ("mass", "grip_N", "mu", "pad_radius", "c")), f"motions[{i}].payload incomplete")
+
+
+def _validate_traj(i: int, m: dict, first: dict | None) -> None:
+    """``motions[i].t0_s`` and ``.traj`` (``dt``, ``q``, ``qd``): one step for the whole
+    plan, at most MAX_DT; start and duration on that clock."""
+    tr = m.get("traj")
+    _require(isinstance(tr, dict), f"motions[{i}].traj (the executed trajectory) missing")
+    dt = tr.get("dt")
+    _require(isinstance(dt, (int, float)) and 0 < dt <= MAX_DT + 1e-12,
+             f"motions[{i}].traj.dt {dt!r} is not a step in (0, {MAX_DT}] s")
+    _require(dt == first.get("dt"), f"motions[{i}].traj.dt {dt} differs from motions[0]'s "
+             f"{first.get('dt')} (one clock for the whole plan)")
+    q, qd = tr.get("q"), tr.get("qd")
+    _require(isinstance(q, list) and q and all(_vec(x, 7) for x in q),
+             f"motions[{i}].traj.q is not a list of 7-vectors")
+    _require(isinstance(qd, list) and len(qd) == len(q) and all(_vec(x, 7) for x in qd),
+             f"motions[{i}].traj.qd is not a list of 7-vectors as long as traj.q")
+    t0 = m.get("t0_s")
+    _require(isinstance(t0, (int, float)) and t0 >= 0 and abs(t0 / dt - round(t0 / dt))
+             < 1e-6, f"motions[{i}].t0_s {t0!r} is not a whole number of steps >= 0")
+    d = m.get("duration_s")
+    _require(isinstance(d, (int, float)) and abs(d - (len(q) - 1) * dt) <= TIME_TOL,
+             f"motions[{i}].duration_s {d!r} != (len(traj.q) - 1) * dt = "
+             f"{(len(q) - 1) * dt:.6f} s")
 
 
 def _validate_keyframe_extras(where: str, fr: dict, names: list[str]) -> None:
@@ -1538,7 +2209,7 @@ def _validate_keyframe_extras(where: str, fr: dict, names: list[str]) -> None:
 
 def check_plan(plan: dict, *, step_rad: float = 0.02,
                panda: PandaDescription | None = None) -> CheckReport:
-    """Verify a solved ``lgp-force/plan@2`` plan (module docstring lists the checks).
+    """Verify a solved ``lgp-force/plan@3`` plan (module docstring lists the checks).
 
     Args:
         plan: the plan JSON as a dict.
@@ -1546,7 +2217,7 @@ def check_plan(plan: dict, *, step_rad: float = 0.02,
         panda: a loaded :class:`PandaDescription` to reuse (loaded from disk if None).
 
     Raises:
-        PlanFormatError: the plan is not a structurally complete solved plan@2.
+        PlanFormatError: the plan is not a structurally complete solved plan@3.
     """
     t0 = time.perf_counter()
     if not step_rad > 0:
@@ -1556,10 +2227,10 @@ def check_plan(plan: dict, *, step_rad: float = 0.02,
     for f in range(len(run.frames)):
         run.check_frame(f)
     run.check_motions()
-    run.check_execution_time()
     return CheckReport(tuple(run.violations), run.clearance[False], run.clearance[True],
                        len(run.frames), run.n_samples, run.n_calls, time.perf_counter() - t0,
-                       frozenset(run.collided_motions))
+                       frozenset(run.collided_motions), frozenset(run.conflicts),
+                       tuple(sorted(run.fault_times)))
 
 
 def load_plan(path: str) -> dict:
@@ -1572,7 +2243,7 @@ def load_plan(path: str) -> dict:
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("plan", help="plan JSON (lgp-force/plan@2, status solved)")
+    p.add_argument("plan", help="plan JSON (lgp-force/plan@3, status solved)")
     p.add_argument("--step", type=float, default=0.02, metavar="RAD",
                    help="max joint step between collision samples [rad] (default 0.02)")
     p.add_argument("--quiet", action="store_true", help="print the summary line only")

@@ -1,4 +1,4 @@
-"""Plan results and the ``lgp-force/plan@1`` JSON format (see README)."""
+"""Plan results and the ``lgp-force/plan@3`` JSON format (``docs/plan_format.md``)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from enum import Enum, StrEnum
 import numpy as np
 import pinocchio as pin
 
-PLAN_FORMAT = "lgp-force/plan@2"
+PLAN_FORMAT = "lgp-force/plan@3"
 #: substrings of the wrench-stability terms the summary lists (tightest first)
 PHYSICAL_TERMS = ("ellipsoid", "friction", "cop", "torque", "unilateral", "corner", "tipping")
 

@@ -1090,11 +1090,14 @@ REPAIR_ROUNDS = 2
 
 
 def _motions_checked(ctx, skel, kf, specs, values, band, timing, deadline=np.inf):
-    """Solve the motions, check the whole plan densely with the independent checker
-    (``lgp_force.check``), and split the segments of every motion it finds in collision;
-    at most ``REPAIR_ROUNDS`` times. Returns (result, motions JSON, report) or
-    (None, None, reason)."""
+    """Solve the motions, time and schedule their executed trajectories and check the whole
+    executed plan densely with the independent checker (``lgp_force.check``; timing and
+    order repaired by ``schedule.execute_and_check``), and split the segments of every
+    motion whose waypoints it still finds in collision; at most ``REPAIR_ROUNDS`` times.
+    Returns (result, ``schedule.Execution``, report) or (None, None, reason)."""
     from lgp_force.check import check_plan
+    from lgp_force.schedule import execute_and_check
+    from lgp_force.trajectory import TimingError
 
     split: dict[int, int] = {}
     last = 0.0  # duration of the previous round: a round that cannot finish is not begun
@@ -1125,13 +1128,26 @@ def _motions_checked(ctx, skel, kf, specs, values, band, timing, deadline=np.inf
             last = time.perf_counter() - t_round
             continue
         motions = motions_json(ctx, specs, mres.paths)
-        t0 = time.perf_counter()
         data = extract_plan_data(ctx, skel, kf, motions, band, {}, values)
-        report = check_plan({"format": PLAN_FORMAT, "status": "solved", **data})
-        timing["check_s"] = timing.get("check_s", 0.0) + time.perf_counter() - t0
-        if report.ok:
-            return mres, motions, report
-        bad = sorted(report.failed_motions)
+        try:  # the executed trajectories, timed, scheduled and checked (schedule.py)
+            run = execute_and_check(data, motions, ctx.robots, check=check_plan,
+                                    plan_format=PLAN_FORMAT, deadline=deadline)
+        except TimingError as exc:  # the motion's waypoints are at fault: more segments
+            if exc.motion is None or _attempt == REPAIR_ROUNDS:
+                return None, None, f"keyframes and motions feasible but not executable: {exc}"
+            _say(ctx, f"    timing: {exc}; splitting motion {exc.motion}")
+            split[exc.motion] = split.get(exc.motion, 0) + 1
+            last = time.perf_counter() - t_round
+            continue
+        timing["check_s"] = timing.get("check_s", 0.0) + run.check_s
+        timing["trajectory_s"] = timing.get("trajectory_s", 0.0) + run.timing_s
+        report = run.report
+        if run.ok:
+            return mres, run.execution, report
+        if run.timed_out:
+            return None, None, TIME_LIMIT
+        # the waypoints at fault: the motions the trajectories' repairs could not fix
+        bad = sorted(run.replan or report.failed_motions)
         _say(ctx, f"    dense check: {len(report.violations)} violations "
                   f"({report.violations[0]}); splitting motions {bad}")
         if not bad:
@@ -1356,13 +1372,13 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
         # a second pass's plan replaces the first pass's failure
         tried[:] = [t for t in tried if t.strategy != strat]
         values = record_values(kf)
-        motions_json = []
+        executed = None  # schedule.Execution: the timed, checked motions
         if motions and deadline - time.perf_counter() < kf.compile_s:
             return _Outcome.TIMEOUT  # the motion NLP (larger) could not even be built
         if motions:
             specs = motion_specs(ctx, skel, kf, values)
-            mres, motions_json, report = _motions_checked(ctx, skel, kf, specs, values, band,
-                                                          timing, deadline)
+            mres, executed, report = _motions_checked(ctx, skel, kf, specs, values, band,
+                                                      timing, deadline)
             if mres is None and (time.perf_counter() >= deadline or report == TIME_LIMIT):
                 return _Outcome.TIMEOUT
             if mres is None:
@@ -1377,7 +1393,10 @@ def _search(problem, *, seed, time_limit_s, max_depth, progress, collect, limit,
             if time.perf_counter() < deadline else {}
         timing["nlp_solve_s"] += time.perf_counter() - t0
         timing["nlps_solved"] += 2 * len(full_band)
-        data = extract_plan_data(ctx, skel, kf, motions_json, band, full_band, values)
+        data = extract_plan_data(ctx, skel, kf, executed.motions if executed else [], band,
+                                 full_band, values)
+        if executed:  # the executed plan: trajectories, action times, makespan
+            data = executed.apply(data)
         if ctx.chance is not None:
             data["robust"] = robust_json(ctx, kf)
         if motions:

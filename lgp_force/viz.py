@@ -1,8 +1,8 @@
 """Plan playback with meshcat: a live replay, and one self-contained HTML file per plan.
 
 Users look at a plan before they trust it. This module turns a plan (a ``Plan`` object,
-anything with ``.to_json()``, or the plan dict itself: ``lgp-force/plan@2``, see
-``docs/plan_format.md``; ``lgp-force/plan@1`` files still play) into a meshcat scene and one
+anything with ``.to_json()``, or the plan dict itself: ``lgp-force/plan@3``, see
+``docs/plan_format.md``; ``@2`` and ``@1`` files still play) into a meshcat scene and one
 meshcat ``Animation`` that plays the whole plan:
 
 * both Panda arms with their visual meshes from example-robot-data (``.dae`` files, the
@@ -37,11 +37,15 @@ meshcat ``Animation`` that plays the whole plan:
   torque; the turn is kept afterwards (the cap has a marker stripe so the turn is visible),
   and the arm's wrist unwinds along its next motion.
 
-Timing: a motion with waypoint times ``t`` (plan@2) plays in real time: each waypoint at
-its time, linear in joint space between waypoints (the executed polyline); the motions
-after a keyframe play one after another. Untimed motions (plan@1) run together at
-``JOINT_SPEED`` rad/s (largest joint) with eased start and stop; between two keyframes
-without a motion an arm moves on a straight line in joint space (the same timing).
+Timing: plan@3 (motions with their executed trajectories ``traj``) plays the plan's own
+clock in real time -- every arm on its trajectory, the arms moving together where the
+plan runs them at once -- stopped only for each keyframe's pause at its action's time
+``t_s`` (:meth:`_Builder._build_traj`). A plan@2 motion with waypoint times ``t`` plays in
+real time: each waypoint at its time, linear in joint space between waypoints (the
+polyline it executed); the motions after a keyframe play one after another. Untimed
+motions (plan@1) run together at ``JOINT_SPEED`` rad/s (largest joint) with eased start
+and stop; between two keyframes without a motion an arm moves on a straight line in joint
+space (the same timing).
 Keyframes pause ``PAUSE_S`` (forceful: ``FORCEFUL_PAUSE_S``, plus ``TWIST_S`` for a twist).
 All times are divided by ``speed``.
 
@@ -100,9 +104,9 @@ __all__ = [
 ]
 
 
-#: The plan formats this module reads: plan@2 (motions timed, carried objects and gripper
-#: openings given) and plan@1 (motions untimed: played at ``JOINT_SPEED``, carried bodies
-#: inferred, grippers fully open).
+#: The plan formats this module reads: plan@3 (executed trajectories on one clock),
+#: plan@2 (motions timed, carried objects and gripper openings given) and plan@1 (motions
+#: untimed: played at ``JOINT_SPEED``, carried bodies inferred, grippers fully open).
 PLAN_V1 = "lgp-force/plan@1"
 PLAN_V2 = "lgp-force/plan@2"
 PLAN_FORMATS = tuple(dict.fromkeys((PLAN_FORMAT, PLAN_V2, PLAN_V1)))
@@ -736,6 +740,9 @@ class _Builder:
         self.clock = _Clock(speed)
         self.plan, self.arms, self.speed = plan, arms, self.clock.speed
         self.v2 = plan.get("format", PLAN_FORMAT) != PLAN_V1
+        #: plan@3: every motion carries its executed trajectory on the plan's clock
+        self.v3 = bool(plan.get("motions")) and all(
+            isinstance(m.get("traj"), dict) and "t0_s" in m for m in plan["motions"])
         self.actions = list(plan.get("actions") or [])
         self.motions = defaultdict(list)
         for m in plan.get("motions") or []:
@@ -1037,8 +1044,105 @@ class _Builder:
             return None
         return (robot if abs(alpha) > 1e-9 else None), alpha, bodies, held
 
+    # -- plan@3: the executed trajectories on the plan's clock ---------------------------
+    def _traj_q(self, r: str, pt: float, prev: np.ndarray) -> np.ndarray:
+        """Arm ``r``'s joints at plan time ``pt`` [s]: its motion running then (linear
+        between its samples), else where its last motion left it (``prev``)."""
+        for m in self._by_robot.get(r, []):
+            tr, t0 = m["traj"], float(m["t0_s"])
+            Q = self._traj_arrays[id(m)]
+            t1 = t0 + (len(Q) - 1) * float(tr["dt"])
+            if t0 - 1e-9 <= pt <= t1 + 1e-9:
+                return _at_time(Q, t0 + np.arange(len(Q)) * float(tr["dt"]), pt)
+            if t1 < pt:
+                prev = Q[-1]
+        return prev
+
+    def _traj_opening(self, r: str, pt: float, current: float) -> float:
+        """The gripper opening of the motion of ``r`` running at plan time ``pt`` (ramping
+        from ``current`` over its first ``GRIP_S``), else ``current``."""
+        for m in self._by_robot.get(r, []):
+            t0, d = float(m["t0_s"]), float(m.get("duration_s") or 0.0)
+            if t0 - 1e-9 <= pt <= t0 + d + 1e-9 and m.get("gripper_opening") is not None:
+                o1 = float(m["gripper_opening"])
+                ramp = min(GRIP_S, d) if d > 0 else 0.0
+                u = 1.0 if ramp <= 0 else min(1.0, (pt - t0) / ramp)
+                start = self._opening_before.get(id(m), current)
+                return start + (o1 - start) * u
+        return current
+
+    def _participants(self, act: dict) -> set[str]:
+        kf = act.get("keyframe") or {}
+        out = {act.get("robot")} | {x for c in kf.get("contacts") or [] for x in c}
+        return (out | set((kf.get("carried") or {}).keys())) & set(self.arms)
+
+    def _build_traj(self) -> _Timeline:
+        """plan@3: the plan's clock in real time (divided by ``speed``), every arm on its
+        executed trajectory (``motions[].traj``), the arms moving together where they do;
+        the clock stops for each keyframe's pause (grippers, vise jaws, arrows, twist),
+        at the action's time ``t_s``. Keys every ``2 dt`` of plan time (<= 0.05 rad per key
+        at the Panda's top speed)."""
+        tl = self.tl
+        st = self.initial
+        self._emit(0.0, st)
+        t = self.clock(START_HOLD_S)
+        self._emit(t, st)
+        tl.steps.append((0.0, t, -1, "initial state"))
+        motions = [m for m in self.plan.get("motions") or [] if m.get("robot") in self.arms]
+        self._by_robot = defaultdict(list)
+        for m in sorted(motions, key=lambda m: float(m["t0_s"])):
+            self._by_robot[m["robot"]].append(m)
+        self._traj_arrays = {id(m): np.asarray(m["traj"]["q"], dtype=float) for m in motions}
+        self._opening_before = {}
+        dt = float(motions[0]["traj"]["dt"]) if motions else 0.01
+        events = [float(a.get("t_s", 0.0)) for a in self.actions]
+        end = max([float(self.plan.get("execution_time_s") or 0.0)] + events)
+        plan_t = 0.0
+        for k in range(len(self.actions) + 1):
+            seg_end = events[k] if k < len(self.actions) else end
+            if seg_end > plan_t + 1e-9:
+                n = max(1, int(math.ceil((seg_end - plan_t) / (2 * dt) - 1e-9)))
+                for m in motions:  # the opening each motion starts from
+                    if plan_t - 1e-9 <= float(m["t0_s"]) < seg_end:
+                        self._opening_before.setdefault(id(m), st.opening[m["robot"]])
+                carried = {b: r for r, bodies in self.bodies.held.items() for b in bodies}
+                samples, q_prev, o_prev = [], dict(st.q), dict(st.opening)
+                for j in range(1, n + 1):
+                    pt = plan_t + (seg_end - plan_t) * j / n
+                    q = {r: self._traj_q(r, pt, q_prev[r]) for r in self.arms}
+                    o = {r: self._traj_opening(r, pt, o_prev[r]) for r in self.arms}
+                    samples.append(_Sample(self.clock(pt - plan_t), j / n, q, o))
+                    q_prev, o_prev = q, o
+                label = (_action_label(k, self.actions[k]) if k < len(self.actions)
+                         else "final motions")
+                t0 = t
+                t, st = self._sweep(t, st, samples, carried)
+                tl.steps.append((t0, t, k if k < len(self.actions) else k - 1,
+                                 ("moving to " if k < len(self.actions) else "") + label))
+            plan_t = max(plan_t, seg_end)
+            if k == len(self.actions):
+                break
+            act = self.actions[k]
+            kfd = act.get("keyframe") or {}
+            nxt = self._next_state(kfd, st)
+            part = self._participants(act)
+            kf_state = _State(dict(st.q), nxt.X, {r: (nxt.opening[r] if r in part else
+                                                        st.opening[r]) for r in self.arms})
+            t0 = t
+            t, st = self._pause(t, k, act, st, kf_state)
+            tl.steps.append((t0, t, k, _action_label(k, act)))
+            self.bodies.after_keyframe(act)
+        t0 = t
+        q, X, opening = tl.last()
+        tl.emit(t + self.clock(END_HOLD_S), q, X, opening)
+        tl.steps.append((t0, tl.duration, len(self.actions) - 1 if self.actions else -1,
+                         "end of plan"))
+        return tl
+
     # -- whole plan --------------------------------------------------------------------
     def build(self) -> _Timeline:
+        if self.v3:
+            return self._build_traj()
         tl = self.tl
         st = self.initial
         self._emit(0.0, st)

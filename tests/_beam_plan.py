@@ -1,4 +1,4 @@
-"""A hand-built ``lgp-force/plan@2`` whose one keyframe carries a beam chain with known
+"""A hand-built ``lgp-force/plan@3`` whose one keyframe carries a beam chain with known
 numbers (shared by ``tests/test_check_models.py`` and ``tests/test_montecarlo.py``).
 
 A beam 0.4 m x 0.08 m x 0.02 m (weight 4.7 N at its centre) lies on the table, its
@@ -78,7 +78,7 @@ def beam_chain(x_load: float = 0.1, tau: float = 0.0, mu: float = 0.5) -> dict:
 
 
 def beam_plan(chains: list[dict] | None = None, friction: dict | None = None) -> dict:
-    """A solved plan@2 with one action ``press`` whose keyframe lists ``chains``."""
+    """A solved plan@3 with one action ``press`` whose keyframe lists ``chains``."""
     bodies = [_box("table", (0.7, 1.2, 0.04), (0.55, 0.0, -0.02), "wood"),
               _box("pedestal_right", (0.24, 0.24, 0.70), (0.0, -0.30, -0.35), "steel")]
     kf = {"q": {"right": list(Q_HOME)}, "gripper_opening": {"right": 0.08},
@@ -86,7 +86,7 @@ def beam_plan(chains: list[dict] | None = None, friction: dict | None = None) ->
           "chains": copy.deepcopy(chains if chains is not None else [beam_chain()]),
           "carried": {}, "ee_wrench_W": {}, "joint_torques": {}, "terms": []}
     plan = {
-        "format": "lgp-force/plan@2", "status": "solved", "reason": "", "domain": "test",
+        "format": "lgp-force/plan@3", "status": "solved", "reason": "", "domain": "test",
         "setting": "test", "seed": 0, "strategy": ["press"],
         "scene": {"robots": [{"name": "right", "model": "panda",
                               "X_W_base": pose((0.0, -0.30, 0.0)),
@@ -94,7 +94,8 @@ def beam_plan(chains: list[dict] | None = None, friction: dict | None = None) ->
         "initial": {"q": {"right": list(Q_HOME)}, "gripper_opening": {"right": 0.08},
                     "bodies": copy.deepcopy(bodies)},
         "actions": [{"name": "press", "args": ["weight", "beam"], "robot": None,
-                     "contact": None, "fixture": "table", "forces": {}, "keyframe": kf}],
+                     "contact": None, "fixture": "table", "forces": {}, "keyframe": kf,
+                     "t_s": 0.0}],
         "motions": [], "execution_time_s": 0.0,
     }
     if friction is not None:

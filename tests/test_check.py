@@ -1,11 +1,12 @@
-"""Tests of the independent plan checker (``lgp_force.check``) on hand-built plan@2 dicts.
+"""Tests of the independent plan checker (``lgp_force.check``) on hand-built plan@3 dicts.
 
 The plans follow the bottle domain's layout: Pandas at (0, +-0.30, 0) facing +x on steel
 pedestals (0.24 x 0.24 x 0.70, top at z = 0), a table (0.7 x 1.2 x 0.04, centred at
 x = 0.55, top at z = 0). Configurations come from Pinocchio forward kinematics and a small
 damped-least-squares IK written here (no planner code); joint torques from ``pin.rnea`` at
-zero velocity and acceleration (an independent route to g(q)); motion times from a bound
-that is always above the rest-to-rest trapezoid time.
+zero velocity and acceleration (an independent route to g(q)); executed trajectories of
+quintic rest-to-rest segments within the Franka limits (``tests/_traj.py``), the motions in
+the plan's sequence.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -20,6 +22,7 @@ import pytest
 
 from lgp_force import check
 from lgp_force.robot import panda_urdf_path
+from tests import _traj
 
 Q_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
 BASES = {"left": (0.0, 0.30, 0.0), "right": (0.0, -0.30, 0.0)}
@@ -93,21 +96,16 @@ def _ik(model, robot, X_target: pin.SE3, q0) -> list[float]:
     return q[:7].tolist()
 
 
-def _dt(dq) -> float:
-    """A segment duration above the trapezoid minimum time (slowest limits, both phases)."""
-    d = float(np.max(np.abs(dq)))
-    return 2.0 * math.sqrt(d / 7.5) + d / 2.175 + 0.35
-
-
 def _motion(robot, k, qs, phase="transit", opening=OPEN, **kw) -> dict:
-    t = [0.0]
-    for a, b in zip(qs[:-1], qs[1:], strict=True):
-        t.append(t[-1] + _dt(np.subtract(b, a)))
-    m = {"robot": robot, "after_action": k, "phase": phase, "q": [list(q) for q in qs], "t": t,
-         "duration_s": t[-1], "gripper_opening": opening, "carried": None, "touch": None,
-         "payload": None}
+    m = {"robot": robot, "after_action": k, "phase": phase, "q": [list(q) for q in qs],
+         "gripper_opening": opening, "carried": None, "touch": None, "payload": None}
     m.update(kw)
     return m
+
+
+def _retimed(plan) -> dict:
+    """The plan's trajectories made again from its (edited) waypoints."""
+    return _traj.timed(plan)
 
 
 def _torques(model, robot, q, w, opening=OPEN) -> list[float]:
@@ -136,8 +134,8 @@ def _keyframe(model, q, bodies, *, opening=None, **kw) -> dict:
 
 def _plan(initial_q, bodies, actions=(), motions=(), robots=("left", "right")) -> dict:
     motions = list(motions)
-    return {
-        "format": "lgp-force/plan@2", "status": "solved", "reason": "", "domain": "test",
+    return _traj.timed({
+        "format": "lgp-force/plan@3", "status": "solved", "reason": "", "domain": "test",
         "setting": "test", "seed": 0, "strategy": [a["name"] for a in actions],
         "scene": {"robots": [{"name": r, "model": "panda", "X_W_base": _pose(BASES[r]),
                               "ee_frame": "panda_hand_tcp", "pedestal": f"pedestal_{r}"}
@@ -147,8 +145,7 @@ def _plan(initial_q, bodies, actions=(), motions=(), robots=("left", "right")) -
                     "bodies": copy.deepcopy(bodies)},
         "actions": list(actions),
         "motions": motions,
-        "execution_time_s": sum(m["duration_s"] for m in motions),
-    }
+    })
 
 
 def _action(name, robot, kf) -> dict:
@@ -274,9 +271,14 @@ def pick_place(model) -> dict:
 def test_clean_plan_passes(panda, model):
     q = list(Q_HOME)
     q[0] = 0.8
-    report = check.check_plan(_reach_plan(model, q), panda=panda)
+    plan = _reach_plan(model, q)
+    report = check.check_plan(plan, panda=panda)
     assert report.ok, report.violations
-    assert report.n_keyframes == 2 and report.n_samples == 41  # 0.8 rad at 0.02 rad steps
+    # every trajectory sample, and between two samples one more every 0.02 rad
+    Q = np.array(plan["motions"][0]["traj"]["q"])
+    steps = np.max(np.abs(np.diff(Q, axis=0)), axis=1)
+    assert report.n_keyframes == 2
+    assert report.n_samples == 1 + int(np.sum(np.maximum(1, np.ceil(steps / 0.02 - 1e-9))))
     assert 0.05 < report.keyframe_clearance.distance < 0.2
     assert report.motion_clearance is not None
 
@@ -299,18 +301,31 @@ def test_link_penetrating_box_at_keyframe(panda, model):
 
 
 def test_collision_only_between_waypoints(panda, model):
+    """A post where the hand passes halfway between two clear waypoints: found along the
+    middle of the trajectory (around the middle, where the post would stand between the
+    open fingers, the fingers hit it before and after), also with no points added between
+    samples (every sample is checked)."""
     a, b = list(Q_HOME), list(Q_HOME)
     a[0], b[0] = -0.8, 0.8
     hand = _tcp(model, "right", Q_HOME).translation
     plan = _reach_plan(model, b, [_box("post", (0.04, 0.04, 0.04), hand)])
     plan["initial"]["q"]["right"] = a
     plan["motions"][0]["q"][0] = a
-    plan["motions"][0]["t"][1] = plan["motions"][0]["duration_s"] = 3.0
-    plan["execution_time_s"] = 3.0
-    v = _violations(plan, panda)
+    plan = _retimed(plan)
+    T = plan["motions"][0]["duration_s"]
+    report = check.check_plan(plan, panda=panda)
+    v = report.violations
     assert v and all(s.startswith("motion 0") and "post" in s for s in v), v
-    assert any("segment 0 at 0.5" in s for s in v), v
-    assert check.check_plan(plan, panda=panda, step_rad=2.0).ok  # waypoints alone are clear
+    faults = [t for i, t in report.fault_times]
+    assert {i for i, t in report.fault_times} == {0} and report.failed_motions == {0}
+    # the fingers pass the post around the middle of the (symmetric) trajectory
+    assert all(abs(t - T / 2) < 0.25 * T for t in faults), (T, faults)
+    assert min(faults) + max(faults) == pytest.approx(T, abs=0.02), (T, faults)
+    coarse = _violations(plan, panda, step_rad=2.0)  # the samples alone (fewer points)
+    def pair(x):  # the colliding shapes
+        return re.search(r"collision (\S+ vs \S+):", x).group(1)
+
+    assert [pair(x) for x in coarse] == [pair(x) for x in v], coarse
 
 
 def test_link1_checked_pedestal_exempt(panda, model):
@@ -358,17 +373,40 @@ def test_joint_limit(panda, model):
     assert any("panda_joint4 = -0.0500 rad outside" in s for s in v), v
 
 
+def _compressed(plan, i: int, factor: int) -> dict:
+    """Motion i run ``factor`` times faster: every factor-th sample kept (speeds times
+    factor), the later motions and actions earlier by the time saved."""
+    plan = copy.deepcopy(plan)
+    m = plan["motions"][i]
+    tr = m["traj"]
+    n = len(tr["q"]) - 1
+    keep = list(range(0, n + 1, factor)) + ([n] if n % factor else [])
+    tr["q"] = [tr["q"][k] for k in keep]
+    tr["qd"] = [[factor * x for x in tr["qd"][k]] for k in keep]
+    saved = m["duration_s"] - (len(keep) - 1) * tr["dt"]
+    m["duration_s"] -= saved
+    for other in plan["motions"][i + 1:]:
+        other["t0_s"] -= saved
+    for a in plan["actions"]:
+        if a["t_s"] > m["t0_s"]:
+            a["t_s"] -= saved
+    plan["execution_time_s"] -= saved
+    return plan
+
+
 def test_too_fast_timing(panda, model):
+    """Joint 1 turning 0.8 rad, timed at 1.05 times its speed limit's minimum: within its
+    limits; run twice as fast (every other sample), its speed is over 2.175 rad/s (the
+    samples' ``qd`` and their finite differences) and so is its acceleration."""
     q = list(Q_HOME)
     q[0] = 0.8
     plan = _reach_plan(model, q)
-    m = plan["motions"][0]
-    m["t"][1] = m["duration_s"] = plan["execution_time_s"] = 0.5  # 1.6 rad/s, below T_min
-    v = _violations(plan, panda)
-    assert any("trapezoid minimum" in s for s in v), v
-    m["t"][1] = m["duration_s"] = plan["execution_time_s"] = 0.3  # also above 2.175 rad/s
-    v = _violations(plan, panda)
-    assert any("speed" in s and "panda_joint1" in s for s in v), v
+    assert _violations(plan, panda) == ()
+    v = _violations(_compressed(plan, 0, 2), panda)
+    assert any("panda_joint1 speed qd" in s and "> 2.175 rad/s" in s for s in v), v
+    assert any("panda_joint1 speed |dq|/dt" in s for s in v), v
+    assert any("panda_joint1 acceleration" in s for s in v), v
+    assert all(s.startswith("right at t = ") and "(motion 0)" in s for s in v), v
 
 
 def test_trapezoid_min_time():
@@ -384,7 +422,7 @@ def test_approach_not_straight(panda, model, pick_place):
     X = _tcp(model, "right", m["q"][2])
     X_off = pin.SE3(X.rotation, X.translation + [0.0, 0.02, 0.0])
     m["q"][2] = _ik(model, "right", X_off, m["q"][2])
-    v = _violations(plan, panda)
+    v = _violations(_retimed(plan), panda)
     assert any(s.startswith("motion 2") and "off the straight line" in s for s in v), v
 
 
@@ -443,14 +481,14 @@ def test_carried_object_hits_the_table(panda, model, pick_place):
     m = plan["motions"][4]  # transfer: its middle waypoint brings the block 2 cm into the table
     X = _tcp(model, "right", m["q"][-1])
     m["q"][1] = _ik(model, "right", pin.SE3(DOWN, X.translation + [0.1, 0.0, -0.12]), m["q"][-1])
-    v = _violations(plan, panda)
+    v = _violations(_retimed(plan), panda)
     assert any(s.startswith("motion 4") and "block (carried) vs table" in s for s in v), v
 
 
 def test_motion_must_start_where_the_robot_is(panda, pick_place):
     plan = copy.deepcopy(pick_place)
     plan["motions"][3]["q"][0][0] += 0.01
-    v = _violations(plan, panda)
+    v = _violations(_retimed(plan), panda)
     assert any(s.startswith("motion 3") and "starts at" in s for s in v), v
 
 
@@ -486,6 +524,20 @@ def test_format_errors(panda, model):
         check.check_plan({**plan, "status": "infeasible"}, panda=panda)
     with pytest.raises(check.PlanFormatError, match="format"):
         check.check_plan({**plan, "format": "lgp-force/plan@1"}, panda=panda)
+    with pytest.raises(check.PlanFormatError, match="rest-to-rest polylines.*plan it again"):
+        check.check_plan({**plan, "format": "lgp-force/plan@2"}, panda=panda)
+    bad = copy.deepcopy(plan)
+    del bad["motions"][0]["traj"]
+    with pytest.raises(check.PlanFormatError, match=r"motions\[0\].traj .*missing"):
+        check.check_plan(bad, panda=panda)
+    bad = copy.deepcopy(plan)
+    bad["motions"][0]["traj"]["dt"] = 0.02
+    with pytest.raises(check.PlanFormatError, match=r"traj.dt 0.02 is not a step in"):
+        check.check_plan(bad, panda=panda)
+    bad = copy.deepcopy(plan)
+    del bad["actions"][0]["t_s"]
+    with pytest.raises(check.PlanFormatError, match=r"actions\[0\].t_s"):
+        check.check_plan(bad, panda=panda)
 
 
 def test_cli_subcommand_wiring(tmp_path, model):
@@ -516,3 +568,60 @@ def test_cli_exit_codes(tmp_path, model, capsys):
     assert check.main([str(tmp_path / "missing.json")]) == 2
     err = capsys.readouterr().err
     assert "missing.json" in err and "timeout" in err
+
+
+def test_batched_forward_kinematics_is_pinocchios(panda):
+    """The checker's batched forward kinematics (every sample at once, numpy) against
+    ``pin.forwardKinematics`` one sample at a time: joint and TCP poses, shape centres, at
+    two gripper openings in one batch."""
+    arm = check._make_arm(panda, {"name": "left", "X_W_base": _pose((0.1, 0.3, 0.0),
+                                                                     pin.rpy.rpyToMatrix(
+                                                                         0.0, 0.0, 0.4))})
+    data = arm.model.createData()
+    rng = np.random.default_rng(1)
+    Q = rng.uniform(panda.q_lower, panda.q_upper, size=(25, 7))
+    ops = np.where(np.arange(25) < 12, 0.02, 0.08)
+    J, T = check._forward(panda, arm, data, Q, ops)
+    for op in (0.02, 0.08):
+        sel = ops == op
+        J_ref, T_ref = check._forward_reference(panda, arm, data, Q[sel], op)
+        assert np.allclose(J[sel], J_ref, atol=1e-12) and np.allclose(T[sel], T_ref, atol=1e-12)
+        shapes = check._robot_shapes(panda, arm, J[sel])
+        G = J_ref[:, panda.geom_joint] @ panda.geom_X_J
+        assert np.allclose(shapes.C, G[..., :3, 3], atol=1e-12)
+        assert np.allclose(shapes.pose(3, 20), G[3, 20], atol=1e-12)
+    from dataclasses import replace
+
+    J_slow, T_slow = check._forward(replace(panda, arm_rz=False), arm, data, Q, ops)
+    assert np.allclose(J_slow, J, atol=1e-12) and np.allclose(T_slow, T, atol=1e-12)
+
+
+def test_arms_moving_together_are_checked_against_each_other(panda, model):
+    """Each arm swings its shoulder 1 rad towards the other one and back. One after the
+    other they pass clear; started at the same time they meet in the middle: the checker
+    compares them at every common sample, names the two links, and reports the two
+    motions as a conflict (running at once where the plan's sequence has them apart)."""
+    home = {"left": Q_HOME, "right": Q_HOME}
+    to_left, to_right = list(Q_HOME), list(Q_HOME)
+    to_left[0], to_right[0] = -1.0, 1.0
+    bodies = _scene_bodies()
+    plan = _plan(home, bodies, [_action("wait", "left", _keyframe(model, home, bodies))],
+                 [_motion("left", -1, [Q_HOME, to_left, Q_HOME]),
+                  _motion("right", -1, [Q_HOME, to_right, Q_HOME])])
+    assert check.check_plan(plan, panda=panda).ok
+    together = copy.deepcopy(plan)
+    together["motions"][1]["t0_s"] = 0.0
+    end = max(m["t0_s"] + m["duration_s"] for m in together["motions"])
+    together["actions"][0]["t_s"] = together["execution_time_s"] = end
+    report = check.check_plan(together, panda=panda)
+    assert any(s.startswith("motion 0 (left") and " vs right/panda_link" in s
+               for s in report.violations), report.violations
+    assert report.conflicts == {(0, 1)}
+    # the action (its participant: the left arm) while the left arm is still moving
+    early = copy.deepcopy(plan)
+    early["actions"][0]["t_s"] = round(plan["motions"][0]["duration_s"] / 2, 2)
+    v = _violations(early, panda)
+    assert any("keyframe 0 (wait) at t = " in s and "left takes part but is at" in s
+               for s in v), v
+    assert any(s.startswith("motion 0 (left") and "ends at t = " in s and "after keyframe 0"
+               in s for s in v), v

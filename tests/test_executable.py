@@ -1,5 +1,6 @@
 """Plans a Panda can execute: approach/retreat lines, an opening vise, gripper openings,
-timed motions, the independent checker and its command, time limits, clutter."""
+executed trajectories within the limits, the independent checker and its command, time
+limits, clutter."""
 
 import json
 import time
@@ -27,7 +28,8 @@ def _tcp_path(d, m):
 def test_every_contact_is_made_and_broken_along_a_straight_line(vise_plan, two_arm_plan):
     """pick: approach (z_T) then lift (z_W); place: lower (z_W) then retreat (z_T); a push
     with a grasp on the cap: approach and retreat. Each line >= 5 cm, straight within 5 mm
-    at its waypoints, orientation held within 2 degrees (the checker samples densely)."""
+    at its waypoints and at every sample of its executed trajectory, orientation held
+    within 2 degrees (the checker samples densely)."""
     d = vise_plan.to_json()
     assert _phases(d, "left") == [
         (-1, "transit"), (-1, "approach"),            # to the bottle, onto its body
@@ -43,10 +45,12 @@ def test_every_contact_is_made_and_broken_along_a_straight_line(vise_plan, two_a
         L = np.linalg.norm(seg)
         assert 0.05 - 1e-4 <= L <= 0.12 + 1e-4
         u = seg / L
-        off = (P - P[0]) - np.outer((P - P[0]) @ u, u)
-        assert np.max(np.linalg.norm(off, axis=1)) < 5e-3
+        executed = np.array([tcp(d, m["robot"], q).translation for q in m["traj"]["q"]])
+        for pts in (P, executed):  # the waypoints and every sample of the trajectory
+            off = (pts - P[0]) - np.outer((pts - P[0]) @ u, u)
+            assert np.max(np.linalg.norm(off, axis=1)) < 5e-3
         R0 = tcp(d, m["robot"], m["q"][0]).rotation
-        for q in m["q"]:
+        for q in m["q"] + m["traj"]["q"]:
             dR = R0.T @ tcp(d, m["robot"], q).rotation
             assert np.degrees(np.linalg.norm(pin.log3(dR))) < 2.0
     two = two_arm_plan.to_json()
@@ -96,22 +100,41 @@ def test_gripper_closes_on_the_part_it_grasps(two_arm_plan, push_twist_plans):
     assert by["palm"] == pytest.approx(0.08) and by["fingertips"] == pytest.approx(0.0)
 
 
-def test_motions_are_timed_within_the_joint_limits(two_arm_plan):
-    """Each segment rest-to-rest: |dq|/dt <= v_max (URDF), and dt at least the trapezoid's
-    minimum time with the datasheet accelerations (recomputed here)."""
-    d = two_arm_plan.to_json()
+def test_executed_trajectories_keep_the_joint_limits(two_arm_plan, one_arm_plan):
+    """Every arm over the whole plan, from the JSON samples alone (the arm standing still
+    between its motions): speeds ``qd`` within the URDF's, and the finite differences of
+    the samples -- velocity, acceleration, jerk -- within the URDF / datasheet limits
+    (each a mean of the true derivative over its stencil); ``qd`` the derivative of ``q``
+    (the trapezoid rule within its error bound a dt^2 / 4); at rest at both ends of each
+    motion; the makespan shorter than the motions one after another."""
     v = np.array([2.175] * 4 + [2.61] * 3)
     a = np.array(PANDA_ACCEL_LIMITS)
-    total = 0.0
-    for m in d["motions"]:
-        q, t = np.array(m["q"]), np.array(m["t"])
-        assert t[0] == 0.0 and np.all(np.diff(t) > 0) and m["duration_s"] == t[-1]
-        for dq, dt in zip(np.abs(np.diff(q, axis=0)), np.diff(t), strict=True):
-            assert np.all(dq / dt <= v + 1e-9)
-            t_min = np.where(dq <= v * v / a, 2 * np.sqrt(dq / a), dq / v + v / a).max()
-            assert dt >= t_min - 1e-9
-        total += t[-1]
-    assert d["execution_time_s"] == pytest.approx(total) and total > 1.0
+    j = np.array([7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0])
+    for plan in (two_arm_plan, one_arm_plan):
+        d = plan.to_json()
+        dt = d["motions"][0]["traj"]["dt"]
+        n = int(round(d["execution_time_s"] / dt))
+        for r in {m["robot"] for m in d["motions"]}:
+            Q = np.repeat(np.array(d["initial"]["q"][r])[None], n + 1, axis=0)
+            Qd = np.zeros_like(Q)
+            for m in (m for m in d["motions"] if m["robot"] == r):
+                k = int(round(m["t0_s"] / dt))
+                q, qd = np.array(m["traj"]["q"]), np.array(m["traj"]["qd"])
+                assert np.allclose(qd[[0, -1]], 0.0) and np.allclose(q[0], Q[k], atol=1e-6)
+                Q[k:k + len(q)], Qd[k:k + len(q)] = q, qd
+                Q[k + len(q):] = q[-1]
+            tol = 1 + 1e-6
+            assert np.all(np.abs(Qd) <= v * tol)
+            assert np.all(np.abs(np.diff(Q, axis=0)) / dt <= v * tol)
+            assert np.all(np.abs(np.diff(Qd, axis=0)) / dt <= a * tol)
+            assert np.all(np.abs(np.diff(Q, 2, axis=0)) / dt ** 2 <= a * tol)
+            assert np.all(np.abs(np.diff(Q, 3, axis=0)) / dt ** 3 <= j * tol)
+            err = np.abs(np.diff(Q, axis=0) - 0.5 * dt * (Qd[1:] + Qd[:-1]))
+            assert np.all(err <= a * dt * dt / 4 + 1e-9)
+        total = sum(m["duration_s"] for m in d["motions"])
+        assert d["execution_time_s"] <= total + 1e-9 and d["execution_time_s"] > 1.0
+    two = two_arm_plan.to_json()  # the two arms move together there
+    assert two["execution_time_s"] < sum(m["duration_s"] for m in two["motions"]) - 0.3
 
 
 def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_path):
@@ -120,10 +143,10 @@ def test_check_command_passes_a_plan_and_names_a_collision(two_arm_plan, tmp_pat
     r = run_cli("check", str(good))
     assert r.returncode == 0, r.stdout + r.stderr
     d = json.loads(good.read_text())
-    # a waypoint of the first transit moved into the table: shoulder forward, elbow bent
-    # (Pinocchio FK: the TCP 3.6 cm below the table top at x = 0.44 m)
+    # a sample of the first transit's trajectory moved into the table: shoulder forward,
+    # elbow bent (Pinocchio FK: the TCP 3.6 cm below the table top at x = 0.44 m)
     m = next(m for m in d["motions"] if m["phase"] == "transit" and len(m["q"]) > 2)
-    m["q"][1] = [0.0, 1.0, 0.0, -1.6, 0.0, 1.571, 0.785]
+    m["traj"]["q"][len(m["traj"]["q"]) // 2] = [0.0, 1.0, 0.0, -1.6, 0.0, 1.571, 0.785]
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(d))
     r = run_cli("check", str(bad))

@@ -81,7 +81,7 @@ def test_json_format(two_arm_plan, tmp_path):
     path = tmp_path / "plan.json"
     two_arm_plan.dump(str(path))
     d = json.loads(path.read_text())
-    assert d["format"] == "lgp-force/plan@2" and d["status"] == "solved"
+    assert d["format"] == "lgp-force/plan@3" and d["status"] == "solved"
     assert {r["name"] for r in d["scene"]["robots"]} == {"left", "right"}
     for r in d["scene"]["robots"]:
         assert len(r["X_W_base"]) == 7 and r["model"] == "panda"
@@ -93,6 +93,14 @@ def test_json_format(two_arm_plan, tmp_path):
         for b in kf["bodies"]:
             assert b["shape"] in ("box", "cylinder", "sphere", "capsule") and len(b["X_W"]) == 7
     assert d["motions"] and all(len(m["q"]) >= 2 for m in d["motions"])
+    for m in d["motions"]:  # the executed trajectory: one clock, from first to last waypoint
+        tr = m["traj"]
+        assert tr["dt"] == 0.01 and len(tr["q"]) == len(tr["qd"]) >= 2
+        assert m["duration_s"] == pytest.approx((len(tr["q"]) - 1) * tr["dt"])
+        assert tr["q"][0] == pytest.approx(m["q"][0]) and tr["q"][-1] == pytest.approx(m["q"][-1])
+        assert round(m["t0_s"] / tr["dt"], 6) == round(m["t0_s"] / tr["dt"])
+    ends = [m["t0_s"] + m["duration_s"] for m in d["motions"]]
+    assert d["execution_time_s"] == pytest.approx(max(ends + [a["t_s"] for a in d["actions"]]))
     assert set(d["timing"]) >= {"total_s", "search_s", "nlp_build_s", "nlp_solve_s",
                                 "skeletons_tried", "nlps_solved"}
     assert len(d["tried"]) == d["timing"]["skeletons_tried"]

@@ -313,6 +313,56 @@ def test_motions_play_at_their_own_times(speed):
     assert p1 - p0 == pytest.approx(viz.PAUSE_S / speed)
 
 
+def test_plan3_plays_the_executed_trajectories_in_real_time(plan_json):
+    """plan@3 (the solved two-arm bottle plan): the replay's clock is the plan's, stopped
+    only for the keyframes' pauses: at animation time START_HOLD + t + the pauses of the
+    actions before t, every arm is at its trajectory's sample of plan time t (the replay is
+    linear between its keys); the two arms move at once where the plan runs them at once."""
+    tl, _ = _timeline(plan_json)
+    ts = np.asarray(tl.t)
+    pauses = [(a, b) for a, b, i, label in tl.steps if re.match(r"k\d+: ", label)]
+    actions = plan_json["actions"]
+    assert len(pauses) == len(actions)
+
+    def anim(pt):  # plan time -> animation time
+        return viz.START_HOLD_S + pt + sum(b - a for (a, b), act in zip(pauses, actions,
+                                                                        strict=True)
+                                           if act["t_s"] < pt - 1e-9)
+
+    checked = 0
+    for m in plan_json["motions"]:
+        if m["after_action"] >= 0 and "twist" in actions[m["after_action"]]["name"]:
+            continue  # the replay's own wrist twist unwinds along the motion after it
+        Q = np.asarray(tl.q[m["robot"]])
+        dt = m["traj"]["dt"]
+        for j in range(0, len(m["traj"]["q"]), 5):
+            pt = m["t0_s"] + j * dt
+            if any(abs(pt - a["t_s"]) < 1e-9 for a in actions):
+                continue  # at an action's time: its pause (a wrist twist is replay-only)
+            tau = anim(pt)
+            k = int(np.clip(np.searchsorted(ts, tau) - 1, 0, len(ts) - 2))
+            u = (tau - ts[k]) / (ts[k + 1] - ts[k])
+            q = (1 - u) * Q[k] + u * Q[k + 1]
+            assert np.allclose(q, m["traj"]["q"][j], atol=2e-3), (m["robot"], pt)
+            checked += 1
+    assert checked > 20
+    # two motions of different arms overlapping on the plan's clock move together
+    left = [m for m in plan_json["motions"] if m["robot"] == "left"]
+    right = [m for m in plan_json["motions"] if m["robot"] == "right"]
+    both = [(a, b) for a in left for b in right
+            if a["t0_s"] < b["t0_s"] + b["duration_s"] and b["t0_s"] < a["t0_s"] +
+            a["duration_s"]]
+    assert both
+    a, b = both[0]
+    lo, hi = anim(max(a["t0_s"], b["t0_s"])), anim(min(a["t0_s"] + a["duration_s"],
+                                                       b["t0_s"] + b["duration_s"]))
+    inside = np.nonzero((ts > lo) & (ts < hi))[0]
+    assert len(inside) > 2
+    for r in ("left", "right"):
+        Q = np.asarray(tl.q[r])[inside]
+        assert np.ptp(Q, axis=0).max() > 0.05, r
+
+
 def test_plan1_motions_keep_the_eased_timing():
     plan = as_plan1(sample_plan("relocate"))
     tl, _ = _timeline(plan)

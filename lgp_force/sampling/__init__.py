@@ -101,6 +101,8 @@ def _attempt(ctx, prog: SkeletonProgram, rng, opts: SamplingOptions, stats: Stat
     from lgp_force.montecarlo import monte_carlo
     from lgp_force.planner import _check_json, motion_specs, motions_json
     from lgp_force.sampling.motions import plan_motions
+    from lgp_force.schedule import execute_and_check
+    from lgp_force.trajectory import TimingError
 
     stats.counts["binds"] += 1
     x = bind_skeleton(prog, rng, opts, stats, deadline)
@@ -130,14 +132,20 @@ def _attempt(ctx, prog: SkeletonProgram, rng, opts: SamplingOptions, stats: Stat
         return None, why
     t0 = time.perf_counter()
     motions = motions_json(ctx, specs, paths)
-    data["motions"] = motions
-    data["execution_time_s"] = float(sum(m["duration_s"] for m in motions))
     t0 = stats.timed("extract", t0)
-    report = check_plan({"format": PLAN_FORMAT, "status": "solved", **data})
-    stats.timed("check", t0)
-    if not report.ok:
+    try:  # the same executed trajectories as the LGP planner's (schedule.py), checked
+        run = execute_and_check(data, motions, ctx.robots, check=check_plan,
+                                plan_format=PLAN_FORMAT, deadline=deadline)
+    except TimingError as exc:
+        stats.failures["timing"] += 1
+        return None, f"motions not executable: {exc}"
+    stats.seconds["trajectory"] += run.timing_s
+    stats.seconds["check"] += run.check_s
+    report = run.report
+    if not run.ok:
         stats.failures["check"] += 1
         return None, "plan fails the independent check: " + "; ".join(report.violations[:2])
+    data = run.data
     data["check"] = _check_json(report)
     if p_success is not None:
         data["success_probability"] = {"monte_carlo": p_success, "samples": opts.mc_samples,

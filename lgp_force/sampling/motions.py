@@ -185,8 +185,8 @@ def rrt_path(valid: MotionValidity, spec: MotionSpec, opts: SamplingOptions, see
         return None
     path = pdef.getSolutionPath()
     # OMPL's shortcutting (deterministic for the seed, unlike the time-bounded
-    # simplify()); no B-spline smoothing: every waypoint of the executed polyline is a
-    # stop, so fewer waypoints execute faster
+    # simplify()); no B-spline smoothing here: the executed trajectory is timed and
+    # smoothed from these waypoints like the LGP planner's (lgp_force/trajectory.py)
     simplifier = og.PathSimplifier(si)
     for _ in range(opts.simplify_rounds):
         if not simplifier.reduceVertices(path) or time.perf_counter() > deadline:
