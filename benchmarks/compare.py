@@ -19,7 +19,11 @@ samples, seed 0, on the plan JSON with the problem's friction distributions).
 Columns (per problem x setting x planner): success within the budget (solved AND passes
 the check), time to the first plan (median and IQR over the successful runs), plan
 success probability (median), plan length (actions, median), joint-space path length
-(sum over the motions' segments of the L2 norm, rad, median), execution time (median).
+(sum over the motions' segments of the L2 norm, rad, median), the motions' rest-to-rest
+time (the waypoint polylines one motion after another, stopping at every waypoint:
+``lgp_force.timing``, median) and the makespan of the executed trajectories both planners
+write (``execution_time_s``: smooth time-optimal trajectories, both arms at once where
+they can; median).
 Writes ``<out>`` (JSON), ``<out>.md`` (the table) and ``<out>_times.png`` (time
 distributions per problem, log scale).
 """
@@ -84,11 +88,17 @@ def run_case(case: dict) -> dict:
     mc = monte_carlo(js, MC_SAMPLES, seed=0)
     path = sum(float(np.sum(np.linalg.norm(np.diff(np.asarray(m["q"]), axis=0), axis=1)))
                for m in js["motions"])
+    from lgp_force.robot import PANDA_ACCEL_LIMITS
+    from lgp_force.timing import polyline_times
+
+    v_max = np.array([2.175] * 4 + [2.61] * 3)
+    rest = sum(float(polyline_times(np.asarray(m["q"]), v_max, np.array(PANDA_ACCEL_LIMITS))[-1])
+               for m in js["motions"])
     out.update(ok=bool(report.ok and elapsed <= case["budget"] * 1.1),
                check_ok=bool(report.ok), violations=list(report.violations[:2]),
                p_success=mc.fraction, plan_length=len(plan.strategy),
                strategy=list(plan.strategy), path_length_rad=path,
-               execution_s=float(js["execution_time_s"]))
+               rest_to_rest_s=rest, execution_s=float(js["execution_time_s"]))
     return out
 
 
@@ -144,8 +154,9 @@ def table(results: list[dict], info, budget: float, min_success: float) -> str:
              f">= {min_success:g}; machine: {platform.platform()}, {os.cpu_count()} cpus",
              "",
              "| problem | setting | planner | success | time median [s] | time IQR [s] | "
-             "P(success) median | plan length | path length [rad] | execution [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "P(success) median | plan length | path length [rad] | rest-to-rest [s] | "
+             "makespan [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     medians: dict[tuple, float] = {}
     for (name, mode, planner), rs in groups.items():
         good = [r for r in rs if r["ok"]]
@@ -163,7 +174,8 @@ def table(results: list[dict], info, budget: float, min_success: float) -> str:
             + (f" ({failed_check} fail check)" if failed_check else "")
             + f" | {med:.2f} | {_q(ts, 0.25):.2f}-{_q(ts, 0.75):.2f} | "
             f"{med_of('p_success'):.3f} | {med_of('plan_length'):.0f} | "
-            f"{med_of('path_length_rad'):.1f} | {med_of('execution_s'):.1f} |")
+            f"{med_of('path_length_rad'):.1f} | {med_of('rest_to_rest_s'):.1f} | "
+            f"{med_of('execution_s'):.2f} |")
     lines += ["", "| problem | setting | median time LGP / sampling |", "|---|---|---|"]
     for (name, mode, planner), med in medians.items():
         if planner == "lgp" and (name, mode, "sampling") in medians:
@@ -173,8 +185,9 @@ def table(results: list[dict], info, budget: float, min_success: float) -> str:
 
 #: the sampling planner's timing categories (``Plan.timing``), in pipeline order
 SAMPLING_STAGES = ("build", "streams", "ik", "force_qp", "tests", "collision", "extract",
-                   "monte_carlo", "motion_setup", "motion_lines", "motion_rrt", "check")
-LGP_STAGES = ("nlp_build", "nlp_solve", "motion", "check")
+                   "monte_carlo", "motion_setup", "motion_lines", "motion_rrt", "trajectory",
+                   "check")
+LGP_STAGES = ("nlp_build", "nlp_solve", "motion", "trajectory", "check")
 
 
 def time_shares(results: list[dict]) -> str:
