@@ -12,8 +12,8 @@ are left alone (a newer writer may add some). With ``solved=True`` (the default:
 checker and the replay need) the plan must also be a solved plan with its parts: a status
 ``solved`` (plan@1 files have none), ``scene.robots``, ``initial`` and every keyframe with
 ``q`` (7 numbers) for every robot and a ``bodies`` list, and ``motions`` each with
-waypoints ``q`` of a robot of the scene (the checker requires more of a plan@2:
-``check._validate``).
+waypoints ``q`` of a robot of the scene (the checker requires more of a plan@3, e.g. every
+motion's executed trajectory ``traj``: ``check._validate``).
 
 Numbers are finite reals (``bool`` is not a number), integers are whole numbers, poses are
 7 numbers ``[x, y, z, qx, qy, qz, qw]`` [m], wrenches 6 ``(f [N], tau [N m])``.
@@ -107,13 +107,15 @@ FRAME = _obj("a keyframe", q=_map(VEC7), gripper_opening=_map(NUM), bodies=_list
 BAND = _obj("a band", param=STR, unit=STR, verified=_opt(_T("list", "2 numbers", NUM, 2)),
             statics=_opt(_T("list", "2 numbers", NUM, 2)))
 ACTION = _obj("an action", name=STR, args=STRS, robot=_opt(STR), contact=_opt(STR),
-              fixture=_opt(STR), forces=_map(NUM), band=_opt(BAND), keyframe=FRAME)
+              fixture=_opt(STR), forces=_map(NUM), band=_opt(BAND), keyframe=FRAME,
+              t_s=NUM)
 PAYLOAD = _obj("a payload", object=STR, mass=NUM, com_T=VEC3, grip_N=NUM, mu=NUM,
                pad_radius=NUM, c=NUM, round_axis=_opt(STR), round_radius=_opt(NUM))
+TRAJ = _obj("a trajectory", dt=NUM, q=_list(VEC7), qd=_list(VEC7))
 MOTION = _obj("a motion", robot=STR, after_action=INT,
               phase=_enum("transit", "approach", "retreat", "transfer"), q=_list(VEC7),
-              t=NUMS, duration_s=NUM, gripper_opening=NUM, carried=_opt(STR),
-              touch=_opt(STR), payload=_opt(PAYLOAD))
+              t=NUMS, t0_s=NUM, traj=TRAJ, duration_s=NUM, gripper_opening=NUM,
+              carried=_opt(STR), touch=_opt(STR), payload=_opt(PAYLOAD))
 DIST = _obj("a friction distribution", dist=_enum("fixed", "uniform", "normal"), params=NUMS)
 CLEARANCE = _opt(_obj("a clearance", distance_m=NUM, pair=STR, where=STR))
 PLAN = _obj(
