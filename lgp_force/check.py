@@ -1082,6 +1082,12 @@ class _Run:
         self.clearance: dict[bool, Clearance | None] = {False: None, True: None}
         self.n_samples = 0
         self.n_calls = 0
+        # coal's distance functors per pair of shapes (kept with the shapes: ``id`` keys),
+        # one request (signed distances) and one result for every exact call
+        self._coal: dict = {}
+        self._req = coal.DistanceRequest()
+        self._req.enable_signed_distance = True
+        self._res = coal.DistanceResult()
 
     # ------------------------------------------------------------------ helpers
     def fail(self, msg: str) -> None:
@@ -1147,9 +1153,20 @@ class _Run:
         return out
 
     def exact(self, blk: _Block, s: int, p: int) -> float:
+        """The signed coal distance of pair ``p`` at sample ``s`` (one ``ComputeDistance``
+        functor per pair of shapes, one request and result per check: coal's own
+        ``distance`` builds them at every call, a third of the exact phase's time)."""
         i, j = blk.pairs[p]
         self.n_calls += 1
-        return _distance(blk.a.geoms[i], blk.a.pose(s, i), blk.b.geoms[j], blk.b.pose(s, j))
+        ga, gb = blk.a.geoms[i], blk.b.geoms[j]
+        key = (id(ga), id(gb))
+        fn = self._coal.get(key)
+        if fn is None:
+            fn = self._coal[key] = (coal.ComputeDistance(ga, gb), ga, gb)
+        Ta, Tb = blk.a.pose(s, i), blk.b.pose(s, j)
+        self._res.clear()
+        return float(fn[0](coal.Transform3s(Ta[:3, :3], Ta[:3, 3]),
+                           coal.Transform3s(Tb[:3, :3], Tb[:3, 3]), self._req, self._res))
 
     def update_clearance(self, blk: _Block, lb: np.ndarray, known: tuple,
                          scope: _Scope) -> None:

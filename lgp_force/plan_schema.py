@@ -175,6 +175,25 @@ def _matches(t: _T, v) -> bool:
     return any(_matches(o, v) for o in t.options)
 
 
+def _finite_number(x) -> bool:
+    return (type(x) is float or type(x) is int) and math.isfinite(x)
+
+
+def _numbers_fast(t: _T, v) -> bool:
+    """Whether the list ``v`` of type ``t`` (numbers, or lists of ``t.items.n`` numbers:
+    waypoints and trajectory samples, thousands of them) holds, by a flat pass over plain
+    ``float`` / ``int`` values; False (the element-wise walk decides, and names the field)
+    when it does not or when its items are anything else (arrays, other types)."""
+    item = t.items
+    if item.kind == "num":
+        return all(_finite_number(x) for x in v)
+    if item.kind == "list" and item.items is not None and item.items.kind == "num":
+        n = item.n
+        return all(type(row) is list and (n is None or len(row) == n) and
+                   all(_finite_number(x) for x in row) for row in v)
+    return False
+
+
 def _check(t: _T, v, path: tuple) -> None:
     if t.kind == "either":
         fits = [o for o in t.options if _matches(o, v)]
@@ -185,6 +204,8 @@ def _check(t: _T, v, path: tuple) -> None:
     if not _matches(t, v):
         raise PlanFormatError(f"{_path(path)} is {_got(v)}, expected {t.what}")
     if t.kind == "list":
+        if _numbers_fast(t, v):  # a long list of numbers or of number lists that holds
+            return
         for i, x in enumerate(v):
             _check(t.items, x, (*path, i))
     elif t.kind == "map":
