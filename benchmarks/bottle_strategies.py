@@ -124,6 +124,9 @@ def main():
         lines.append(row)
     text = "\n".join(lines)
     print(text)
+    from lgp_force.sweep import publish
+
+    print("published:", publish("bottle_strategies", text))
     with open(os.path.join(args.out, "bottle_strategies.md"), "w") as f:
         f.write(text + "\n")
     with open(os.path.join(args.out, "bottle_strategies.json"), "w") as f:

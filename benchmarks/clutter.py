@@ -170,6 +170,9 @@ def main(argv=None):
     rows = summarise(runs, ns, args.seeds)
     text = markdown(rows, m, args.seeds, args.time_limit, info.workers, args.planner)
     print(text)
+    from lgp_force.sweep import publish
+
+    print("published:", publish("clutter", text))
     with open(os.path.join(args.out, "clutter.md"), "w") as f:
         f.write(text + "\n")
     with open(os.path.join(args.out, "clutter.json"), "w") as f:

@@ -306,6 +306,12 @@ def main(argv=None):
     md = table(results, info, args.budget, args.min_success) + "\n\n" + time_shares(results)
     md += f"\n\n{len(results)} runs ({info.ran} now) in {time.perf_counter() - t0:.0f} s wall."
     print(md)
+    from lgp_force.sweep import publish
+
+    # a run with its own --out (a test's, a trial's) publishes next to it
+    default = args.out == ap.get_default("out")
+    print("published:", publish("compare", md, results_dir=None if default else
+                                os.path.dirname(os.path.abspath(args.out))))
     base = os.path.splitext(args.out)[0]
     with open(base + ".md", "w") as f:
         f.write(md + "\n")

@@ -35,11 +35,19 @@ def main():
     ap.add_argument("--time-limit", type=float, default=120.0, help="per plan [s]")
     ap.add_argument("--out", default="benchmarks/out/cutting.json")
     args = ap.parse_args()
-    print(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
+    from lgp_force.sweep import publish
+
+    table: list[str] = []  # the printed table, published at the end
+
+    def emit(line: str) -> None:
+        print(line, flush=True)
+        table.append(line)
+
+    emit(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
           f"{platform.python_version()}")
-    print("| setting | vegetable | solved | pass check | median [s] | IQR [s] | max [s] "
+    emit("| setting | vegetable | solved | pass check | median [s] | IQR [s] | max [s] "
           "| NLP share | strategy (grasp, fixture) | failed seeds |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    emit("|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for setting in args.settings.split(","):
         times, nlp, strategies, solved, passed, failed = [], [], set(), 0, 0, []
@@ -72,7 +80,7 @@ def main():
                "nlp_share": statistics.median(nlp), "strategies": sorted(strategies),
                "failed": failed}
         rows.append(row)
-        print(f"| {setting} | {kind} | {solved}/{args.seeds} | {passed}/{solved} | "
+        emit(f"| {setting} | {kind} | {solved}/{args.seeds} | {passed}/{solved} | "
               f"{row['median_s']:.2f} | {q1:.2f}-{q3:.2f} | {row['max_s']:.2f} | "
               f"{100 * row['nlp_share']:.0f} % | {'; '.join(sorted(strategies))} | "
               f"{' '.join(str(s) for s, _ in failed) or '-'} |", flush=True)
@@ -82,6 +90,7 @@ def main():
     with open(args.out, "w") as f:
         json.dump({"machine": platform.platform(), "rows": rows}, f, indent=1)
 
+    print("published:", publish("cutting", "\n".join(table)))
 
 if __name__ == "__main__":
     main()

@@ -167,6 +167,14 @@ def main():
                     help="commit whose checker the planner ran before (for 'extra')")
     ap.add_argument("--out", default="benchmarks/out/execution.json")
     args = ap.parse_args()
+    from lgp_force.sweep import publish
+
+    table: list[str] = []  # the printed table, published at the end
+
+    def emit(line: str) -> None:
+        print(line, flush=True)
+        table.append(line)
+
     names = args.settings.split(",")
     for n in names:
         if n not in SETTINGS:
@@ -178,13 +186,13 @@ def main():
     old_check = base_checker(args.baseline)
     p, kw = problem("bottle-two-arms", 1000)  # warm-up: imports, models, toppra
     lgp_force.solve(p, seed=1000, planner=args.planner, **kw)
-    print(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
+    emit(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
           f"{platform.python_version()}; planner {args.planner}; {args.seeds} seeds; "
           f"medians")
-    print("| setting | solved | before [s] | after [s] | after / before | stops before | "
+    emit("| setting | solved | before [s] | after [s] | after / before | stops before | "
           "stops after | peak speed / limit | planning [s] | timing [s] | check [s] | "
           "check before [s] | extra / planning |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for name in names:
         rs = []
@@ -197,14 +205,14 @@ def main():
         rows += rs
         ok = [r for r in rs if "after_s" in r]
         if not ok:
-            print(f"| {name} | 0/{len(rs)} | - | - | - | - | - | - | - | - | - | - | - |")
+            emit(f"| {name} | 0/{len(rs)} | - | - | - | - | - | - | - | - | - | - | - |")
             continue
 
         def med(key, rows=ok):
             return statistics.median(r[key] for r in rows)
 
         before, after = med("before_s"), med("after_s")
-        print(f"| {name} | {len(ok)}/{len(rs)} | {before:.2f} | {after:.2f} | "
+        emit(f"| {name} | {len(ok)}/{len(rs)} | {before:.2f} | {after:.2f} | "
               f"{after / before:.2f} | {med('stops_before'):.0f} | {med('stops_after'):.0f} | "
               f"{med('peak_speed'):.2f} | {med('planning_s'):.2f} | {med('trajectory_s'):.3f} | "
               f"{med('check_s'):.3f} | {med('old_check_s'):.3f} | "
@@ -215,6 +223,7 @@ def main():
         json.dump({"machine": platform.platform(), "planner": args.planner,
                    "baseline": args.baseline, "rows": rows}, f, indent=1)
 
+    print("published:", publish("execution", "\n".join(table)))
 
 if __name__ == "__main__":
     main()

@@ -32,11 +32,19 @@ def main():
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--out", default="benchmarks/out/nut.json")
     args = ap.parse_args()
-    print(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
+    from lgp_force.sweep import publish
+
+    table: list[str] = []  # the printed table, published at the end
+
+    def emit(line: str) -> None:
+        print(line, flush=True)
+        table.append(line)
+
+    emit(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
           f"{platform.python_version()}")
-    print("| case | solved | pass check | median [s] | max [s] | NLP share | motion share | "
+    emit("| case | solved | pass check | median [s] | max [s] | NLP share | motion share | "
           "strategies | failed seeds |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    emit("|---|---|---|---|---|---|---|---|---|")
     rows = []
     for label, without, overrides in CASES:
         times, nlp, mot, strategies, solved, passed, failed = [], [], [], \
@@ -66,7 +74,7 @@ def main():
                "nlp_share": statistics.median(nlp), "motion_share": statistics.median(mot),
                "strategies": dict(strategies), "failed": failed}
         rows.append(row)
-        print(f"| {label} | {solved}/{args.seeds} | {passed}/{solved} | {row['median_s']:.2f} "
+        emit(f"| {label} | {solved}/{args.seeds} | {passed}/{solved} | {row['median_s']:.2f} "
               f"| {row['max_s']:.2f} | {row['nlp_share']:.0%} | {row['motion_share']:.0%} | "
               f"{', '.join(f'{k} x{v}' for k, v in strategies.items())} | "
               f"{' '.join(str(s) for s, _ in failed) or '-'} |", flush=True)
@@ -76,6 +84,7 @@ def main():
     with open(args.out, "w") as f:
         json.dump({"machine": platform.platform(), "rows": rows}, f, indent=1)
 
+    print("published:", publish("nut", "\n".join(table)))
 
 if __name__ == "__main__":
     main()

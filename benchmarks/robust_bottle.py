@@ -118,6 +118,9 @@ def main():
             f"{statistics.median(pm) if pm else float('nan'):.4f} | {ok}/{len(rs)} |")
     text = "\n".join(lines)
     print(text)
+    from lgp_force.sweep import publish
+
+    print("published:", publish("robust_bottle", text))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out + ".json", "w") as f:
         json.dump({"machine": machine, "rows": rows, "summary": summary}, f, indent=1)

@@ -111,6 +111,9 @@ def main():
             f"{sum(r.get('check_ok', False) for r in ok)}/{len(ok)} |")
     text = "\n".join(lines)
     print(text)
+    from lgp_force.sweep import publish
+
+    print("published:", publish("robust_cutting", text))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out + ".json", "w") as f:
         json.dump({"machine": machine, "rows": rows, "summary": summary}, f, indent=1)

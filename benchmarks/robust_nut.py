@@ -144,6 +144,9 @@ def main():
                      f"{sum(r.get('check_ok', False) for r in rs)}/{len(rs)} |")
     text = "\n".join(lines)
     print(text)
+    from lgp_force.sweep import publish
+
+    print("published:", publish("robust_nut", text))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out + ".json", "w") as f:
         json.dump({"machine": machine, "tradeoff": curves, "rows": rows, "summary": summary},

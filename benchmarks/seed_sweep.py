@@ -65,16 +65,24 @@ def main():
     ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--out", default="benchmarks/out/seed_sweep.json")
     args = ap.parse_args()
+    from lgp_force.sweep import publish
+
+    table: list[str] = []  # the printed table, published at the end
+
+    def emit(line: str) -> None:
+        print(line, flush=True)
+        table.append(line)
+
     cases = [{"key": f"{','.join(w) or '-'}|{args.planner}|{s}", "without": list(w),
               "seed": s, "planner": args.planner} for w in CASES for s in range(args.seeds)]
     results, info = run_sweep(run_case, cases, out=args.out, scheduler=args.scheduler,
                               workers=args.workers, meta={"machine": platform.platform()},
                               warmup=warmup)
-    print(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
+    emit(f"machine: {platform.platform()}, {os.cpu_count()} cpus, python "
           f"{platform.python_version()}; planner {args.planner}; {info.workers} Dask workers "
           f"x {info.threads_per_worker} thread")
-    print("| without | solved | pass check | median [s] | max [s] | fixtures | failed seeds |")
-    print("|---|---|---|---|---|---|---|")
+    emit("| without | solved | pass check | median [s] | max [s] | fixtures | failed seeds |")
+    emit("|---|---|---|---|---|---|---|")
     for without in CASES:
         rs = [r for r in results if tuple(r["without"]) == without]
         times = [r["time_s"] for r in rs]
@@ -82,12 +90,13 @@ def main():
         passed = sum(r["passed"] for r in rs)
         fixtures = sorted({r["fixture"] for r in rs if r["fixture"]})
         failed = [(r["seed"], r["why"]) for r in rs if not r["passed"]]
-        print(f"| {','.join(without) or '-'} | {solved}/{len(rs)} | {passed}/{solved} | "
+        emit(f"| {','.join(without) or '-'} | {solved}/{len(rs)} | {passed}/{solved} | "
               f"{statistics.median(times):.2f} | {max(times):.2f} | {', '.join(fixtures)} | "
               f"{' '.join(str(s) for s, _ in failed) or '-'} |", flush=True)
         for s, why in failed:
             print(f"    seed {s}: {why}")
 
+    print("published:", publish("seed_sweep", "\n".join(table)))
 
 if __name__ == "__main__":
     main()

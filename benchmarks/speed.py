@@ -182,6 +182,9 @@ def main(argv=None) -> None:
     out = Path(args.out + ("_cold" if args.cold else ""))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".md").write_text(text + "\n")
+    from lgp_force.sweep import publish
+
+    print("published:", publish("speed_cold" if args.cold else "speed", text))
     out.with_suffix(".json").write_text(json.dumps({"head": head, "rows": rows}, indent=1))
 
 

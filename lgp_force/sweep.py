@@ -145,3 +145,35 @@ def run_sweep(fn: Callable[[dict], dict], cases: Iterable[dict], *, out: str,
             logging.getLogger("distributed.nanny").setLevel(logging.ERROR)
             cluster.close()
     return [done[k] for k in keys if k in done], sweep
+
+
+#: where every benchmark script publishes its table (``publish``), relative to the tree
+RESULTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                           "benchmarks", "results")
+
+
+def publish(name: str, table: str, *, argv: list[str] | None = None,
+            results_dir: str | None = None) -> str:
+    """Write a benchmark's Markdown ``table`` to ``benchmarks/results/<name>.md`` under a
+    header saying how it was measured: the command (``argv``, default ``sys.argv``), the
+    code (``code_version``), the machine (platform, cpus, Python) and the date. The README
+    links these files; a measurement lives where it is made. Returns the path."""
+    import datetime
+    import platform
+    import shlex
+    import sys
+
+    argv = sys.argv if argv is None else argv
+    script = os.path.relpath(os.path.abspath(argv[0])) if argv else "?"
+    command = " ".join(["python", shlex.quote(script), *map(shlex.quote, argv[1:])])
+    head = (f"# {name}\n\n`{command}`\n\n"
+            f"- code: {code_version() or 'not a git tree'}\n"
+            f"- machine: {platform.platform()}, {os.cpu_count()} cpus, Python "
+            f"{platform.python_version()}\n"
+            f"- date: {datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')}\n\n")
+    d = results_dir or RESULTS_DIR
+    os.makedirs(d, exist_ok=True)
+    path = os.path.join(d, f"{name}.md")
+    with open(path, "w") as f:
+        f.write(head + table.rstrip() + "\n")
+    return path
