@@ -120,7 +120,7 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".md").write_text(text + "\n")
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("ab", text))
     out.with_suffix(".json").write_text(json.dumps({"machine": head, "rows": rows}, indent=1))

@@ -124,7 +124,7 @@ def main():
         lines.append(row)
     text = "\n".join(lines)
     print(text)
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("bottle_strategies", text))
     with open(os.path.join(args.out, "bottle_strategies.md"), "w") as f:

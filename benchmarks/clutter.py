@@ -11,7 +11,7 @@ of those of a larger one, so each column differs from N = 0 only by the clutter.
         [--planner lgp|sampling] [--workers 2 | --scheduler tcp://HOST:PORT]
         [--out benchmarks/out]
 
-One Dask task per (N, seed) (``lgp_force.sweep``: a LocalCluster of single-threaded
+One Dask task per (N, seed) (``lgp_force.output.sweep``: a LocalCluster of single-threaded
 workers by default; the runs stream to ``clutter_runs.json``, an interrupted sweep
 resumes). Writes ``clutter.md`` and ``clutter.json``; prints the table with the machine
 it ran on and the number of workers.
@@ -46,7 +46,7 @@ def machine_line(m: dict) -> str:
 
 def run_case(case: dict) -> dict:
     """One (N, seed) as a Dask task (threads pinned), keyed for the sweep file."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
     return {"key": case["key"], **run_one(case["n"], case["seed"], case["time_limit"],
@@ -154,7 +154,7 @@ def main(argv=None):
     ns = sorted(set(args.n))
     os.makedirs(args.out, exist_ok=True)
     m = machine()
-    from lgp_force.sweep import run_sweep
+    from lgp_force.output.sweep import run_sweep
 
     cases = [{"key": f"{args.planner}|N={n}|seed={seed}|limit={args.time_limit:g}", "n": n,
               "seed": seed, "time_limit": args.time_limit, "planner": args.planner}
@@ -170,7 +170,7 @@ def main(argv=None):
     rows = summarise(runs, ns, args.seeds)
     text = markdown(rows, m, args.seeds, args.time_limit, info.workers, args.planner)
     print(text)
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("clutter", text))
     with open(os.path.join(args.out, "clutter.md"), "w") as f:

@@ -5,7 +5,7 @@
         [--planners lgp,sampling] [--settings nominal,robust]
         [--out benchmarks/out/compare.json]
 
-One Dask task per (problem, setting, planner, seed) (``lgp_force.sweep``: a LocalCluster
+One Dask task per (problem, setting, planner, seed) (``lgp_force.output.sweep``: a LocalCluster
 of single-threaded workers by default; results streamed to ``--out`` as they finish, an
 interrupted run resumes). Settings: ``nominal`` (plan with the nominal friction) and
 ``robust`` (the plan's Monte-Carlo success probability over the friction distributions
@@ -13,7 +13,7 @@ must reach ``--min-success``; only the planners in ``ROBUST_PLANNERS``).
 
 Every solved plan of either planner goes through the independent checker
 (``lgp_force.check_plan``); a plan that fails it counts as a failure. Every plan's success
-probability is estimated the same way (``lgp_force.montecarlo.monte_carlo``, 10^4
+probability is estimated the same way (``lgp_force.check.montecarlo.monte_carlo``, 10^4
 samples, seed 0, on the plan JSON with the problem's friction distributions).
 
 Columns (per problem x setting x planner): success within the budget (solved AND passes
@@ -21,7 +21,7 @@ the check), time to the first plan (median and IQR over the successful runs), pl
 success probability (median), plan length (actions, median), joint-space path length
 (sum over the motions' segments of the L2 norm, rad, median), the motions' rest-to-rest
 time (the waypoint polylines one motion after another, stopping at every waypoint:
-``lgp_force.timing``, median) and the makespan of the executed trajectories both planners
+``lgp_force.motion.timing``, median) and the makespan of the executed trajectories both planners
 write (``execution_time_s``: smooth time-optimal trajectories, both arms at once where
 they can; median).
 Writes ``<out>`` (JSON), ``<out>.md`` (the table) and ``<out>_times.png`` (time
@@ -71,24 +71,24 @@ def _planner():
 
 def run_case(case: dict) -> dict:
     """One (problem, setting, planner, seed): plan, check, Monte-Carlo (a Dask task)."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
 
     import numpy as np
 
     import lgp_force
-    from lgp_force.check import check_plan
-    from lgp_force.domain import depth_of, load_domain
-    from lgp_force.montecarlo import monte_carlo
-    from lgp_force.params import friction_table_json
+    from lgp_force.check.montecarlo import monte_carlo
+    from lgp_force.check.plan_check import check_plan
+    from lgp_force.model.domain import depth_of, load_domain
+    from lgp_force.model.params import friction_table_json
 
     mod = load_domain(case["domain"])
     problem = mod.problem(case["setting"], without=tuple(case["without"]), seed=case["seed"])
     kwargs = {"max_depth": depth_of(mod, case["setting"])}
     if case["mode"] == "robust":
         if case["planner"] == "sampling":
-            from lgp_force.sampling import SamplingOptions
+            from lgp_force.planners.sampling import SamplingOptions
 
             kwargs["sampling"] = SamplingOptions(min_success=case["min_success"])
         else:
@@ -109,8 +109,8 @@ def run_case(case: dict) -> dict:
     mc = monte_carlo(js, MC_SAMPLES, seed=0)
     path = sum(float(np.sum(np.linalg.norm(np.diff(np.asarray(m["q"]), axis=0), axis=1)))
                for m in js["motions"])
-    from lgp_force.robot import PANDA_ACCEL_LIMITS
-    from lgp_force.timing import polyline_times
+    from lgp_force.model.robot import PANDA_ACCEL_LIMITS
+    from lgp_force.motion.timing import polyline_times
 
     v_max = np.array([2.175] * 4 + [2.61] * 3)
     rest = sum(float(polyline_times(np.asarray(m["q"]), v_max, np.array(PANDA_ACCEL_LIMITS))[-1])
@@ -126,7 +126,7 @@ def run_case(case: dict) -> dict:
 def warmup() -> None:
     """Load everything both planners use once per worker (imports, robot models, the
     checker's URDF, OMPL), outside any timed case."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
     import domains.bottle as bottle
@@ -270,7 +270,7 @@ def plot(results: list[dict], path: str) -> None:
 
 
 def main(argv=None):
-    from lgp_force.sweep import run_sweep
+    from lgp_force.output.sweep import run_sweep
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=25)
@@ -306,7 +306,7 @@ def main(argv=None):
     md = table(results, info, args.budget, args.min_success) + "\n\n" + time_shares(results)
     md += f"\n\n{len(results)} runs ({info.ran} now) in {time.perf_counter() - t0:.0f} s wall."
     print(md)
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     # a run with its own --out (a test's, a trial's) publishes next to it
     default = args.out == ap.get_default("out")

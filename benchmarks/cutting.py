@@ -5,7 +5,7 @@
 
 Each seed draws a new vegetable pose (on the table for ``vise``, on the board for the
 board settings; ``domains/cutting/scene.py``). Every solved plan goes through
-``lgp_force.check``. Prints one row per setting: solved / seeds, plans passing the check,
+``lgp_force.check.plan_check``. Prints one row per setting: solved / seeds, plans passing the check,
 median, quartiles and max planning time, the share of it spent building and solving
 NLPs (keyframes, motions, relaxation programs), the strategies found, and the seeds that
 failed with their reason. Not a test.
@@ -25,7 +25,7 @@ import numpy as np
 
 import domains.cutting as cutting
 import lgp_force
-from lgp_force.check import check_plan
+from lgp_force.check.plan_check import check_plan
 
 
 def main():
@@ -35,7 +35,7 @@ def main():
     ap.add_argument("--time-limit", type=float, default=120.0, help="per plan [s]")
     ap.add_argument("--out", default="benchmarks/out/cutting.json")
     args = ap.parse_args()
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     table: list[str] = []  # the printed table, published at the end
 

@@ -10,7 +10,7 @@ every plan passed ``lgp-force check`` on its sampled trajectories when it was so
 
 * **before**: the same plan's motions executed as the planner's polylines were before
   executed trajectories (plan@2): one motion after another, each segment rest-to-rest
-  (``lgp_force.timing.polyline_times``, URDF velocities, datasheet accelerations);
+  (``lgp_force.motion.timing.polyline_times``, URDF velocities, datasheet accelerations);
 * **after**: ``execution_time_s``, the makespan of the executed trajectories (both arms at
   once where they can);
 * **stops**: the times an arm comes to rest before its last motion ends (before: at every
@@ -85,7 +85,7 @@ def base_checker(commit: str):
 def polyline_plan(d: dict, robots: dict) -> dict:
     """The plan as it executed before (plan@2): its waypoints rest to rest, one motion
     after another."""
-    from lgp_force.timing import polyline_times
+    from lgp_force.motion.timing import polyline_times
 
     old = {k: v for k, v in d.items() if k != "motions"}
     old["format"] = "lgp-force/plan@2"
@@ -129,8 +129,8 @@ def peak_speed(d: dict) -> float:
 
 def run_case(name: str, seed: int, planner: str, old_check, robots_cache: dict) -> dict:
     import lgp_force
-    from lgp_force.robot import load_panda
-    from lgp_force.schedule import robots_of
+    from lgp_force.model.robot import load_panda
+    from lgp_force.motion.schedule import robots_of
 
     p, kw = problem(name, seed)
     t = time.perf_counter()
@@ -167,7 +167,7 @@ def main():
                     help="commit whose checker the planner ran before (for 'extra')")
     ap.add_argument("--out", default="benchmarks/out/execution.json")
     args = ap.parse_args()
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     table: list[str] = []  # the printed table, published at the end
 

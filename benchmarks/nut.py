@@ -4,7 +4,7 @@
 
 Cases: two arms (the second arm holds the beam), one arm (a weight goes on the beam),
 one arm with a loose nut (``task.torque=0.5``: the fingers may do). Every solved plan goes
-through ``lgp_force.check``. Prints one row per case: solved / seeds, plans passing the
+through ``lgp_force.check.plan_check``. Prints one row per case: solved / seeds, plans passing the
 check, median / max planning time, the share of it in NLP solves and motions, the
 strategies chosen, and the failed seeds with their reason. Not a test.
 """
@@ -21,7 +21,7 @@ import time
 
 import domains.nut as nut
 import lgp_force
-from lgp_force.check import check_plan
+from lgp_force.check.plan_check import check_plan
 
 CASES = [("two arms", (), {}), ("one arm", ("second_arm",), {}),
          ("one arm, loose nut", ("second_arm",), {"task.torque": 0.5})]
@@ -32,7 +32,7 @@ def main():
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--out", default="benchmarks/out/nut.json")
     args = ap.parse_args()
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     table: list[str] = []  # the printed table, published at the end
 

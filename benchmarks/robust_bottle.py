@@ -9,9 +9,9 @@ planner and each threshold P (``--min-success``): the fixture chosen, the planni
 (robust / nominal, same run; and robust / the nominal plan of the robust plan's own
 strategy: the same scene with the surfaces it passed over made nominally too slippery),
 the analytic success probability and the Monte-Carlo one
-(``lgp_force.montecarlo``, 10^4 samples, from the plan JSON). Writes ``<out>.json``,
+(``lgp_force.check.montecarlo``, 10^4 samples, from the plan JSON). Writes ``<out>.json``,
 ``<out>.md`` and ``<out>.png`` (stacked bars of the chosen surface, times, probabilities).
-One Dask task per (seed, threshold) (``lgp_force.sweep``: a LocalCluster of
+One Dask task per (seed, threshold) (``lgp_force.output.sweep``: a LocalCluster of
 single-threaded workers by default; results streamed to ``<out>_runs.json``, an
 interrupted run resumes). Not a test.
 """
@@ -28,8 +28,8 @@ import time
 
 import domains.bottle as bottle
 import lgp_force
-from lgp_force.check import check_plan
-from lgp_force.montecarlo import monte_carlo
+from lgp_force.check.montecarlo import monte_carlo
+from lgp_force.check.plan_check import check_plan
 
 THRESHOLDS = [None, 0.5, 0.9, 0.99]
 SURFACES = ["table", "blue_mat", "red_mat"]
@@ -37,7 +37,7 @@ SURFACES = ["table", "blue_mat", "red_mat"]
 
 def run_case(case: dict) -> dict:
     """One seed at one threshold (a Dask task)."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
     seed, P = case["seed"], case["threshold"]
@@ -82,7 +82,7 @@ def main():
     args = ap.parse_args()
     machine = f"{platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
     print(f"machine: {machine}")
-    from lgp_force.sweep import run_sweep
+    from lgp_force.output.sweep import run_sweep
 
     cases = [{"key": f"{seed}|{P}", "seed": seed, "threshold": P}
              for seed in range(args.seeds) for P in THRESHOLDS]
@@ -118,7 +118,7 @@ def main():
             f"{statistics.median(pm) if pm else float('nan'):.4f} | {ok}/{len(rs)} |")
     text = "\n".join(lines)
     print(text)
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("robust_bottle", text))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

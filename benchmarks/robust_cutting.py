@@ -11,7 +11,7 @@ blade. For the nominal planner, ``--min-success`` 0.9 and 0.97, and ``--robust``
 random vegetable poses: the grasp's position along the handle (x of the TCP in the handle's
 frame: +0.025 m is the end toward the blade, -0.035 m the far end), the analytic and the
 Monte-Carlo success probability, the time. Writes ``<out>.json``, ``<out>.md``,
-``<out>.png``; the runs are Dask tasks (``lgp_force.sweep``; streamed to
+``<out>.png``; the runs are Dask tasks (``lgp_force.output.sweep``; streamed to
 ``<out>_runs.json``, resumable). Not a test.
 """
 
@@ -29,9 +29,9 @@ import pinocchio as pin
 
 import domains.cutting as cutting
 import lgp_force
-from lgp_force.check import check_plan
-from lgp_force.montecarlo import monte_carlo
-from lgp_force.robot import load_panda
+from lgp_force.check.montecarlo import monte_carlo
+from lgp_force.check.plan_check import check_plan
+from lgp_force.model.robot import load_panda
 
 MODES = [("nominal", {}), ("P >= 0.9", {"min_success": 0.9}),
          ("P >= 0.97", {"min_success": 0.97}), ("most robust", {"robust": True})]
@@ -52,7 +52,7 @@ def grasp_offset(d: dict) -> float:
 
 def run_case(case: dict) -> dict:
     """One seed in one mode (a Dask task)."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
     seed = case["seed"]
@@ -84,7 +84,7 @@ def main():
     args = ap.parse_args()
     machine = f"{platform.platform()}, {os.cpu_count()} cpus, python {platform.python_version()}"
     print(f"machine: {machine}")
-    from lgp_force.sweep import run_sweep
+    from lgp_force.output.sweep import run_sweep
 
     cases = [{"key": f"{seed}|{label}", "seed": seed, "mode": label, "kw": kw}
              for seed in range(args.seeds) for label, kw in MODES]
@@ -111,7 +111,7 @@ def main():
             f"{sum(r.get('check_ok', False) for r in ok)}/{len(ok)} |")
     text = "\n".join(lines)
     print(text)
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("robust_cutting", text))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

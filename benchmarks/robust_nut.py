@@ -15,7 +15,7 @@
    the plan puts on the beam for the nominal planner, ``--min-success`` 0.95 and 0.985,
    and ``--robust``; time per mode; analytic and Monte-Carlo success probability.
 Writes ``<out>.json``, ``<out>.md``, ``<out>.png``. The planning runs are Dask tasks
-(``lgp_force.sweep``; streamed to ``<out>_runs.json``, resumable). Not a test.
+(``lgp_force.output.sweep``; streamed to ``<out>_runs.json``, resumable). Not a test.
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ import numpy as np
 
 import domains.nut as nut
 import lgp_force
-from lgp_force.chain import FixtureState
-from lgp_force.check import check_plan
-from lgp_force.montecarlo import monte_carlo
-from lgp_force.placement import clear_place
-from lgp_force.relaxation import check_action
+from lgp_force.check.montecarlo import monte_carlo
+from lgp_force.check.plan_check import check_plan
+from lgp_force.physics.chain import FixtureState
+from lgp_force.physics.placement import clear_place
+from lgp_force.physics.relaxation import check_action
 
 MODES = [("nominal", {}), ("P >= 0.95", {"min_success": 0.95}),
          ("P >= 0.985", {"min_success": 0.985}), ("most robust", {"robust": True})]
@@ -71,7 +71,7 @@ def tradeoff(n: int) -> dict:
 
 def run_case(case: dict) -> dict:
     """One seed in one mode (a Dask task)."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
     seed = case["seed"]
@@ -114,7 +114,7 @@ def main():
         lines.append(f"| {w} | {c['p_fixture'][i]:.4f} | {c['x'][i]:.3f} | "
                      f"{c['needed_pad']:.3f} | {c['p_grasp']:.4f} | "
                      f"{c['p_fixture'][i] * c['p_grasp']:.4f} |")
-    from lgp_force.sweep import run_sweep
+    from lgp_force.output.sweep import run_sweep
 
     cases = [{"key": f"{seed}|{label}", "seed": seed, "mode": label, "kw": kw}
              for seed in range(args.seeds) for label, kw in MODES]
@@ -144,7 +144,7 @@ def main():
                      f"{sum(r.get('check_ok', False) for r in rs)}/{len(rs)} |")
     text = "\n".join(lines)
     print(text)
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("robust_nut", text))
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

@@ -3,10 +3,10 @@
     python benchmarks/seed_sweep.py [--seeds 15] [--planner lgp|sampling]
         [--workers 2 | --scheduler tcp://HOST:PORT] [--out benchmarks/out/seed_sweep.json]
 
-Each seed draws a new bottle pose. One Dask task per (setting, seed) (``lgp_force.sweep``:
+Each seed draws a new bottle pose. One Dask task per (setting, seed) (``lgp_force.output.sweep``:
 a LocalCluster of single-threaded workers by default, or an existing cluster; results
 streamed to ``--out``, an interrupted run resumes). Every solved plan goes through
-``lgp_force.check`` (the independent checker: torques, joint limits, collisions of every
+``lgp_force.check.plan_check`` (the independent checker: torques, joint limits, collisions of every
 link densely along every motion, contact geometry, timing). Prints one row per setting:
 solved / seeds, plans that pass the check, median and max planning time, the fixtures
 chosen, and the seeds that failed with their reason. Not a test.
@@ -24,14 +24,14 @@ CASES = [(), ("second_arm",), ("second_arm", "mats")]
 
 def run_case(case: dict) -> dict:
     """One seed of one setting (a Dask task)."""
-    from lgp_force.sweep import pin_threads
+    from lgp_force.output.sweep import pin_threads
 
     pin_threads()
     import time
 
     import domains.bottle as bottle
     import lgp_force
-    from lgp_force.check import check_plan
+    from lgp_force.check.plan_check import check_plan
 
     t = time.perf_counter()
     plan = lgp_force.solve(bottle.problem("fixturing", without=tuple(case["without"]),
@@ -56,7 +56,7 @@ def warmup() -> None:
 
 
 def main():
-    from lgp_force.sweep import run_sweep
+    from lgp_force.output.sweep import run_sweep
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=15)
@@ -65,7 +65,7 @@ def main():
     ap.add_argument("--scheduler", help="an existing Dask scheduler, tcp://HOST:PORT")
     ap.add_argument("--out", default="benchmarks/out/seed_sweep.json")
     args = ap.parse_args()
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     table: list[str] = []  # the printed table, published at the end
 

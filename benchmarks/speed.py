@@ -11,7 +11,7 @@ this tree through one ``Planner`` kept across the seeds, the baseline (which has
 through ``lgp_force.solve``. The two workers are driven alternately seed by seed, so a
 change of the machine's load hits both alike; only the ratio of the medians counts.
 
-``--cold``: what a command-line user sees -- a fresh ``python -m lgp_force.cli solve``
+``--cold``: what a command-line user sees -- a fresh ``python -m lgp_force.output.cli solve``
 process per seed and tree (imports, robot models, every NLP built from scratch), timed
 as the process's wall time, alternately.
 
@@ -116,7 +116,7 @@ def cold(tree: Path, domain: str, setting: str, seed: int) -> tuple[str, float]:
     """One fresh CLI process: its exit status and wall time [s]."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "lgp_force.cli", *cli_args(domain, setting,
+    r = subprocess.run([sys.executable, "-m", "lgp_force", *cli_args(domain, setting,
                                                                          seed)],
                        cwd=tree, env=env, capture_output=True, text=True, timeout=600)
     dt = time.perf_counter() - t
@@ -164,7 +164,7 @@ def main(argv=None) -> None:
                             capture_output=True, text=True).stdout.strip()
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "-uno"],
                            capture_output=True, text=True).stdout.strip()
-    mode = ("cold: a fresh `python -m lgp_force.cli solve` process per seed (wall time)"
+    mode = ("cold: a fresh `python -m lgp_force.output.cli solve` process per seed (wall time)"
             if args.cold else "warm: one worker per tree, after one solve of seed + 100; "
             "this tree through one lgp_force.Planner")
     head = (f"`python benchmarks/speed.py --seeds {args.seeds}{' --cold' if args.cold else ''}`"
@@ -182,7 +182,7 @@ def main(argv=None) -> None:
     out = Path(args.out + ("_cold" if args.cold else ""))
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".md").write_text(text + "\n")
-    from lgp_force.sweep import publish
+    from lgp_force.output.sweep import publish
 
     print("published:", publish("speed_cold" if args.cold else "speed", text))
     out.with_suffix(".json").write_text(json.dumps({"head": head, "rows": rows}, indent=1))

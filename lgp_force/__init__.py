@@ -8,6 +8,14 @@
 Bad input to any of these raises ``lgp_force.InputError`` (``lgp_force.errors``) with one
 line naming the value.
 
+The package reads as the pipeline (each subpackage's docstring says what it owns and what
+it may import; ``tests/test_layout.py`` enforces the rules): ``model`` (what a problem is
+and what a solve returns) -> ``check`` (the independent check) -> ``nlp`` (workspace,
+solver, collision model) -> ``physics`` (contacts, chains, relaxation) -> ``translate``
+(skeleton -> terms) -> ``motion`` (motions and timing) -> ``planners`` (the LGP planner,
+the sampling baseline) -> ``output`` (CLI, replay, sweeps); the discrete search is the
+top-level ``skeletons`` package.
+
 The names below are imported on first use (PEP 562): ``import lgp_force`` (and a command
 that needs only part of the package, such as ``lgp-force check`` or ``--help``) does not
 pay for the planner's imports (casadi, coal, pinocchio, scipy: about 0.4 s here).
@@ -18,16 +26,16 @@ from importlib import import_module
 #: public name -> the module that defines it
 _EXPORTS = {
     "InputError": "lgp_force.errors",
-    "Plan": "lgp_force.plan",
-    "Planner": "lgp_force.planner",
-    "Status": "lgp_force.plan",
-    "available_domains": "lgp_force.domain",
+    "Plan": "lgp_force.model.plan",
+    "Planner": "lgp_force.planners.lgp",
+    "Status": "lgp_force.model.plan",
+    "available_domains": "lgp_force.model.domain",
     "check": "lgp_force.check",
     "check_plan": "lgp_force.check",
-    "enumerate_strategies": "lgp_force.planner",
-    "load_domain": "lgp_force.domain",
-    "make_problem": "lgp_force.domain",
-    "solve": "lgp_force.planner",
+    "enumerate_strategies": "lgp_force.planners.lgp",
+    "load_domain": "lgp_force.model.domain",
+    "make_problem": "lgp_force.model.domain",
+    "solve": "lgp_force.planners.lgp",
 }
 
 __all__ = sorted(_EXPORTS)

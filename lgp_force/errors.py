@@ -2,7 +2,7 @@
 
 Every door -- the command line, ``lgp_force.solve`` / ``enumerate_strategies``, a domain's
 ``problem(...)`` (and ``lgp_force.make_problem``), ``lgp_force.check_plan``, the replay
-(``lgp_force.viz``) -- rejects bad input by raising an :class:`InputError` whose message
+(``lgp_force.output.viz``) -- rejects bad input by raising an :class:`InputError` whose message
 is ONE line naming the offending value (``seed=-1 must be a non-negative integer``). The
 command line prints it as ``lgp-force: error: <message>`` and exits with status 2; an
 :class:`InputError` raised *after* the input was accepted (while planning) is a bug and is
@@ -15,7 +15,7 @@ all:
 * :class:`ProblemError` -- a problem description (setting, removed elements, clutter, a
   name the domain's actions use that its data does not define);
 * :class:`DomainError` -- a domain plug-in (unknown name, or not meeting the
-  ``lgp_force.domain.Domain`` contract);
+  ``lgp_force.model.domain.Domain`` contract);
 * :class:`PlanFormatError` -- a plan JSON (unreadable, mistyped, not a solved plan).
 
 All are ``ValueError`` subclasses, so code that caught ``ValueError`` still does. This

@@ -34,7 +34,7 @@ import copy
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.robot import load_panda
+from lgp_force.model.robot import load_panda
 
 FORMAT = "lgp-force/plan@2"
 BASES = {"left": (0.0, 0.30, 0.0), "right": (0.0, -0.30, 0.0)}

@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pinocchio as pin
 
-from lgp_force.check import check_plan
-from lgp_force.robot import load_panda
+from lgp_force.check.plan_check import check_plan
+from lgp_force.model.robot import load_panda
 
 
 def assert_executable(plan) -> None:
@@ -30,8 +30,8 @@ def tcp(plan_json: dict, robot: str, q) -> pin.SE3:
 
 
 def run_cli(*args, timeout: float = 300, env: dict | None = None):
-    """``python -m lgp_force.cli ARGS`` in a subprocess (exit code, stdout, stderr); ``env``
+    """``python -m lgp_force.output.cli ARGS`` in a subprocess (exit code, stdout, stderr); ``env``
     adds to the environment."""
-    return subprocess.run([sys.executable, "-m", "lgp_force.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "lgp_force", *args], capture_output=True,
                           text=True, timeout=timeout,
                           env=None if env is None else {**os.environ, **env})

@@ -20,8 +20,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lgp_force import check
-from lgp_force.robot import panda_urdf_path
+from lgp_force.check import plan_check as check
+from lgp_force.model.robot import panda_urdf_path
 from tests import _traj
 
 Q_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]

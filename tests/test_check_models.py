@@ -1,9 +1,9 @@
 """The checker's friction-cone hull (``cone_hull``) and ``rigid`` link models
-(``lgp_force.check.cone_hull_utilisation``, ``link_terms``, ``check_plan``'s chains).
+(``lgp_force.check.plan_check.cone_hull_utilisation``, ``link_terms``, ``check_plan``'s chains).
 
 Every number is worked out by hand (``tests/_beam_plan.py``: a 0.4 m x 0.08 m beam of
 4.7 N with a 25.5 N weight at x = 0.1 m); the LP is cross-checked against the planner's
-own hull (``lgp_force.mechanics.cone_hull_contains``, ProxQP) -- the checker itself does
+own hull (``lgp_force.physics.mechanics.cone_hull_contains``, ProxQP) -- the checker itself does
 not import it.
 """
 
@@ -16,8 +16,8 @@ import math
 import numpy as np
 import pytest
 
-from lgp_force import check
-from lgp_force import mechanics as mech
+from lgp_force.check import plan_check as check
+from lgp_force.physics import mechanics as mech
 from tests._beam_plan import CORNERS, N_HAND, beam_chain, beam_plan, table_wrench
 
 L, W, MU = 0.4, 0.08, 0.5
@@ -132,7 +132,7 @@ def test_hull_utilisation_scales_as_mu0_over_mu():
 
 
 def test_lp_agrees_with_the_planners_hull():
-    """Independent LPs (HiGHS here, ProxQP in lgp_force.mechanics): the same scale s."""
+    """Independent LPs (HiGHS here, ProxQP in lgp_force.physics.mechanics): the same scale s."""
     rng = np.random.default_rng(3)
     P = np.array(CORNERS)
     for _ in range(30):
@@ -163,8 +163,8 @@ def test_checker_does_not_import_the_planners_code():
     ours = {m for m in mods if m and m.startswith("lgp_force")}
     # the input contract (issue 26): its error types, value checks and the plan JSON's
     # types, shared with the API -- leaf modules that import nothing but the errors
-    contract = {"lgp_force.errors", "lgp_force.inputs", "lgp_force.plan_schema"}
-    assert ours <= {"lgp_force.robot", "lgp_force.montecarlo"} | contract, ours
+    contract = {"lgp_force.errors", "lgp_force.inputs", "lgp_force.model.plan_schema"}
+    assert ours <= {"lgp_force.model.robot", "lgp_force.check.montecarlo"} | contract, ours
     for name in contract:
         tree = ast.parse(open(importlib.import_module(name).__file__).read())
         used = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {

@@ -5,7 +5,7 @@
   including problem construction, nothing mocked): either a Problem is built, or an
   ``InputError`` / ``ParameterError`` / ``ProblemError`` naming the offending input;
 * ``cli.main`` in process for each kind of bad option (exit 2, one stderr line), and three
-  real ``python -m lgp_force.cli`` runs that must fail in < 10 s (no planning happened);
+  real ``python -m lgp_force.output.cli`` runs that must fail in < 10 s (no planning happened);
 * the distractor boxes are where ``domains.common.clutter`` promises.
 """
 
@@ -27,9 +27,9 @@ import domains.bottle as bottle
 from domains.bottle import scene as bscene
 from domains.bottle.problems import REMOVABLE, SETTINGS, ProblemError
 from domains.common.clutter import Disc, Rect, distractor_boxes
-from lgp_force import cli
-from lgp_force.params import Param, ParameterError, ParamTable
-from lgp_force.problem import Problem
+from lgp_force.model.params import Param, ParameterError, ParamTable
+from lgp_force.model.problem import Problem
+from lgp_force.output import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 P = bscene.default_params()
@@ -269,7 +269,7 @@ def test_errors_after_validation_are_not_reported_as_bad_input(monkeypatch):
 ])
 def test_cli_subprocess_rejects_before_planning(args, needle):
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "lgp_force.cli", "solve", "bottle", *args],
+    r = subprocess.run([sys.executable, "-m", "lgp_force", "solve", "bottle", *args],
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     dt = time.perf_counter() - t
     lines = [x for x in r.stderr.splitlines() if x.strip()]

@@ -1,4 +1,4 @@
-"""Tests of lgp_force.collision: coal distances, witness-point Jacobians, the CasADi Callback.
+"""Tests of lgp_force.nlp.collision: coal distances, witness-point Jacobians, the CasADi Callback.
 
 References: ``pin.computeDistances`` (one robot + world-fixed bodies), coal directly on
 ``pin.framesForwardKinematics`` poses (pairs spanning two Pinocchio models), central
@@ -16,7 +16,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lgp_force.collision import (
+from lgp_force.model.geometry import Shape
+from lgp_force.model.robot import load_panda
+from lgp_force.nlp.collision import (
     POSE_SIZE,
     CollisionObject,
     DecisionDistanceCallback,
@@ -36,9 +38,7 @@ from lgp_force.collision import (
     self_collision_pairs,
     symbolic_pose_vector,
 )
-from lgp_force.geometry import Shape
-from lgp_force.kinematics import SymbolicKinematics
-from lgp_force.robot import load_panda
+from lgp_force.nlp.kinematics import SymbolicKinematics
 
 
 def _rz(a: float) -> np.ndarray:

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from lgp_force.conic import ConicStatus, NotConicError, solve_socp
+from lgp_force.physics.conic import ConicStatus, NotConicError, solve_socp
 
 
 def test_recognised_cone_matches_the_term_it_came_from():
@@ -52,8 +52,8 @@ def test_mccormick_lifting_replaces_bilinear_monomials_and_refuses_the_rest():
     import casadi as ca
     import numpy as np
 
-    from lgp_force.nlp import NLPWorkspace
-    from lgp_force.relaxation import _Lifter
+    from lgp_force.nlp.solver import NLPWorkspace
+    from lgp_force.physics.relaxation import _Lifter
 
     ws = NLPWorkspace()
     x = ws.var("x", 1, -1.0, 2.0, 0.5)
@@ -88,7 +88,7 @@ def test_one_analysis_serves_programs_over_subsets_of_its_terms():
     """``conic_rows`` records a non-conic row instead of raising: a program over the other
     terms solves (and agrees with ``solve_socp`` on them), one that includes it is refused
     naming it; a fixed bound (lb = ub) holds exactly."""
-    from lgp_force.conic import conic_rows, solve_conic
+    from lgp_force.physics.conic import conic_rows, solve_conic
 
     x = ca.SX.sym("x", 3)
     terms = [("disc", 1.0 - x[0] ** 2 - x[1] ** 2), ("bilinear", x[0] * x[1] + x[2]),

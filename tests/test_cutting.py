@@ -110,7 +110,7 @@ def test_replay_presses_and_slices_with_force_arrows(vise_run):
     """The replay's timeline: at the press and the slice keyframes an arrow for the task
     force (tail at the cut) and one for the hand; between them the blade slides along its
     edge (the stroke is the approach motion into the slice)."""
-    from lgp_force import viz
+    from lgp_force.output import viz
 
     _, d = vise_run
     arms = viz._arms(d)

@@ -24,11 +24,12 @@ import domains.bottle as bottle
 import domains.cutting as cutting
 import domains.nut as nut
 import lgp_force
-from lgp_force import cli, robot, workcell
-from lgp_force.domain import Domain, contract_errors, depth_of, load_domain
 from lgp_force.errors import DomainError, InputError, ParameterError, ProblemError
-from lgp_force.names import check_names
-from lgp_force.tasks import ForcefulTask, WrenchStage
+from lgp_force.model import robot, workcell
+from lgp_force.model.domain import Domain, contract_errors, depth_of, load_domain
+from lgp_force.model.names import check_names
+from lgp_force.model.tasks import ForcefulTask, WrenchStage
+from lgp_force.output import cli
 
 SHIPPED = {"bottle": bottle, "nut": nut, "cutting": cutting}
 

@@ -11,9 +11,9 @@ import pytest
 
 import domains.bottle as bottle
 import lgp_force
-from lgp_force.check import check_plan
-from lgp_force.plan import Status
-from lgp_force.robot import PANDA_ACCEL_LIMITS
+from lgp_force.check.plan_check import check_plan
+from lgp_force.model.plan import Status
+from lgp_force.model.robot import PANDA_ACCEL_LIMITS
 from tests.checking import assert_executable, run_cli, tcp
 
 

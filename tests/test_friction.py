@@ -1,6 +1,6 @@
-"""Friction distributions (``lgp_force.params.FrictionSpec``, overrides through
+"""Friction distributions (``lgp_force.model.params.FrictionSpec``, overrides through
 ``ParamTable.with_overrides``) and their chance terms as CasADi expressions
-(``lgp_force.robust``): values against ``math.erf`` / ``math.erfc`` and numpy, gradients
+(``lgp_force.physics.robust``): values against ``math.erf`` / ``math.erfc`` and numpy, gradients
 against finite differences, monotonicity, finiteness of the logs far in the tails."""
 
 from __future__ import annotations
@@ -11,8 +11,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from lgp_force import robust
-from lgp_force.params import (
+from lgp_force.model.params import (
     FRICTION_RANGE,
     FrictionSpec,
     Param,
@@ -22,6 +21,7 @@ from lgp_force.params import (
     friction_param,
     friction_table_json,
 )
+from lgp_force.physics import robust
 
 NORMAL = FrictionSpec.normal("bottle", "table", 0.15, 0.03)
 WIDE = FrictionSpec.normal("bottle", "table", 0.1, 0.2)  # 31 % of N(0.1, 0.2^2) is below 0

@@ -34,8 +34,10 @@ from hypothesis import strategies as st
 
 import domains.bottle as bottle
 import lgp_force
-from lgp_force import check, cli, plan_schema, viz
+from lgp_force.check import plan_check as check
 from lgp_force.errors import InputError
+from lgp_force.model import plan_schema
+from lgp_force.output import cli, viz
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -248,7 +250,7 @@ def test_the_command_line_never_shows_a_traceback(tmp_path):
     bad.write_text('{"format": "lgp-force/plan@2", "status": "solved", "scene": {"robots": 3}}')
     for argv in (["check", str(bad)], ["replay", str(bad)], ["solve", "kettle"],
                  ["strategies", "bottle", "--limit", "0"], ["check", str(bad), "--step", "nan"]):
-        r = subprocess.run([sys.executable, "-m", "lgp_force.cli", *argv], capture_output=True,
+        r = subprocess.run([sys.executable, "-m", "lgp_force", *argv], capture_output=True,
                            text=True, timeout=120, cwd=ROOT)
         lines = [x for x in r.stderr.splitlines() if x.strip()]
         assert r.returncode == 2 and len(lines) == 1, (argv, r.stderr)
@@ -262,7 +264,7 @@ def test_files_first_then_a_closed_pipe_ends_quietly(tmp_path):
     """``solve ... --json X | head -1``: the JSON is written before the summary is printed;
     the closed pipe ends the command with 141, no traceback."""
     out = tmp_path / "plan.json"
-    p = subprocess.Popen([sys.executable, "-m", "lgp_force.cli", "solve", "bottle", "--without",
+    p = subprocess.Popen([sys.executable, "-m", "lgp_force", "solve", "bottle", "--without",
                           "second_arm,mats,vise", "--max-depth", "1", "--json", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
     p.stdout.close()  # the reader is gone before anything is printed
@@ -270,7 +272,7 @@ def test_files_first_then_a_closed_pipe_ends_quietly(tmp_path):
     assert p.wait(timeout=120) == 141, err
     assert "Traceback" not in err and "BrokenPipe" not in err, err
     assert json.loads(out.read_text())["status"] == "infeasible"
-    r = subprocess.run(f"{sys.executable} -m lgp_force.cli params bottle | head -1", shell=True,
+    r = subprocess.run(f"{sys.executable} -m lgp_force params bottle | head -1", shell=True,
                        capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.stdout.startswith("mass.bottle 0.3 kg") and "Traceback" not in r.stderr
 
@@ -294,7 +296,7 @@ def test_a_signal_ends_a_live_meshcat_server(plan_json, tmp_path, sig, codes):
     viewer's wait) end the server the replay started: its port is free."""
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(plan_json))
-    p = subprocess.Popen([sys.executable, "-m", "lgp_force.cli", "replay", str(path), "--open"],
+    p = subprocess.Popen([sys.executable, "-m", "lgp_force", "replay", str(path), "--open"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         port, t0 = None, time.monotonic()

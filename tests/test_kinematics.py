@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lgp_force.kinematics import SymbolicKinematics
-from lgp_force.robot import load_panda
+from lgp_force.model.robot import load_panda
+from lgp_force.nlp.kinematics import SymbolicKinematics
 
 BASES = [
     pin.SE3(np.eye(3), np.array([0.0, 0.30, 0.0])),

@@ -16,7 +16,7 @@ import pinocchio as pin
 import pytest
 from scipy.optimize import linprog
 
-from lgp_force import mechanics as mech
+from lgp_force.physics import mechanics as mech
 
 G = 9.81
 MU, N_GRIP, R_PAD = 0.5, 20.0, 0.02
@@ -391,7 +391,7 @@ def test_beam_reactions_casadi_smooth_in_position():
 # --------------------------------------------------------------- joint torques (3d)
 @pytest.fixture(scope="module")
 def arm():
-    from lgp_force.robot import load_panda
+    from lgp_force.model.robot import load_panda
 
     return load_panda("left")
 
@@ -450,7 +450,7 @@ def test_joint_torque_sign_by_hand(arm):
 
 
 def test_joint_torques_casadi_path(arm):
-    from lgp_force.kinematics import SymbolicKinematics
+    from lgp_force.nlp.kinematics import SymbolicKinematics
 
     kin = SymbolicKinematics(arm)
     q_s, w_s = ca.SX.sym("q", 7), ca.SX.sym("w", 6)

@@ -1,6 +1,6 @@
-"""Monte-Carlo check of the chains under uncertain friction (``lgp_force.montecarlo``) on
+"""Monte-Carlo check of the chains under uncertain friction (``lgp_force.check.montecarlo``) on
 hand-built chains with known utilisations; the fractions are compared with the analytic
-probabilities of ``lgp_force.params.FrictionSpec`` (an independent implementation of the
+probabilities of ``lgp_force.model.params.FrictionSpec`` (an independent implementation of the
 distributions) within 3 standard errors."""
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from lgp_force import check
-from lgp_force.check import SURFACE_TOL, PlanFormatError
-from lgp_force.montecarlo import monte_carlo
-from lgp_force.params import FrictionSpec, ParamTable, friction_param, friction_table_json
+from lgp_force.check import plan_check as check
+from lgp_force.check.montecarlo import monte_carlo
+from lgp_force.check.plan_check import SURFACE_TOL, PlanFormatError
+from lgp_force.model.params import FrictionSpec, ParamTable, friction_param, friction_table_json
 from tests._beam_plan import beam_chain, beam_plan
 
 GRASP = {"grip_N": 10.0, "mu": 0.5, "pad_radius": 0.01, "c": 0.6}

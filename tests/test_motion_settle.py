@@ -1,4 +1,4 @@
-"""Motions that stay out of the motion NLP (``lgp_force.motion._numeric_check``): a transit whose
+"""Motions that stay out of the motion NLP (``motion.paths._numeric_check``): a transit whose
 straight joint line already satisfies every term is returned as that line, an approach
 line seeded by IK is on its TCP line; a motion in collision, or one the dense check split,
 goes through the NLP."""
@@ -10,9 +10,9 @@ import pinocchio as pin
 import pytest
 
 import domains.bottle as bottle
-import lgp_force.motion as motion
-import lgp_force.planner as planner
-from lgp_force.robot import MAX_OPENING_M
+import lgp_force.motion.paths as motion
+import lgp_force.planners.lgp as planner
+from lgp_force.model.robot import MAX_OPENING_M
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +154,7 @@ def test_the_numeric_check_is_the_motion_nlp_at_its_warm_start(monkeypatch):
     import casadi as ca
 
     import domains.cutting as cutting
-    from lgp_force.nlp import PairScreen, TermKind, smooth_margins
+    from lgp_force.nlp.solver import PairScreen, TermKind, smooth_margins
 
     seen = []
     orig = motion.solve_motions

@@ -1,4 +1,4 @@
-"""The keyframe solver's mechanics (``lgp_force.nlp``): when IPOPT is stopped early, which
+"""The keyframe solver's mechanics (``lgp_force.nlp.solver``): when IPOPT is stopped early, which
 rows a frozen solve leaves unbounded, and which distance pairs count as duplicates."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lgp_force.collision import CollisionObject, symbolic_pose_vector
-from lgp_force.nlp import NLPWorkspace, PairScreen, _Stopper, compile_nlp
+from lgp_force.nlp.collision import CollisionObject, symbolic_pose_vector
+from lgp_force.nlp.solver import NLPWorkspace, PairScreen, _Stopper, compile_nlp
 
 
 def _iterate(stopper: _Stopper, x, f, g) -> bool:
@@ -301,7 +301,7 @@ def test_a_near_start_solves_with_a_small_monotone_barrier_to_the_same_point():
     from ``NEAR_MU_INIT``, built once. From a start that nearly holds every row it
     reaches what the default solve reaches: min b^2 s.t. a0 + a1 = 1, b = a0, a1 >= 0.2
     has a = (0, 1), b = 0 (both stop within the stall rule's 1e-3 of it)."""
-    from lgp_force.nlp import NEAR_MU_INIT
+    from lgp_force.nlp.solver import NEAR_MU_INIT
 
     nlp = _three_rows()
     x0 = np.array([0.05, 0.96, 0.05])

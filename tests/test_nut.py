@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import domains.nut as nut
-from lgp_force.chain import FixtureState
-from lgp_force.relaxation import check_action
+from lgp_force.physics.chain import FixtureState
+from lgp_force.physics.relaxation import check_action
 from tests.checking import assert_executable, run_cli
 
 

@@ -4,7 +4,7 @@ import pytest
 
 import domains.bottle as bottle
 from domains.bottle.scene import default_params
-from lgp_force.params import ParameterError, parse_overrides
+from lgp_force.model.params import ParameterError, parse_overrides
 
 
 def test_override_changes_scene():

@@ -1,4 +1,4 @@
-"""``lgp_force.placement``: where a weight can stand on the beam clear of the spanner on
+"""``lgp_force.physics.placement``: where a weight can stand on the beam clear of the spanner on
 the nut, against a hand calculation and a brute-force scan with coal built here from the
 scene's parts."""
 
@@ -13,8 +13,8 @@ import pytest
 
 import domains.nut as nut
 from domains.nut.scene import WEIGHT_RADIUS
-from lgp_force.placement import SLAB, clear_place
-from lgp_force.translate import COLLISION_MARGIN
+from lgp_force.physics.placement import SLAB, clear_place
+from lgp_force.translate.translator import COLLISION_MARGIN
 
 
 @pytest.fixture(scope="module")
@@ -88,8 +88,8 @@ def test_a_place_wholly_blocked_prunes_the_action(problem):
     the reason, and the success bound is 0."""
     from dataclasses import replace
 
-    from lgp_force.chain import FixtureState
-    from lgp_force.relaxation import check_action, success_bound
+    from lgp_force.physics.chain import FixtureState
+    from lgp_force.physics.relaxation import check_action, success_bound
 
     region = problem.scene.regions[0]
     r = replace(region, hi=(0.055, region.hi[1]))

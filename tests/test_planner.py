@@ -7,7 +7,7 @@ import pytest
 
 import domains.bottle as bottle
 import lgp_force
-from lgp_force.plan import Status
+from lgp_force.model.plan import Status
 from tests.checking import assert_executable, run_cli, tcp
 
 

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 
 import domains.bottle as bottle
-from lgp_force import relaxation as rx
-from lgp_force.chain import FixtureState
-from lgp_force.check import grasp_utilisation
-from lgp_force.tasks import WrenchStage
+from lgp_force.check.plan_check import grasp_utilisation
+from lgp_force.model.tasks import WrenchStage
+from lgp_force.physics import relaxation as rx
+from lgp_force.physics.chain import FixtureState
 
 THETA = np.linspace(-math.pi, math.pi, 121)
 PUSH = np.linspace(10.0, 40.0, 16)

@@ -1,6 +1,6 @@
 """Robust planning under uncertain friction: the paper's robust outcomes through the CLI,
 each plan's analytic success probability against the independent Monte-Carlo estimate
-(``lgp_force.montecarlo``, from the plan JSON alone), and every plan through the checker."""
+(``lgp_force.check.montecarlo``, from the plan JSON alone), and every plan through the checker."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from lgp_force.montecarlo import monte_carlo
+from lgp_force.check.montecarlo import monte_carlo
 from tests.checking import assert_executable, run_cli
 
 
@@ -117,7 +117,7 @@ def test_success_bounds_hold_for_every_weight_solved(monkeypatch):
     most its skeleton's bound, and the medium weight still wins."""
     import domains.nut as nut
     import lgp_force
-    import lgp_force.planner as planner
+    import lgp_force.planners.lgp as planner
     from skeletons import SkeletonTree
 
     problem = nut.problem("fixturing", without=("second_arm",), seed=0)
@@ -183,9 +183,9 @@ def test_success_bound_matches_a_scan_of_placements(monkeypatch):
     import numpy as np
 
     import domains.nut as nut
-    import lgp_force.relaxation as relaxation
-    from lgp_force.chain import FixtureState
-    from lgp_force.placement import ClearPlace, clear_place
+    import lgp_force.physics.relaxation as relaxation
+    from lgp_force.physics.chain import FixtureState
+    from lgp_force.physics.placement import ClearPlace, clear_place
 
     p0 = nut.problem("fixturing", without=("second_arm",))
     params = p0.scene.params
@@ -216,7 +216,7 @@ def test_lifting_bound_is_the_weight_over_twice_the_grip():
     (the robust keyframes' payload slack); the heavy weight's need sets the pad pair's,
     and its survival bounds the plan (``carry_bound``)."""
     import domains.nut as nut
-    import lgp_force.planner as planner
+    import lgp_force.planners.lgp as planner
     from skeletons import SkeletonTree
 
     problem = nut.problem("fixturing", without=("second_arm",), seed=0)
@@ -237,8 +237,8 @@ def test_a_coarse_success_bound_bisects_on_to_the_fine_one():
     """``success_bound(steps=6)`` brackets the fine bound from above (sound, looser), and
     going on from its bracket (``start=``) gives exactly the 12-step bound."""
     import domains.nut as nut
-    from lgp_force.chain import FixtureState
-    from lgp_force.relaxation import success_bound
+    from lgp_force.physics.chain import FixtureState
+    from lgp_force.physics.relaxation import success_bound
 
     p0 = nut.problem("fixturing", without=("second_arm",))
     state = FixtureState("table", loads=("weight_medium",))

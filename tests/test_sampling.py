@@ -1,4 +1,4 @@
-"""The sampling planner (lgp_force.sampling) and the Dask comparison benchmark."""
+"""The sampling planner (lgp_force.planners.sampling) and the Dask comparison benchmark."""
 
 import importlib.util
 import json
@@ -10,9 +10,9 @@ import pytest
 import domains.bottle as bottle
 import domains.nut as nut
 import lgp_force
-from lgp_force.montecarlo import monte_carlo
-from lgp_force.plan import Status
-from lgp_force.sampling import SamplingOptions
+from lgp_force.check.montecarlo import monte_carlo
+from lgp_force.model.plan import Status
+from lgp_force.planners.sampling import SamplingOptions
 from tests.checking import assert_executable, run_cli
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -144,7 +144,7 @@ def test_one_arm_nut_weight_strategy_solved_and_checked():
 
 
 def test_placement_on_a_surface_without_room_is_a_failed_sample():
-    from lgp_force.sampling.streams import sample_placement
+    from lgp_force.planners.sampling.streams import sample_placement
 
     problem = nut.problem("fixturing", without=("second_arm",), seed=0)
     scene = problem.scene

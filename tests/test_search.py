@@ -1,4 +1,4 @@
-"""The search's restarts (``lgp_force.planner``): each restart starts somewhere new, and a
+"""The search's restarts (``lgp_force.planners.lgp``): each restart starts somewhere new, and a
 skeleton whose keyframes failed every first-pass restart gets a second pass when nothing
 else was found."""
 
@@ -12,8 +12,8 @@ import pytest
 import domains.bottle as bottle
 import domains.cutting as cutting
 import domains.nut as nut
-import lgp_force.planner as planner
-from lgp_force.plan import Status
+import lgp_force.planners.lgp as planner
+from lgp_force.model.plan import Status
 from skeletons import SkeletonTree
 from tests.checking import assert_executable
 
@@ -161,8 +161,8 @@ def test_a_new_draw_replays_the_seed_steps_a_build_would_take(problem):
     build's seed steps (picks, places, grasps, patches, tools) with the new random
     stream. Over the first skeletons of each tree: the same IK targets as a whole new
     build with that stream, and the stream left in the same state."""
-    from lgp_force.nlp import NLPWorkspace
-    from lgp_force.translate import KeyframeTranslator
+    from lgp_force.nlp.solver import NLPWorkspace
+    from lgp_force.translate.translator import KeyframeTranslator
 
     ctx = planner._context(problem, False)
     tr = KeyframeTranslator(problem, ctx.robots, ctx.kin)
@@ -196,7 +196,7 @@ def test_an_infeasible_exertion_chain_prunes_every_fixture_without_a_build(monke
     once it alone is certified infeasible (the top grasp on the knife pivots under the
     hard cut's press) the action is pruned for every other fixture from that result
     (``check_action(exertion=)``): the same result as a full check, and no build."""
-    import lgp_force.relaxation as relaxation
+    import lgp_force.physics.relaxation as relaxation
 
     problem = cutting.problem("vise", seed=0)
     calls = []

@@ -1,11 +1,11 @@
-"""Benchmark sweeps (``lgp_force.sweep``): a resumed sweep reuses only results of the same
+"""Benchmark sweeps (``lgp_force.output.sweep``): a resumed sweep reuses only results of the same
 code."""
 
 from __future__ import annotations
 
 import json
 
-from lgp_force.sweep import code_version, run_sweep
+from lgp_force.output.sweep import code_version, run_sweep
 
 
 def _square(case: dict) -> dict:

@@ -13,12 +13,12 @@ import pytest
 import domains.bottle as bottle
 import domains.cutting as cutting
 import lgp_force
-from lgp_force import planner
-from lgp_force.buffered import BufferedFunction
-from lgp_force.nlp import NLPWorkspace, PairScreen, compile_nlp, source_poses
-from lgp_force.problem import family_key
-from lgp_force.relaxation import param_values
-from lgp_force.translate import KeyframeTranslator
+from lgp_force.model.problem import family_key
+from lgp_force.nlp.buffered import BufferedFunction
+from lgp_force.nlp.solver import NLPWorkspace, PairScreen, compile_nlp, source_poses
+from lgp_force.physics.relaxation import param_values
+from lgp_force.planners import lgp as planner
+from lgp_force.translate.translator import KeyframeTranslator
 from tests.checking import assert_executable
 
 

@@ -1,5 +1,5 @@
-"""Executed trajectories (``lgp_force.trajectory``), the schedule of both arms
-(``lgp_force.schedule``), and the independent checker on tampered trajectories.
+"""Executed trajectories (``lgp_force.motion.trajectory``), the schedule of both arms
+(``lgp_force.motion.schedule``), and the independent checker on tampered trajectories.
 
 Expected values come from the limits (URDF, Franka datasheet), closed-form time-optimal
 profiles, finite differences of the samples and Pinocchio's own kinematics and dynamics.
@@ -14,11 +14,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lgp_force import mechanics as mech
-from lgp_force import schedule, trajectory
-from lgp_force.check import check_plan
-from lgp_force.robot import PANDA_ACCEL_LIMITS, load_panda
-from lgp_force.trajectory import (
+from lgp_force.check.plan_check import check_plan
+from lgp_force.model.robot import PANDA_ACCEL_LIMITS, load_panda
+from lgp_force.motion import schedule, trajectory
+from lgp_force.motion.trajectory import (
     HUG_EPS,
     STOP_LEVEL,
     ArmDynamics,
@@ -29,6 +28,7 @@ from lgp_force.trajectory import (
     control_polygon,
     time_motion,
 )
+from lgp_force.physics import mechanics as mech
 
 Q_HOME = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 V = np.array([2.175] * 4 + [2.61] * 3)
@@ -405,9 +405,9 @@ def test_concurrent_arms_that_collide_are_ordered():
     at once (different arms, no shared object, only the left arm takes part in the
     action); the check finds them meeting in the middle; the repairs order them, and the
     executed plan passes."""
-    from lgp_force.check import PandaDescription
-    from lgp_force.plan import PLAN_FORMAT
-    from lgp_force.robot import panda_urdf_path
+    from lgp_force.check.plan_check import PandaDescription
+    from lgp_force.model.plan import PLAN_FORMAT
+    from lgp_force.model.robot import panda_urdf_path
     from tests import test_check as tc
 
     model = pin.buildModelFromUrdf(panda_urdf_path(True))

@@ -1,4 +1,4 @@
-"""Playback (``lgp_force.viz``): the self-contained HTML, what it draws, the live viewer.
+"""Playback (``lgp_force.output.viz``): the self-contained HTML, what it draws, the live viewer.
 
 The browser test renders the HTML in headless Chromium (Debian's ``chromium``; ``.ci/run``
 installs it): it is skipped with that reason when Chromium is missing, and fails instead
@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from lgp_force import viz
+from lgp_force.output import viz
 
 try:  # tests/ is a package
     from tests._sample_plan import ON_BODY, ON_CAP, OPEN, as_plan1, jaw_poses, sample_plan
@@ -203,7 +203,8 @@ def test_plan_object_with_to_json_is_accepted(plan_json):
 
 
 def test_meshcat_is_imported_lazily():
-    code = "import sys, lgp_force.viz; assert 'meshcat' not in sys.modules, 'meshcat imported'"
+    code = ("import sys, lgp_force.output.viz; "
+            "assert 'meshcat' not in sys.modules, 'meshcat imported'")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(__file__) + "/..")
 
 

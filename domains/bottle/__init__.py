@@ -1,6 +1,6 @@
 """Childproof push-and-twist bottle domain: scene data, symbolic schemas, settings.
 
-A domain plug-in (``lgp_force.domain.Domain``), registered as ``bottle`` under the entry
+A domain plug-in (``lgp_force.model.domain.Domain``), registered as ``bottle`` under the entry
 point group ``lgp_force.domains``.
 """
 

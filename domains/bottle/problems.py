@@ -15,7 +15,7 @@
 
 ``without`` removes scene elements: ``second_arm`` (the right arm), ``mats``, ``vise``,
 ``tool``. ``distractors=N`` adds N 4 x 4 x 6 cm boxes at seeded random spots of the free
-table area (``lgp_force.clutter``): 18 cm from the bottle's (and pusher's) start, off
+table area (``lgp_force.model.clutter``): 18 cm from the bottle's (and pusher's) start, off
 the mats, the vise and the tool rack, from their own random stream so the bottle's pose
 for a seed does not depend on N.
 """
@@ -30,9 +30,9 @@ import numpy as np
 
 from domains.bottle import scene as bscene
 from domains.bottle.actions import bottle_domain, bottle_symbolic_problem
-from lgp_force.clutter import Disc, Rect
 from lgp_force.errors import ParameterError, ProblemError
-from lgp_force.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
+from lgp_force.model.clutter import Disc, Rect
+from lgp_force.model.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
 
 NAME = "bottle"
 SETTINGS = ("fixturing", "push-twist", "robust")

@@ -25,12 +25,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from lgp_force import robot, workcell
-from lgp_force.geometry import Shape
-from lgp_force.params import FRICTION_RANGE, Param, ParameterError, ParamTable, friction_param
-from lgp_force.robot import PALM_DEPTH
-from lgp_force.scene import Footprint, Movable, Part, Scene, SurfaceRegion, Vise
-from lgp_force.tasks import (
+from lgp_force.model import robot, workcell
+from lgp_force.model.geometry import Shape
+from lgp_force.model.params import FRICTION_RANGE, Param, ParameterError, ParamTable, friction_param
+from lgp_force.model.robot import PALM_DEPTH
+from lgp_force.model.scene import Footprint, Movable, Part, Scene, SurfaceRegion, Vise
+from lgp_force.model.tasks import (
     ContactModel,
     ForcefulTask,
     GraspKind,
@@ -90,7 +90,7 @@ RANDOM_POSE_RANGES = {
     "pose.bottle.yaw": (-np.pi, np.pi),
 }
 
-ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.workcell``)
+ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.model.workcell``)
 MATS = {"blue_mat": (0.40, 0.25), "red_mat": (0.40, -0.22)}
 MAT_SIZE = (0.14, 0.14)
 MAT_THICKNESS = 0.005
@@ -176,13 +176,13 @@ def build_scene(P: ParamTable, *, robots: tuple[str, ...], mats: tuple[str, ...]
 
 
 def gripper(P: ParamTable) -> GripperSpec:
-    """The Panda hand (``lgp_force.robot.gripper``)."""
+    """The Panda hand (``lgp_force.model.robot.gripper``)."""
     return robot.gripper(P)
 
 
 def hand_patches(P: ParamTable) -> dict[str, HandPatch]:
     """Palm (hand face between the open fingers) and the closed fingertips, in the TCP
-    frame (``lgp_force.robot.hand_patches``: the palm 0.0234 m behind the TCP, the
+    frame (``lgp_force.model.robot.hand_patches``: the palm 0.0234 m behind the TCP, the
     fingertips 0.015 m ahead of it)."""
     return robot.hand_patches(P, ("palm", "fingertips"))
 

@@ -2,7 +2,7 @@
 a second arm or the board's friction), pick the knife with a grasp that holds, press then
 slice.
 
-A domain plug-in (``lgp_force.domain.Domain``), registered as ``cutting`` under the entry
+A domain plug-in (``lgp_force.model.domain.Domain``), registered as ``cutting`` under the entry
 point group ``lgp_force.domains``.
 """
 

@@ -21,9 +21,9 @@ from types import MappingProxyType
 
 from domains.cutting import scene as cscene
 from domains.cutting.actions import cutting_domain, cutting_symbolic_problem
-from lgp_force.clutter import Disc, Rect
 from lgp_force.errors import ParameterError, ProblemError
-from lgp_force.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
+from lgp_force.model.clutter import Disc, Rect
+from lgp_force.model.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
 
 NAME = "cutting"
 SETTINGS = ("vise", "board", "board-two-arm")

@@ -72,11 +72,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from lgp_force import robot, workcell
-from lgp_force.geometry import Shape
-from lgp_force.params import Param, ParamTable, friction_param
-from lgp_force.scene import Footprint, Movable, Part, Scene, SurfaceRegion, Vise
-from lgp_force.tasks import (
+from lgp_force.model import robot, workcell
+from lgp_force.model.geometry import Shape
+from lgp_force.model.params import Param, ParamTable, friction_param
+from lgp_force.model.scene import Footprint, Movable, Part, Scene, SurfaceRegion, Vise
+from lgp_force.model.tasks import (
     ContactModel,
     ForcefulTask,
     GraspKind,
@@ -112,7 +112,7 @@ HOLDER_H = 0.12
 TRAY_XY, TRAY_SIZE = (0.27, -0.25), (0.12, 0.12)  # a free spot of the table (the blocker's)
 VISE_XY, VISE_BED = (0.48, 0.25), 0.10  # the vise on a 0.04 x 0.09 m column, bed 0.10 m up
 JAW = (0.04, 0.02, 0.02)  # jaw box [m]; its bottom 3 mm above the bed
-ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.workcell``)
+ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.model.workcell``)
 
 #: seeded start poses of the vegetable: on the table (vise setting) or on the board
 RANDOM_POSE_RANGES = {
@@ -243,7 +243,7 @@ def build_scene(P: ParamTable, *, kind: str, robots: tuple[str, ...], vise: bool
 
 
 def gripper(P: ParamTable) -> GripperSpec:
-    """The Panda hand (``lgp_force.robot.gripper``)."""
+    """The Panda hand (``lgp_force.model.robot.gripper``)."""
     return robot.gripper(P)
 
 

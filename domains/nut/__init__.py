@@ -1,7 +1,7 @@
 """Nut-twisting domain: a beam on the table with a bolt and a nut to tighten, fingers or a
 spanner, fixtured by a second arm, a weight or the beam's own friction.
 
-A domain plug-in (``lgp_force.domain.Domain``), registered as ``nut`` under the entry
+A domain plug-in (``lgp_force.model.domain.Domain``), registered as ``nut`` under the entry
 point group ``lgp_force.domains``.
 """
 

@@ -15,9 +15,9 @@ from types import MappingProxyType
 
 from domains.nut import scene as nscene
 from domains.nut.actions import nut_domain, nut_symbolic_problem
-from lgp_force.clutter import Disc
 from lgp_force.errors import ParameterError, ProblemError
-from lgp_force.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
+from lgp_force.model.clutter import Disc
+from lgp_force.model.problem import CLUTTER_STREAM, DomainData, Problem, ProblemArgs
 
 NAME = "nut"
 SETTINGS = ("fixturing",)

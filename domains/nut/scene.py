@@ -14,7 +14,7 @@ on the table is the 0.40 x 0.07 rectangle: the friction-cone hull at its 4 corne
 generators) with the simply supported beam load model (``chain.ConeHullModel``). The
 weights go on ``beam_top`` (the beam's top face, centre x_B in [0.05, 0.10]: clear of
 the nut and on the beam; clear of the spanner on the nut from x_B = 0.061 on,
-``lgp_force.placement``); a second arm holds it across its width at x_B in
+``lgp_force.physics.placement``); a second arm holds it across its width at x_B in
 [-0.185, -0.08].
 
 Hand calculations (``tests/test_nut.py`` re-derives them through the CLI):
@@ -44,11 +44,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from lgp_force import robot, workcell
-from lgp_force.geometry import Shape
-from lgp_force.params import Param, ParamTable, friction_param
-from lgp_force.robot import PALM_DEPTH
-from lgp_force.scene import (
+from lgp_force.model import robot, workcell
+from lgp_force.model.geometry import Shape
+from lgp_force.model.params import Param, ParamTable, friction_param
+from lgp_force.model.robot import PALM_DEPTH
+from lgp_force.model.scene import (
     Footprint,
     Movable,
     ObjectRegion,
@@ -56,7 +56,7 @@ from lgp_force.scene import (
     Scene,
     SurfaceRegion,
 )
-from lgp_force.tasks import (
+from lgp_force.model.tasks import (
     ContactModel,
     ForcefulTask,
     GraspKind,
@@ -82,7 +82,7 @@ SPANNER_T = 0.008  # spanner thickness [m]
 RACK_XY = (0.22, -0.06)  # the spanner's jaw centre on the rack
 RACK_HEIGHT = 0.04
 
-ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.workcell``)
+ROBOT_BASES = workcell.ROBOT_BASES  # the shared work cell (``lgp_force.model.workcell``)
 
 RANDOM_POSE_RANGES = {
     "pose.beam.x": (0.47, 0.53),
@@ -192,7 +192,7 @@ def build_scene(P: ParamTable, *, robots: tuple[str, ...], weights: tuple[str, .
 
 
 def gripper(P: ParamTable) -> GripperSpec:
-    """The Panda hand (``lgp_force.robot.gripper``)."""
+    """The Panda hand (``lgp_force.model.robot.gripper``)."""
     return robot.gripper(P)
 
 

@@ -1,6 +1,6 @@
 """An lgp-force domain plug-in: press a button on the side of a box (docs/new_domain.md).
 
-It meets ``lgp_force.domain.Domain``: ``NAME``, ``SETTINGS``, ``REMOVABLE``, ``MAX_DEPTH``,
+It meets ``lgp_force.model.domain.Domain``: ``NAME``, ``SETTINGS``, ``REMOVABLE``, ``MAX_DEPTH``,
 ``problem(setting, *, without, overrides, seed, distractors)`` and ``default_params()``;
 its ``pyproject.toml`` registers it under the entry-point group ``lgp_force.domains``.
 """

@@ -15,10 +15,10 @@ from types import MappingProxyType
 
 from lgp_button import scene
 from lgp_button.actions import button_domain, button_symbolic_problem
-from lgp_force import robot
-from lgp_force.clutter import Disc
 from lgp_force.errors import ParameterError
-from lgp_force.problem import DomainData, Problem, ProblemArgs
+from lgp_force.model import robot
+from lgp_force.model.clutter import Disc
+from lgp_force.model.problem import DomainData, Problem, ProblemArgs
 
 NAME = "button"
 SETTINGS = ("press", "slide")

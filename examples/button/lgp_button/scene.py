@@ -1,6 +1,6 @@
 """The button domain's physical data: every number with its unit and the hand calculation.
 
-Layout (the shared work cell, ``lgp_force.workcell``: table top z = 0, x away from the two
+Layout (the shared work cell, ``lgp_force.model.workcell``: table top z = 0, x away from the two
 Pandas at (0, +-0.30)): a box B (0.14 x 0.06 x 0.12 m, 0.5 kg) stands on the table at a
 seeded random pose (centre x in [0.50, 0.54], y in [-0.03, 0.03], yaw in [-0.15, 0.15]
 rad). Box frame O: origin at the centre of its bottom face, x along its length, z up. Its
@@ -36,11 +36,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from lgp_force import robot, workcell
-from lgp_force.geometry import Shape
-from lgp_force.params import Param, ParamTable, friction_param
-from lgp_force.scene import Footprint, Movable, Part, Scene
-from lgp_force.tasks import ForcefulTask, GraspKind, GraspSpec, WrenchStage
+from lgp_force.model import robot, workcell
+from lgp_force.model.geometry import Shape
+from lgp_force.model.params import Param, ParamTable, friction_param
+from lgp_force.model.scene import Footprint, Movable, Part, Scene
+from lgp_force.model.tasks import ForcefulTask, GraspKind, GraspSpec, WrenchStage
 
 #: the box: length (x_O), width (y_O), height (z_O) [m]
 BOX = (0.14, 0.06, 0.12)

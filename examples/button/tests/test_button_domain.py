@@ -23,10 +23,10 @@ lgp_button = pytest.importorskip(
     "lgp_button", reason="the example domain is not installed: pip install -e examples/button")
 
 import lgp_force  # noqa: E402
-from lgp_force import relaxation  # noqa: E402
-from lgp_force.chain import FixtureState  # noqa: E402
 from lgp_force.errors import ProblemError  # noqa: E402
-from lgp_force.plan import Status  # noqa: E402
+from lgp_force.model.plan import Status  # noqa: E402
+from lgp_force.physics import relaxation  # noqa: E402
+from lgp_force.physics.chain import FixtureState  # noqa: E402
 
 G = 9.81
 
@@ -101,15 +101,15 @@ def test_slide_switch_with_a_second_arm_keeps_its_band(two_arm_plans):
 
 def test_plans_through_the_command_line(tmp_path):
     out = tmp_path / "button.json"
-    r = subprocess.run([sys.executable, "-m", "lgp_force.cli", "solve", "button", "--quiet",
+    r = subprocess.run([sys.executable, "-m", "lgp_force", "solve", "button", "--quiet",
                         "--json", str(out)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "feasible press 10.0-25.0 N" in r.stdout
     assert json.loads(out.read_text())["domain"] == "button"
-    r = subprocess.run([sys.executable, "-m", "lgp_force.cli", "check", str(out), "--quiet"],
+    r = subprocess.run([sys.executable, "-m", "lgp_force", "check", str(out), "--quiet"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and r.stdout.startswith("plan check: OK"), r.stdout + r.stderr
-    r = subprocess.run([sys.executable, "-m", "lgp_force.cli", "solve", "button", "--setting",
+    r = subprocess.run([sys.executable, "-m", "lgp_force", "solve", "button", "--setting",
                         "slide", "--without", "second_arm", "--quiet"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 1 and "status: infeasible" in r.stdout
