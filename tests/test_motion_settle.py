@@ -13,11 +13,12 @@ import domains.bottle as bottle
 import lgp_force.motion.paths as motion
 import lgp_force.planners.lgp as planner
 from lgp_force.model.robot import MAX_OPENING_M
+from lgp_force.planners import assembly, keyframes, stage
 
 
 @pytest.fixture(scope="module")
 def ctx():
-    return planner._context(bottle.problem("fixturing", without=("second_arm",), seed=0),
+    return stage.make_context(bottle.problem("fixturing", without=("second_arm",), seed=0),
                             False)
 
 
@@ -62,7 +63,7 @@ def test_an_approach_line_is_seeded_on_its_tcp_line(ctx, monkeypatch):
     q_end = rm.q_home
     X_end = _tcp(rm, q_end)
     back = pin.SE3(X_end.rotation, X_end.translation - 0.05 * X_end.rotation[:, 2])
-    q_start, err = planner.best_ik(rm, back, [q_end])
+    q_start, err = keyframes.best_ik(rm, back, [q_end])
     assert err < 1e-6
     res = _solve(ctx, [_transit(rm, q_start, q_end, phase="approach")], monkeypatch,
                  nlp_allowed=False)
@@ -163,7 +164,7 @@ def test_the_numeric_check_is_the_motion_nlp_at_its_warm_start(monkeypatch):
         seen.append((problem, robots, kin, specs))
         return orig(problem, robots, kin, specs, **kw)
 
-    monkeypatch.setattr(planner, "solve_motions", capture)
+    monkeypatch.setattr(assembly, "solve_motions", capture)
     firsts = []  # each plan's first motion solve (a repaired plan makes more)
     for problem, kw in [(cutting.problem("vise", seed=1), {"max_depth": cutting.MAX_DEPTH}),
                         (bottle.problem("fixturing", without=("second_arm",), seed=0), {})]:

@@ -26,7 +26,7 @@ def _solve(tmp_path, *args) -> tuple[int, dict, str]:
     return res.returncode, plan, res.stdout
 
 
-def _forceful(plan: dict) -> dict:
+def forceful_contact(plan: dict) -> dict:
     return [a for a in plan["actions"] if a["contact"]][-1]
 
 
@@ -53,7 +53,7 @@ def test_friction_alone_cannot_hold_the_twist(tmp_path):
 def test_two_arms_the_second_arm_holds_the_beam_and_the_spanner_turns_the_nut(two_arm):
     code, plan, out = two_arm
     assert code == 0, plan["reason"]
-    act = _forceful(plan)
+    act = forceful_contact(plan)
     assert act["fixture"] == "second_arm" and act["contact"] == "tool"
     assert act["name"] == "twist_nut_tool" and "spanner" in act["args"]
     holder = [a for a in plan["actions"] if a["name"] == "hold"][0]
@@ -71,7 +71,7 @@ def test_two_arms_the_second_arm_holds_the_beam_and_the_spanner_turns_the_nut(tw
 def test_one_arm_carries_a_weight_onto_the_beam(one_arm):
     code, plan, out = one_arm
     assert code == 0, plan["reason"]
-    act = _forceful(plan)
+    act = forceful_contact(plan)
     assert act["fixture"].startswith("weight:") and act["contact"] == "tool"
     weight = act["fixture"].split(":", 1)[1]
     names = [a["name"] for a in plan["actions"]]
@@ -142,7 +142,7 @@ def test_a_loose_nut_is_turned_by_the_fingers(tmp_path):
     """0.5 N m needs N >= 0.5 / (2 * 0.5 * 0.012) = 41.7 N per pad (of 70)."""
     code, plan, out = _solve(tmp_path, "--without", "spanner", "--set", "task.torque=0.5")
     assert code == 0, plan["reason"]
-    act = _forceful(plan)
+    act = forceful_contact(plan)
     assert act["contact"] == "grasp" and act["fixture"] == "second_arm"
     grip = act["forces"][f"grip_{act['robot']}"]
     assert grip >= 0.5 / (2 * 0.5 * 0.012) - 1e-3
@@ -155,7 +155,7 @@ def test_strategies_list_every_weight_with_the_spanner(tmp_path):
                   "--max-depth", "4", "--quiet", "--json", str(out), timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
     plans = json.loads(out.read_text())["plans"]
-    found = {(_forceful(p)["contact"], _forceful(p)["fixture"]) for p in plans}
+    found = {(forceful_contact(p)["contact"], forceful_contact(p)["fixture"]) for p in plans}
     assert found == {("tool", f"weight:{w}") for w in nut.scene.WEIGHTS}, found
     for p in plans:
         assert_executable(p)

@@ -11,7 +11,7 @@ from lgp_force.model.plan import Status
 from tests.checking import assert_executable, run_cli, tcp
 
 
-def _forceful(plan):
+def forceful_contact(plan):
     return [a for a in plan.to_json()["actions"] if a["contact"]][-1]
 
 
@@ -25,7 +25,7 @@ def test_two_arms_table_friction_proven_infeasible_second_arm_fixtures(two_arm_p
     # the hand calculation: 0.6 * 0.04 * 0.15 * (40 + 0.3 * 9.81) = 0.1546 N m
     assert "0.155 N m" in table[0].reason and "40.0 N" in table[0].reason
     assert plan.strategy[0].startswith("hold(")
-    act = _forceful(plan)
+    act = forceful_contact(plan)
     assert act["fixture"] == "second_arm" and act["contact"] == "grasp"
     assert_executable(plan)
 
@@ -35,7 +35,7 @@ def test_second_arm_removed_relocates_to_mat_or_vise(one_arm_plan):
     assert plan.status is Status.SOLVED
     names = [s.split("(")[0] for s in plan.strategy]
     assert names[0] == "pick" and names[1] in ("place", "place_in_vise")
-    fixture = _forceful(plan)["fixture"]
+    fixture = forceful_contact(plan)["fixture"]
     assert fixture in ("surface:blue_mat", "surface:red_mat", "vise")
     assert_executable(plan)
 
@@ -45,7 +45,7 @@ def test_mats_removed_uses_the_vise(vise_plan):
     assert plan.status is Status.SOLVED
     assert [s.split("(")[0] for s in plan.strategy] == [
         "pick", "place_in_vise", "close_vise", "push_twist"]
-    assert _forceful(plan)["fixture"] == "vise"
+    assert forceful_contact(plan)["fixture"] == "vise"
     assert_executable(plan)
 
 
@@ -53,7 +53,7 @@ def test_push_twist_setting_all_contacts_fingertips_narrow(push_twist_plans):
     plans = push_twist_plans
     by_contact = {}
     for p in plans:
-        a = _forceful(p)
+        a = forceful_contact(p)
         if a["fixture"] == "surface:red_mat":
             by_contact.setdefault(a["contact"], a)
     assert {"grasp", "fingertips", "palm", "tool"} <= set(by_contact)
@@ -181,7 +181,7 @@ def test_two_arm_plan_balances_the_bottle(two_arm_plan):
     assert np.allclose(total[[0, 1, 3, 4, 5]], 0.0, atol=1e-5), total
     assert total[2] < 0.0  # compressive
     # the hand on the cap applies the required 0.25 N m twist about the bottle axis
-    pusher = _forceful(two_arm_plan)["robot"]
+    pusher = forceful_contact(two_arm_plan)["robot"]
     w_push = _wrench_about(kf["ee_wrench_W"][pusher],
                            tcp(d, pusher, kf["q"][pusher]).translation, p_B)
     assert w_push[5] == pytest.approx(0.25, abs=1e-6)
@@ -215,7 +215,7 @@ def test_higher_table_friction_makes_table_fixturing_feasible():
     plan = lgp_force.solve(bottle.problem("fixturing", overrides={"friction.bottle.table": 0.3}),
                            seed=0)
     assert plan.status is Status.SOLVED and len(plan.strategy) == 1
-    act = _forceful(plan)
+    act = forceful_contact(plan)
     assert act["fixture"] == "surface:table"
     band = act["band"]
     assert band["statics"][0] == pytest.approx(0.25 / (0.6 * 0.04 * 0.3) - 0.3 * 9.81, abs=0.01)

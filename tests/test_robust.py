@@ -9,6 +9,7 @@ import json
 import pytest
 
 from lgp_force.check.montecarlo import monte_carlo
+from lgp_force.planners import chance, stage
 from tests.checking import assert_executable, run_cli
 
 
@@ -19,7 +20,7 @@ def _solve(tmp_path, domain, *args) -> dict:
     return json.loads(out.read_text())
 
 
-def _forceful(plan: dict) -> dict:
+def forceful_contact(plan: dict) -> dict:
     return [a for a in plan["actions"] if a["contact"]][-1]
 
 
@@ -47,7 +48,7 @@ def test_bottle_robust_setting_moves_table_blue_red(tmp_path, threshold, surface
     P = 0.72 on the table, 0.94 on the blue mat, ~1 on the red mat
     (``domains/bottle/problems.py``)."""
     plan = _solve(tmp_path, "bottle", "--setting", "robust", "--min-success", str(threshold))
-    assert _forceful(plan)["fixture"] == f"surface:{surface}"
+    assert forceful_contact(plan)["fixture"] == f"surface:{surface}"
     rob = plan["robust"]
     assert rob["p_success"] >= threshold
     assert {q["pair"] for q in rob["pairs"]} >= {f"bottle.{surface}"}
@@ -58,7 +59,7 @@ def test_bottle_robust_setting_moves_table_blue_red(tmp_path, threshold, surface
 def test_nominal_plans_are_unchanged_by_the_distributions(tmp_path):
     plan = _solve(tmp_path, "bottle", "--setting", "robust")
     assert "robust" not in plan
-    assert _forceful(plan)["fixture"] == "surface:table"  # nominal mu 0.26 > 0.2426
+    assert forceful_contact(plan)["fixture"] == "surface:table"  # nominal mu 0.26 > 0.2426
     assert plan["friction"]["bottle.table"] == {"dist": "normal", "params": [0.26, 0.03]}
 
 
@@ -67,7 +68,7 @@ def test_nut_min_success_takes_the_medium_weight(tmp_path):
     quantile 0.191 with a certificate), the medium one 0.18 (P 0.991) with the pads'
     0.25 on it (P 0.9997)."""
     plan = _solve(tmp_path, "nut", "--without", "second_arm", "--min-success", "0.985")
-    assert _forceful(plan)["fixture"] == "weight:weight_medium"
+    assert forceful_contact(plan)["fixture"] == "weight:weight_medium"
     assert plan["robust"]["p_success"] >= 0.985
     _mc_agrees(plan)
     assert_executable(plan)
@@ -80,7 +81,7 @@ def test_nut_light_weight_has_no_room_for_p95(tmp_path):
     it reaches 0.944 < 0.95. The light skeleton is pruned with that reason, before any
     NLP, and the medium weight's plan is found."""
     plan = _solve(tmp_path, "nut", "--without", "second_arm", "--min-success", "0.95")
-    assert _forceful(plan)["fixture"] == "weight:weight_medium"
+    assert forceful_contact(plan)["fixture"] == "weight:weight_medium"
     light = [t for t in plan["tried"] if "twist_nut_tool(left, spanner, beam, weight_light)"
              in t["strategy"]]
     assert len(light) == 1 and light[0]["status"] == "infeasible"
@@ -94,10 +95,10 @@ def test_nut_most_robust_plan_is_the_medium_weight(tmp_path):
     """Maximal success: the heavy weight presses the beam down hardest but strains the
     grasp that carries it (pads on steel normal(0.42, 0.05) need 0.31), the light one leaves
     the beam's friction too uncertain; the medium one wins. The others are runners-up or
-    dominated: their success bound (branch and bound, ``planner.skeleton_success_bound``)
+    dominated: their success bound (branch and bound, ``chance.skeleton_success_bound``)
     does not exceed the medium plan's probability, so they are not solved."""
     plan = _solve(tmp_path, "nut", "--without", "second_arm", "--robust", "--time-limit", "300")
-    assert _forceful(plan)["fixture"] == "weight:weight_medium"
+    assert forceful_contact(plan)["fixture"] == "weight:weight_medium"
     p = plan["robust"]["p_success"]
     others = [t for t in plan["tried"] if "runner-up" in (t.get("reason") or "") or
               t["status"] == "dominated"]
@@ -121,19 +122,19 @@ def test_success_bounds_hold_for_every_weight_solved(monkeypatch):
     from skeletons import SkeletonTree
 
     problem = nut.problem("fixturing", without=("second_arm",), seed=0)
-    ctx = planner._context(problem, False, planner.Chance(None))
+    ctx = stage.make_context(problem, False, planner.Chance(None))
     monkeypatch.setattr(planner, "skeleton_success_bound", lambda ctx, skel, steps=0: (1.0, ""))
     plan = lgp_force.solve(problem, seed=0, robust=True, time_limit_s=300)
     monkeypatch.undo()
-    assert _forceful(plan.to_json())["fixture"] == "weight:weight_medium"
+    assert forceful_contact(plan.to_json())["fixture"] == "weight:weight_medium"
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
-    skels = {tuple(planner.action_str(a) for a in s): s for s in tree.iter_skeletons()}
+    skels = {tuple(stage.action_str(a) for a in s): s for s in tree.iter_skeletons()}
     solved = [(plan.strategy, plan.data["robust"]["p_success"])] + [
         (t.strategy, float(t.reason.split("probability ")[1].split(" ")[0]))
         for t in plan.tried if "runner-up" in t.reason]
     assert len(solved) == 3
     for strategy, p in solved:
-        bound, _ = planner.skeleton_success_bound(ctx, skels[strategy])
+        bound, _ = chance.skeleton_success_bound(ctx, skels[strategy])
         assert p <= bound + 5e-5, (strategy, p, bound)  # the runner-ups' 4 decimals
 
 
@@ -211,24 +212,23 @@ def test_success_bound_matches_a_scan_of_placements(monkeypatch):
 
 
 def test_lifting_bound_is_the_weight_over_twice_the_grip():
-    """``planner.carry_needs``: a weight picked with the top grasp (z_T = -z_F, upright)
+    """``chance.carry_needs``: a weight picked with the top grasp (z_T = -z_F, upright)
     puts its whole weight in the pads' plane: the pads need m g / (2 N_max (1 - 2 x 0.01))
     (the robust keyframes' payload slack); the heavy weight's need sets the pad pair's,
     and its survival bounds the plan (``carry_bound``)."""
     import domains.nut as nut
-    import lgp_force.planners.lgp as planner
     from skeletons import SkeletonTree
 
     problem = nut.problem("fixturing", without=("second_arm",), seed=0)
     params = problem.scene.params
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
     skel = next(s for s in tree.iter_skeletons() if any(
-        planner.action_str(a) == "pick(left, weight_heavy, table)" for a in s) and any(
-        planner.action_str(a) == "pick(left, spanner, rack)" for a in s))
-    needs = planner.carry_needs(problem, skel)
+        stage.action_str(a) == "pick(left, weight_heavy, table)" for a in s) and any(
+        stage.action_str(a) == "pick(left, spanner, rack)" for a in s))
+    needs = chance.carry_needs(problem, skel)
     want = params["mass.weight_heavy"] * 9.81 / (2 * params["grip.max"] * 0.98)
     assert needs["friction.pad.steel"] == pytest.approx(want, rel=1e-3)
-    p, why = planner.carry_bound(problem, skel)
+    p, why = chance.carry_bound(problem, skel)
     assert p == pytest.approx(params.friction("pad", "steel").survival(want), rel=1e-3)
     assert "friction.pad.steel" in why
 

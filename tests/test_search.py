@@ -14,6 +14,7 @@ import domains.cutting as cutting
 import domains.nut as nut
 import lgp_force.planners.lgp as planner
 from lgp_force.model.plan import Status
+from lgp_force.planners import bands, keyframes, stage
 from skeletons import SkeletonTree
 from tests.checking import assert_executable
 
@@ -24,7 +25,7 @@ def _two_arm_cut_skeleton(problem):
               "press(right, knife, cucumber, left)", "slice(right, knife, cucumber, left)")
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=4)
     return next(s for s in tree.iter_skeletons()
-                if tuple(planner.action_str(a) for a in s) == wanted)
+                if tuple(stage.action_str(a) for a in s) == wanted)
 
 
 def _failing_phase(starts: list):
@@ -33,7 +34,7 @@ def _failing_phase(starts: list):
 
     def failing_phase(comp, x0, p, deadline, *args, **kwargs):
         starts.append(np.array(x0, copy=True))
-        return planner.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
+        return keyframes.PhaseResult(x0, {"return_status": "test", "iter_count": 0}, object(),
                                    False, "failed by the test", [], 0, 0)
 
     return failing_phase
@@ -48,13 +49,13 @@ def test_restarts_start_from_distinct_seeds(monkeypatch):
     starts = []
     failing_phase = _failing_phase(starts)
 
-    monkeypatch.setattr(planner, "_solve_phase", failing_phase)
-    monkeypatch.setattr(planner._Compiled, "get", lambda self, active, deadline: None)
-    ctx = planner._context(problem, False)
-    kf = planner.solve_keyframes(ctx, skel, seed=8)
+    monkeypatch.setattr(keyframes, "_solve_phase", failing_phase)
+    monkeypatch.setattr(keyframes._Compiled, "get", lambda self, active, deadline: None)
+    ctx = stage.make_context(problem, False)
+    kf = keyframes.solve_keyframes(ctx, skel, seed=8)
     assert not kf.ok
-    ik = starts[:planner.RESTARTS]  # the last one is the kinematic start (restart 0's seed)
-    assert len(ik) == planner.RESTARTS
+    ik = starts[:keyframes.RESTARTS]  # the last one is the kinematic start (restart 0's seed)
+    assert len(ik) == keyframes.RESTARTS
     for i in range(len(ik)):
         for j in range(i):
             assert np.max(np.abs(ik[i] - ik[j])) > 1e-6, (i, j)
@@ -70,7 +71,7 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
     problem = cutting.problem("board-two-arm", seed=0)
     skel = _two_arm_cut_skeleton(problem)
     scored, starts = [], []
-    orig = planner._start_score
+    orig = keyframes._start_score
 
     def score(comp, x0, ik_error):
         s = orig(comp, x0, ik_error)
@@ -82,19 +83,19 @@ def test_a_restart_starts_from_its_cleanest_draw(monkeypatch):
 
     failing_phase = _failing_phase(starts)
 
-    monkeypatch.setattr(planner, "_start_score", score)
-    monkeypatch.setattr(planner, "_solve_phase", failing_phase)
-    monkeypatch.setattr(planner._Compiled, "get", lambda self, active, deadline: None)
-    kf = planner.solve_keyframes(planner._context(problem, False), skel, seed=0)
+    monkeypatch.setattr(keyframes, "_start_score", score)
+    monkeypatch.setattr(keyframes, "_solve_phase", failing_phase)
+    monkeypatch.setattr(keyframes._Compiled, "get", lambda self, active, deadline: None)
+    kf = keyframes.solve_keyframes(stage.make_context(problem, False), skel, seed=0)
     assert not kf.ok
-    for r in range(planner.RESTARTS):
+    for r in range(keyframes.RESTARTS):
         draws = [(s, x) for i, s, x in scored if i == r]
-        assert 1 <= len(draws) <= planner.SCORED_DRAWS
+        assert 1 <= len(draws) <= keyframes.SCORED_DRAWS
         best = min(draws, key=lambda sx: sx[0])
         np.testing.assert_array_equal(starts[r], best[1])
         # drawing stops at the first clean draw, else after SCORED_DRAWS of them
-        assert draws[-1][0] <= planner.CLEAN_START or len(draws) == planner.SCORED_DRAWS
-        assert all(s > planner.CLEAN_START for s, _ in draws[:-1])
+        assert draws[-1][0] <= keyframes.CLEAN_START or len(draws) == keyframes.SCORED_DRAWS
+        assert all(s > keyframes.CLEAN_START for s, _ in draws[:-1])
     assert scored[0][1] > 0.1  # restart 0's first draw is far from clean
 
 
@@ -103,10 +104,10 @@ def test_a_second_pass_solves_a_skeleton_whose_first_restarts_failed(monkeypatch
     second pass retries the failed skeletons with restarts 4 on, shortest first, and the
     plan it finds replaces the first pass's failure in ``tried``."""
     calls = []
-    orig = planner.solve_keyframes
+    orig = keyframes.solve_keyframes
 
     def first_pass_fails(ctx, skel, **kw):
-        calls.append((tuple(planner.action_str(a) for a in skel), kw.get("first", 0)))
+        calls.append((tuple(stage.action_str(a) for a in skel), kw.get("first", 0)))
         kf = orig(ctx, skel, **kw)
         return replace(kf, ok=False, reason="failed by the test") if kw.get("first", 0) == 0 \
             else kf
@@ -116,7 +117,7 @@ def test_a_second_pass_solves_a_skeleton_whose_first_restarts_failed(monkeypatch
     assert plan.status is Status.SOLVED
     firsts = [s for s, f in calls if f == 0]
     seconds = [(s, f) for s, f in calls if f > 0]
-    assert seconds and all(f == planner.RESTARTS for _, f in seconds)
+    assert seconds and all(f == keyframes.RESTARTS for _, f in seconds)
     assert seconds[-1][0] == plan.strategy
     # the second pass visits the failed skeletons in the first pass's order
     assert [s for s, _ in seconds] == firsts[:len(seconds)]
@@ -137,17 +138,17 @@ def test_band_ends_verified_through_phase_1_as_by_the_full_nlp(monkeypatch):
     problem = cutting.problem("board", seed=0)
     fast = planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
     calls = []
-    orig = planner._band_end_by_phase1
+    orig = bands._band_end_by_phase1
 
     def counted(*args, **kwargs):
         calls.append(orig(*args, **kwargs))
         return calls[-1]
 
-    monkeypatch.setattr(planner, "_band_end_by_phase1", counted)
+    monkeypatch.setattr(bands, "_band_end_by_phase1", counted)
     # the bands are verified when the plan is first read (``Plan.pending``)
     press_band(planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH))
     assert calls and any(calls)  # the phase-1 path verified at least one end
-    monkeypatch.setattr(planner, "_band_end_by_phase1", lambda *a, **k: False)
+    monkeypatch.setattr(bands, "_band_end_by_phase1", lambda *a, **k: False)
     full = planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH)
     assert press_band(fast) is not None and press_band(fast) == press_band(full)
 
@@ -164,7 +165,7 @@ def test_a_new_draw_replays_the_seed_steps_a_build_would_take(problem):
     from lgp_force.nlp.solver import NLPWorkspace
     from lgp_force.translate.translator import KeyframeTranslator
 
-    ctx = planner._context(problem, False)
+    ctx = stage.make_context(problem, False)
     tr = KeyframeTranslator(problem, ctx.robots, ctx.kin)
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem,
                         max_depth=cutting.MAX_DEPTH if problem.domain == "cutting" else 4)
@@ -200,13 +201,13 @@ def test_an_infeasible_exertion_chain_prunes_every_fixture_without_a_build(monke
 
     problem = cutting.problem("vise", seed=0)
     calls = []
-    orig = planner.check_action
+    orig = stage.check_action
 
     def record(*args, **kwargs):
         calls.append((args, kwargs))
         return orig(*args, **kwargs)
 
-    monkeypatch.setattr(planner, "check_action", record)
+    monkeypatch.setattr(stage, "check_action", record)
     assert planner.solve(problem, seed=0, max_depth=cutting.MAX_DEPTH).solved
     cache: dict = {}
     pivots = []

@@ -1,4 +1,4 @@
-"""Keyframe templates (``planner.KeyframeTemplate``) and the long-lived ``Planner``.
+"""Keyframe templates (``keyframes.KeyframeTemplate``) and the long-lived ``Planner``.
 
 A template is the keyframe NLP of one skeleton built with the movables' start poses as
 parameters: for every problem of its family it must be the very NLP a build with those
@@ -18,12 +18,13 @@ from lgp_force.nlp.buffered import BufferedFunction
 from lgp_force.nlp.solver import NLPWorkspace, PairScreen, compile_nlp, source_poses
 from lgp_force.physics.relaxation import param_values
 from lgp_force.planners import lgp as planner
+from lgp_force.planners import stage
 from lgp_force.translate.translator import KeyframeTranslator
 from tests.checking import assert_executable
 
 
 def _skeleton(problem, n_actions):
-    ctx = planner._context(problem, False)
+    ctx = stage.make_context(problem, False)
     tree = planner.SkeletonTree(problem.symbolic_domain, problem.symbolic_problem,
                                 max_depth=4)
     return ctx, next(s for s in tree.iter_skeletons() if len(s) == n_actions)

@@ -40,7 +40,7 @@ __all__ = ["SamplingOptions", "solve"]
 MAX_ROUNDS = 30
 
 
-def _say(progress: bool, msg: str) -> None:
+def say(progress: bool, msg: str) -> None:
     if progress:
         print(msg, file=sys.stderr, flush=True)
 
@@ -49,7 +49,7 @@ def _skeletons(problem, max_depth: int, ctx, tried: list, opts: SamplingOptions,
     """Every skeleton up to ``max_depth`` actions in the LGP search's order whose fixture
     arguments name what holds the object (the others duplicate a skeleton that does);
     with ``prune_statics`` also without those the statics relaxation proves infeasible."""
-    from lgp_force.planners.lgp import _forceful, _relax, action_str, fixture_of
+    from lgp_force.planners.stage import action_str, fixture_of, forceful_contact, relax_action
     from skeletons import SkeletonTree
 
     tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=max_depth)
@@ -57,7 +57,7 @@ def _skeletons(problem, max_depth: int, ctx, tried: list, opts: SamplingOptions,
     for skel in tree.iter_skeletons():
         ok = True
         for i, a in enumerate(skel):
-            f = _forceful(a)
+            f = forceful_contact(a)
             if f is None:
                 continue
             state = fixture_of(problem, skel, i)
@@ -67,7 +67,7 @@ def _skeletons(problem, max_depth: int, ctx, tried: list, opts: SamplingOptions,
                 break
             if opts.prune_statics:
                 t0 = time.perf_counter()
-                rel = _relax(ctx, f[0], state)
+                rel = relax_action(ctx, f[0], state)
                 stats.timed("statics", t0)
                 if not rel.feasible:
                     tree.label_infeasible(tuple(skel[: i + 1]))
@@ -82,8 +82,9 @@ def _skeletons(problem, max_depth: int, ctx, tried: list, opts: SamplingOptions,
 
 def _plan_data(ctx, prog: SkeletonProgram, x: np.ndarray, motions: list):
     from lgp_force.model.params import friction_table_json
-    from lgp_force.planners.lgp import KeyframeSolution, extract_plan_data, record_values
+    from lgp_force.planners.assembly import extract_plan_data, record_values
     from lgp_force.planners.sampling.bind import NumericNLP
+    from lgp_force.planners.stage import KeyframeSolution
 
     kf = KeyframeSolution(True, x, prog.p, NumericNLP(prog.ws), prog.records,
                           prog.plan_margins(x), "", 0.0, 0.0, 0)
@@ -101,7 +102,7 @@ def _attempt(ctx, prog: SkeletonProgram, rng, opts: SamplingOptions, stats: Stat
     from lgp_force.check.plan_check import check_plan
     from lgp_force.motion.schedule import execute_and_check
     from lgp_force.motion.trajectory import TimingError
-    from lgp_force.planners.lgp import _check_json, motion_specs, motions_json
+    from lgp_force.planners.assembly import check_json, motion_specs, motions_json
     from lgp_force.planners.sampling.motions import plan_motions
 
     stats.counts["binds"] += 1
@@ -146,7 +147,7 @@ def _attempt(ctx, prog: SkeletonProgram, rng, opts: SamplingOptions, stats: Stat
         stats.failures["check"] += 1
         return None, "plan fails the independent check: " + "; ".join(report.violations[:2])
     data = run.data
-    data["check"] = _check_json(report)
+    data["check"] = check_json(report)
     if p_success is not None:
         data["success_probability"] = {"monte_carlo": p_success, "samples": opts.mc_samples,
                                        "min_success": opts.min_success,
@@ -166,13 +167,13 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     Returns a ``Plan`` (``Status.SOLVED``, or ``TIMEOUT`` / ``INFEASIBLE`` with the
     failure statistics of every skeleton tried).
     """
-    from lgp_force.planners.lgp import _context, action_str
+    from lgp_force.planners.stage import action_str, make_context
 
     options = options or SamplingOptions()
     t_start = time.perf_counter()
     deadline = t_start + time_limit_s
     stats = Stats()
-    ctx = _context(problem, progress)
+    ctx = make_context(problem, progress)
     tried: list[Tried] = []
     skels = _skeletons(problem, max_depth, ctx, tried, options, stats)
     stats.timed("search", t_start)
@@ -201,7 +202,7 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
                 data, why = _attempt(ctx, progs[i], rng, options, stats, seed=seed, attempt=a,
                                      deadline=deadline)
                 failed.setdefault(i, Counter()).update(stats.failures - before)
-                _say(progress, f"[{time.perf_counter() - t_start:6.2f} s] round {r} "
+                say(progress, f"[{time.perf_counter() - t_start:6.2f} s] round {r} "
                                f"{' ; '.join(strat)}: " + ("solved" if data else why))
                 if data is not None:
                     found = (skel, data)

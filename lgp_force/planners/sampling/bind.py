@@ -38,8 +38,8 @@ import proxsuite
 from lgp_force.motion.ik import solve_ik
 from lgp_force.nlp.solver import NLPWorkspace, PairScreen, TermInfo, TermKind
 from lgp_force.physics.relaxation import param_values
-from lgp_force.planners.lgp import FEAS_TOL, _x_slices
 from lgp_force.planners.sampling.streams import sample_face_contact, sample_grasp, sample_placement
+from lgp_force.planners.stage import FEAS_TOL, x_slices
 from lgp_force.translate.translator import STANDOFF, STANDOFF_MAX, KeyframeTranslator
 from skeletons import ModeKind
 
@@ -148,7 +148,7 @@ class SkeletonProgram:
         self.records = KeyframeTranslator(ctx.problem, ctx.robots, ctx.kin).build(
             skeleton, ws, np.random.default_rng(0), approach=True)
         self.ws = ws
-        self.slices = _x_slices(ws)
+        self.slices = x_slices(ws)
         self.scale = np.concatenate(ws.x_scale)
         self.lbx = np.concatenate(ws.lbx)
         self.ubx = np.concatenate(ws.ubx)
