@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from lgp_force.check import command
 from lgp_force.check import plan_check as check
 from lgp_force.model.robot import panda_urdf_path
 from tests import _traj
@@ -546,7 +547,7 @@ def test_cli_subcommand_wiring(tmp_path, model):
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(_reach_plan(model, Q_HOME)))
     ap = argparse.ArgumentParser(prog="lgp-force")
-    check.add_parser(ap.add_subparsers(dest="cmd", required=True))
+    command.add_parser(ap.add_subparsers(dest="cmd", required=True))
     args = ap.parse_args(["check", str(path), "--step", "0.05", "--quiet"])
     assert args.step == 0.05 and args.fn(args) == 0
 
@@ -559,13 +560,13 @@ def test_cli_exit_codes(tmp_path, model, capsys):
     for name, plan in (("good", good), ("bad", bad), ("unsolved", {**good, "status": "timeout"})):
         paths[name] = tmp_path / f"{name}.json"
         paths[name].write_text(json.dumps(plan))
-    assert check.main([str(paths["good"])]) == 0
-    assert check.main([str(paths["bad"]), "--quiet"]) == 1
-    assert check.main([str(paths["bad"])]) == 1
+    assert command.main([str(paths["good"])]) == 0
+    assert command.main([str(paths["bad"]), "--quiet"]) == 1
+    assert command.main([str(paths["bad"])]) == 1
     out = capsys.readouterr().out
     assert "execution_time_s" in out and out.count("plan check:") == 3
-    assert check.main([str(paths["unsolved"])]) == 2
-    assert check.main([str(tmp_path / "missing.json")]) == 2
+    assert command.main([str(paths["unsolved"])]) == 2
+    assert command.main([str(tmp_path / "missing.json")]) == 2
     err = capsys.readouterr().err
     assert "missing.json" in err and "timeout" in err
 

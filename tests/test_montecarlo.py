@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from lgp_force.check import command
 from lgp_force.check import plan_check as check
 from lgp_force.check.montecarlo import monte_carlo
 from lgp_force.check.plan_check import SURFACE_TOL, PlanFormatError
@@ -172,15 +173,15 @@ def test_cli_check_with_monte_carlo(tmp_path, capsys):
     path = tmp_path / "plan.json"
     path.write_text(json.dumps(beam_plan([beam_chain(0.1, tau=2.0)],
                                          {"beam.table": spec.to_json()})))
-    assert check.main([str(path), "--mc", "3000", "--seed", "7"]) == 0
+    assert command.main([str(path), "--mc", "3000", "--seed", "7"]) == 0
     out = capsys.readouterr().out
     assert "plan check: OK" in out and "Monte Carlo (3000 samples, seed 7)" in out, out
     assert "beam.table uniform(0.2, 0.7): needs >= " in out
-    assert check.main([str(path), "--mc", "--quiet"]) == 0  # N left out: 10^4
+    assert command.main([str(path), "--mc", "--quiet"]) == 0  # N left out: 10^4
     assert "Monte Carlo (10000 samples, seed 0)" in capsys.readouterr().out
     bare = tmp_path / "bare.json"
     bare.write_text(json.dumps(beam_plan([beam_chain()])))
-    assert check.main([str(bare), "--mc", "100"]) == 2
+    assert command.main([str(bare), "--mc", "100"]) == 2
     assert "friction" in capsys.readouterr().err
-    assert check.main([str(path), "--mc", "0"]) == 2
-    assert check.main([str(bare)]) == 0  # without --mc the friction map is not needed
+    assert command.main([str(path), "--mc", "0"]) == 2
+    assert command.main([str(bare)]) == 0  # without --mc the friction map is not needed

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 from lgp_force.errors import ProblemError
 from lgp_force.model.tasks import ContactModel
-from lgp_force.physics.chain import support_material
 
 _FORCEFUL = ("EXERT_WRENCH", "TOOL_WRENCH")
 
@@ -95,7 +94,7 @@ class _Checker:
         self.frame(obj, task.frame, why)
         self.part(obj, task.face_part, why)
         for support in self.supports(task.obj):
-            mat = support_material(self.problem.scene, support)
+            mat = self.problem.scene.support_material(support)
             self.friction(obj.base_material, mat,
                           f"the {obj.base_material} footprint of {task.obj!r} on {support!r} "
                           f"({schema_name} fixtured by its support)")

@@ -83,7 +83,7 @@ class Plan:
 
     def dump(self, path: str) -> None:
         with open(path, "w") as f:
-            json.dump(self.to_json(), f, indent=1, default=_json_default)
+            json.dump(self.to_json(), f, indent=1, default=json_default)
 
     def summary(self) -> str:
         """Human-readable report (the CLI's default output)."""
@@ -181,7 +181,7 @@ def pose7(X: pin.SE3) -> list[float]:
     return [float(v) for v in pin.SE3ToXYZQUAT(X)]
 
 
-def _json_default(o):
+def json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, np.floating | np.integer):

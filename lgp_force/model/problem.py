@@ -174,45 +174,6 @@ class ProblemArgs:
         return p
 
 
-def planning_arguments(problem, *, seed, time_limit_s, max_depth, progress,
-                       min_success=None, robust=False, planner="lgp", planners=("lgp",),
-                       sampling=None, limit=None) -> None:
-    """The arguments of ``lgp_force.solve`` / ``enumerate_strategies`` (the command line's
-    ``--seed``, ``--time-limit``, ``--max-depth``, ``--min-success``, ``--robust``,
-    ``--planner``, ``--limit`` are the same checks): a ``Problem`` (its names checked,
-    ``lgp_force.model.names``), a seed >= 0, a finite time limit >= 0 s, a depth >= 1, booleans,
-    ``min_success`` None or in (0, 1) and not with ``robust``, a known planner."""
-    from lgp_force import inputs
-    from lgp_force.errors import InputError
-    from lgp_force.model.names import check_names
-
-    if not isinstance(problem, Problem):
-        given = repr(problem) if isinstance(problem, str) else f"a {type(problem).__name__}"
-        raise InputError(f"problem={given} is not a Problem (build one with a domain's "
-                         "problem(...) or lgp_force.make_problem)")
-    inputs.non_negative_int(seed, "seed")
-    inputs.time_limit(time_limit_s, "time_limit_s", zero=True)
-    inputs.at_least_one(max_depth, "max_depth")
-    if limit is not None:
-        inputs.at_least_one(limit, "limit")
-    inputs.flag(progress, "progress")
-    inputs.flag(robust, "robust")
-    if min_success is not None:
-        inputs.probability(min_success, "min_success")
-        if robust:
-            raise InputError("min_success and robust exclude each other: choose one")
-    inputs.choice(planner, "planner", planners)
-    if planner == "sampling" and robust:
-        raise InputError("robust=True is the LGP planner's; the sampling planner takes "
-                         "SamplingOptions(min_success=...)")
-    if sampling is not None:
-        from lgp_force.planners.sampling import SamplingOptions
-
-        if not isinstance(sampling, SamplingOptions):
-            raise InputError(f"sampling=a {type(sampling).__name__} is not a SamplingOptions")
-    check_names(problem)
-
-
 def family_key(problem: Problem) -> str:
     """A fingerprint of everything about ``problem`` that its keyframe NLPs and statics
     relaxations depend on, except the movables' start poses (``Movable.X_W_init`` and

@@ -183,6 +183,17 @@ class Scene:
                 return s
         raise KeyError(f"unknown surface {name!r}; scene has {[s.name for s in self.surfaces]}")
 
+    def support_material(self, support: str) -> str:
+        """Material of what an object rests on: a surface region, a place on a movable, or
+        the table under a vise's bed."""
+        region = self.region(support)
+        if region is not None:
+            return region.material
+        for s in self.surfaces:
+            if s.name == support:
+                return s.material
+        return self.table.material
+
     def vise(self, name: str) -> Vise:
         for v in self.vises:
             if v.name == name:

@@ -169,7 +169,7 @@ def _payload_function(rm, kin, pl: Payload) -> ca.Function:
     return kin.function(("payload", rm.ee_frame, pl), build)
 
 
-def _payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
+def payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
     """Grasp limit surface and joint torques of the carried payload at one waypoint."""
     ellipsoid, upper, lower = _payload_function(rm, kin, pl)(qv)
     mu = pl.mu * (1.0 - pl.margin)
@@ -270,7 +270,7 @@ def _build_motions(problem, robots, kin, specs: list[MotionSpec], split: dict,
             if spec.line:
                 _line_terms(ws, m_i, t, n, rm, kin[spec.robot], qv, X_a, X_b)
             if spec.payload is not None:
-                _payload_terms(ws, m_i, t, rm, kin[spec.robot], qv, spec.payload)
+                payload_terms(ws, m_i, t, rm, kin[spec.robot], qv, spec.payload)
         for t in range(n):
             _place(ws, f"m{m_i}/t{t}h", m_i, problem, robots, kin, spec,
                    0.5 * (path[t] + path[t + 1]))

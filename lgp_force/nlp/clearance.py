@@ -36,6 +36,10 @@ import pinocchio as pin
 from lgp_force.model.robot import BASE_LINKS, HAND_LINKS, self_collision_link_pairs
 from lgp_force.nlp.collision import CollisionObject, se3_to_vector, symbolic_pose_vector
 
+#: clearance [m] at keyframes and approach / retreat poses (motions keep
+#: ``motion.paths.MOTION_MARGIN``)
+COLLISION_MARGIN = 0.01
+
 
 @dataclass(frozen=True)
 class ArmConfig:

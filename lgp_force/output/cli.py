@@ -178,7 +178,7 @@ def cmd_solve(args) -> int:
 
 def cmd_strategies(args) -> int:
     import lgp_force
-    from lgp_force.model.plan import _json_default
+    from lgp_force.model.plan import json_default
 
     problem = build_problem(args)
     max_depth = _max_depth(args, problem, "strategies")
@@ -191,7 +191,7 @@ def cmd_strategies(args) -> int:
         def dump(path):
             with open(path, "w") as f:
                 json.dump({"plans": [p.to_json() for p in plans]}, f, indent=1,
-                          default=_json_default)
+                          default=json_default)
 
         _write("--json", args.json, dump)
     print(f"{len(plans)} feasible strategies (up to {max_depth} actions), ranked:")
@@ -321,9 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--open", action="store_true",
                    help="serve a live meshcat viewer (Ctrl-C or SIGTERM ends its server)")
     r.set_defaults(fn=cmd_replay)
-    from lgp_force.check import plan_check as check
+    from lgp_force.check import command as check_command
 
-    check.add_parser(sub)
+    check_command.add_parser(sub)
     return ap
 
 

@@ -369,18 +369,6 @@ class FixtureState:
         return fixture == self.support
 
 
-def support_material(scene, support: str) -> str:
-    """Material of what an object rests on: a surface region, a place on a movable, or
-    the table under a vise's bed."""
-    region = scene.region(support)
-    if region is not None:
-        return region.material
-    for s in scene.surfaces:
-        if s.name == support:
-            return s.material
-    return scene.table.material
-
-
 def grasp_joint(fr: Friction, gripper, spec, holder: str, obj: str, X_WG: Pose, N, label: str,
                 *, material: str | None = None, what: str = "") -> Joint:
     """A two-pad grasp on ``spec``'s part by ``holder`` (pads of ``material``, default the
@@ -395,7 +383,7 @@ def grasp_joint(fr: Friction, gripper, spec, holder: str, obj: str, X_WG: Pose, 
 def footprint_joint(fr: Friction, scene, obj: Movable, support: str, X_WO: Pose, label: str,
                     *, c: float, scale: float) -> Joint:
     """``obj``'s base on ``support``: a patch (round base) or the cone hull (rect)."""
-    mat = support_material(scene, support)
+    mat = scene.support_material(support)
     mu = fr(obj.base_material, mat)
     pair = (obj.base_material, mat)
     fp = obj.footprint

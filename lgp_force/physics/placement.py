@@ -43,7 +43,7 @@ import numpy as np
 import pinocchio as pin
 
 from lgp_force.model.geometry import ShapeKind
-from lgp_force.translate.translator import COLLISION_MARGIN
+from lgp_force.nlp.clearance import COLLISION_MARGIN
 
 #: width of the slabs scanned inward from each side of the place [m]
 SLAB = 0.5e-3

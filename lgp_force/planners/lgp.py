@@ -19,8 +19,9 @@ import time
 from dataclasses import replace
 from enum import Enum
 
+from lgp_force.errors import InputError
 from lgp_force.model.plan import Plan, Status, Tried
-from lgp_force.model.problem import family_key, planning_arguments
+from lgp_force.model.problem import family_key
 from lgp_force.model.robot import load_panda
 from lgp_force.nlp.kinematics import SymbolicKinematics
 from lgp_force.planners.assembly import (
@@ -46,6 +47,7 @@ from lgp_force.planners.stage import (
     fixture_of,
     forceful_contact,
     is_minimal,
+    planning_arguments,
     relax_action,
     say,
     tool_grasp_of,
@@ -323,17 +325,22 @@ class Planner:
 
         Returns a ``Plan`` with ``Status.SOLVED``, or ``INFEASIBLE`` / ``TIMEOUT`` with the
         reasons of every skeleton tried. Bad arguments raise ``InputError`` naming the
-        value (``lgp_force.model.problem.planning_arguments``, the command line's checks)."""
+        value (``lgp_force.planners.stage.planning_arguments``, the command line's checks)."""
         t_start = time.perf_counter()
         planning_arguments(problem, seed=seed, time_limit_s=time_limit_s, max_depth=max_depth,
                            progress=progress, min_success=min_success, robust=robust,
-                           planner=planner, planners=PLANNERS, sampling=sampling)
+                           planner=planner, planners=PLANNERS)
         if planner not in PLANNERS:
             raise ValueError(f"unknown planner {planner!r}; choose one of "
                              f"{', '.join(PLANNERS)}")
-        if planner == "sampling":
+        if sampling is not None or planner == "sampling":
             from lgp_force.planners import sampling as sampling_planner
 
+            if sampling is not None and not isinstance(sampling,
+                                                       sampling_planner.SamplingOptions):
+                raise InputError(f"sampling=a {type(sampling).__name__} is not a "
+                                 "SamplingOptions")
+        if planner == "sampling":
             if robust:
                 raise ValueError("robust=True is the LGP planner's; the sampling planner "
                                  "takes SamplingOptions(min_success=...)")
@@ -396,7 +403,7 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     ('solved', True)
 
     Bad arguments raise ``InputError`` naming the value
-    (``lgp_force.model.problem.planning_arguments``, the command line's checks).
+    (``lgp_force.planners.stage.planning_arguments``, the command line's checks).
     """
     return Planner().solve(problem, seed=seed, time_limit_s=time_limit_s,
                            max_depth=max_depth, progress=progress, min_success=min_success,

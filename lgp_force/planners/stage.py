@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lgp_force import inputs
+from lgp_force.errors import InputError
+from lgp_force.model.problem import Problem
 from lgp_force.model.robot import load_panda
 from lgp_force.nlp.kinematics import SymbolicKinematics
 from lgp_force.nlp.solver import NLPWorkspace
@@ -200,3 +203,35 @@ class KeyframeSolution:
     nlps: int
     compile_s: float = 0.0  # longest solver construction seen (estimates the motion NLP's)
     phase1: object = None  # _Phase1 of a two-phase solution (band verification reuses it)
+
+
+def planning_arguments(problem, *, seed, time_limit_s, max_depth, progress,
+                       min_success=None, robust=False, planner="lgp", planners=("lgp",),
+                       limit=None) -> None:
+    """The arguments of ``lgp_force.solve`` / ``enumerate_strategies`` (the command line's
+    ``--seed``, ``--time-limit``, ``--max-depth``, ``--min-success``, ``--robust``,
+    ``--planner``, ``--limit`` are the same checks): a ``Problem`` (its names checked,
+    ``lgp_force.model.names``), a seed >= 0, a finite time limit >= 0 s, a depth >= 1, booleans,
+    ``min_success`` None or in (0, 1) and not with ``robust``, a known planner."""
+    from lgp_force.model.names import check_names
+
+    if not isinstance(problem, Problem):
+        given = repr(problem) if isinstance(problem, str) else f"a {type(problem).__name__}"
+        raise InputError(f"problem={given} is not a Problem (build one with a domain's "
+                         "problem(...) or lgp_force.make_problem)")
+    inputs.non_negative_int(seed, "seed")
+    inputs.time_limit(time_limit_s, "time_limit_s", zero=True)
+    inputs.at_least_one(max_depth, "max_depth")
+    if limit is not None:
+        inputs.at_least_one(limit, "limit")
+    inputs.flag(progress, "progress")
+    inputs.flag(robust, "robust")
+    if min_success is not None:
+        inputs.probability(min_success, "min_success")
+        if robust:
+            raise InputError("min_success and robust exclude each other: choose one")
+    inputs.choice(planner, "planner", planners)
+    if planner == "sampling" and robust:
+        raise InputError("robust=True is the LGP planner's; the sampling planner takes "
+                         "SamplingOptions(min_success=...)")
+    check_names(problem)

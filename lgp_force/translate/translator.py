@@ -44,7 +44,7 @@ import pinocchio as pin
 
 from lgp_force.model.robot import MAX_OPENING_M, RobotModel
 from lgp_force.model.tasks import GraspKind, GraspSpec
-from lgp_force.nlp.clearance import ArmConfig, ClearanceRules, add_clearance
+from lgp_force.nlp.clearance import COLLISION_MARGIN, ArmConfig, ClearanceRules, add_clearance
 from lgp_force.nlp.kinematics import GRAVITY_W, SymbolicKinematics
 from lgp_force.nlp.solver import NLPWorkspace
 from lgp_force.physics import chain
@@ -53,7 +53,6 @@ from lgp_force.physics.chain import Body, ChainRecord, FixtureState, Friction
 from lgp_force.physics.frames import Pose, compose, const, in_frame, inverse, move_wrench
 from skeletons import ModeKind
 
-COLLISION_MARGIN = 0.01  # [m] at keyframes and approach/retreat poses
 #: robust plans: the payload grasp holds with twice this share of the needed friction to
 #: spare at the keyframes and once at the motions' waypoints, so the dense check between
 #: them (with the needed friction itself) has room (measured without: 1.001-1.005)

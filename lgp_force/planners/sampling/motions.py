@@ -14,7 +14,7 @@ The state-validity checker applies the motion NLP's rules exactly: ``MotionValid
 builds, for one symbolic configuration of the moving arm, the distance pairs of
 ``clearance.add_clearance`` with the rules ``motion.solve_motions`` uses (margin
 ``motion.MOTION_MARGIN``; touching allowed on approach / retreat), and while carrying the
-payload's grasp limit surface and joint torques (``motion._payload_terms``); it evaluates
+payload's grasp limit surface and joint torques (``motion.payload_terms``); it evaluates
 them with ``nlp.PairScreen`` (coal) and one CasADi Function. Units: radians, metres.
 
 OMPL's random stream is seeded from the planner's seed (``ompl.util.RNG.setSeed``), so a
@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from lgp_force.motion.ik import solve_ik
-from lgp_force.motion.paths import MOTION_MARGIN, MotionSpec, _payload_terms
+from lgp_force.motion.paths import MOTION_MARGIN, MotionSpec, payload_terms
 from lgp_force.nlp.clearance import ArmConfig, add_clearance
 from lgp_force.nlp.solver import NLPWorkspace, PairScreen
 from lgp_force.physics.frames import compose, const
@@ -85,7 +85,7 @@ class MotionValidity:
                       objects=objects, rules=spec.rules(), margin=MOTION_MARGIN,
                       touch_margin=TOUCH_MARGIN if spec.line else 0.0)
         if spec.payload is not None:
-            _payload_terms(ws, 0, 0, rm, kin[spec.robot], qv, spec.payload)
+            payload_terms(ws, 0, 0, rm, kin[spec.robot], qv, spec.payload)
         self.screen = PairScreen(ws)
         self.payload = ca.Function("payload", [qv], [ca.vertcat(*ws.g)]) if ws.g else None
         self.lo, self.hi = rm.q_lower + 1e-3, rm.q_upper - 1e-3
