@@ -13,8 +13,8 @@ import pytest
 
 import domains.nut as nut
 from domains.nut.scene import WEIGHT_RADIUS
+from lgp_force.nlp.clearance import COLLISION_MARGIN
 from lgp_force.physics.placement import SLAB, clear_place
-from lgp_force.translate.translator import COLLISION_MARGIN
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,8 @@ from lgp_force.physics.relaxation import (
 )
 from lgp_force.planners.chance import tighten_needed_friction
 from lgp_force.planners.stage import FEAS_TOL, Context, KeyframeSolution, say, x_slices
-from lgp_force.translate.translator import STANDOFF, KeyframeTranslator
+from lgp_force.translate.approach import STANDOFF
+from lgp_force.translate.translator import KeyframeTranslator
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,8 @@ from lgp_force.nlp.solver import NLPWorkspace, PairScreen, TermInfo, TermKind
 from lgp_force.physics.relaxation import param_values
 from lgp_force.planners.sampling.streams import sample_face_contact, sample_grasp, sample_placement
 from lgp_force.planners.stage import FEAS_TOL, x_slices
-from lgp_force.translate.translator import STANDOFF, STANDOFF_MAX, KeyframeTranslator
+from lgp_force.translate.approach import STANDOFF, STANDOFF_MAX
+from lgp_force.translate.translator import KeyframeTranslator
 from skeletons import ModeKind
 
 #: IK accepted below this weighted SE(3) error (``ik.solve_ik``'s norm)
