@@ -35,6 +35,7 @@ class _Phase1:
     screen2: PairScreen  # phase 2's template screen: bind ``p2`` before use
     p2: np.ndarray
 
+
 #: keyframe pairs farther apart than this at the start stay out of the NLP [m] (a pair the
 #: solution brings below its margin joins for a re-solve, ``_solve_phase``), tight from
 #: phase 1's solution (phase 2). Measured on the vise cutting keyframes: 0.3 m kept 595-615
@@ -405,125 +406,161 @@ def solve_keyframes(ctx: Context, skeleton, *, seed: int, restarts: int = RESTAR
     ``first``: the index of the first restart (its random stream ``[seed, r]``); a later
     round (``first > 0``, the search's second pass) has no kinematic start. None: the time
     limit came first (before any restart, or before a solver could be built)."""
-    build_s = solve_s = 0.0
-    last = None
-    nlps = 0
-    tpl = None
-    comp1 = comp2 = None
-    starts: list[np.ndarray] = []  # the IK starts solved so far
-    kinematic = first == 0
-    most_robust = ctx.chance is not None and ctx.chance.min_success is None
-    poses0 = start_poses(ctx.problem)
-    for r in range(first, first + restarts + kinematic):
-        if time.perf_counter() >= deadline:
-            break
-        kin_start = kinematic and r == first + restarts
-        t0 = time.perf_counter()
-        # the seed targets' discrete choices (which side, which way round) are drawn at
-        # random: a start equal to an earlier one is drawn again (the solve is
-        # deterministic, it would only repeat; measured on the two-arm cutting skeleton:
-        # restarts 0-2 had the same start and spent 5 s on the same failure); of up to
-        # SCORED_DRAWS distinct draws the one nearest a clean start is taken
-        best = None  # (score, x0, records)
+    return _KeyframeSolve(ctx, skeleton, seed, deadline).run(first, restarts)
+
+
+class _KeyframeSolve:
+    """One ``solve_keyframes`` call (Data side): the family's template of the skeleton
+    (built on first need), this problem's parameter values, the IK starts solved so far and
+    the statistics of the restarts."""
+
+    def __init__(self, ctx: Context, skeleton, seed: int, deadline: float):
+        self.ctx, self.skeleton, self.seed, self.deadline = ctx, skeleton, seed, deadline
+        self.tpl = None  # the template (its phase 1 bound to ``p1``; phase 2 to ``p2``)
+        self.p1 = self.p2 = None
+        self.starts: list[np.ndarray] = []  # the IK starts solved so far
+        self.build_s = self.solve_s = 0.0
+        self.nlps = 0
+        self.most_robust = ctx.chance is not None and ctx.chance.min_success is None
+        self.poses0 = start_poses(ctx.problem)
+
+    def run(self, first: int, restarts: int) -> KeyframeSolution | None:
+        last = None
+        kinematic = first == 0
+        for r in range(first, first + restarts + kinematic):
+            if time.perf_counter() >= self.deadline:
+                break
+            kin_start = kinematic and r == first + restarts
+            t0 = time.perf_counter()
+            best = self.draw(r, kin_start)
+            if best is None:
+                say(self.ctx, f"    restart {r}: every start drawn equals an earlier one; "
+                              "skipped")
+                continue
+            _, x0, records_r = best
+            self.starts.append(x0)
+            got = self.restart(x0, records_r, kin_start, t0)
+            if got is None:  # the time limit, before a solver could be built
+                return None
+            last, res, comp, phase, t2 = got
+            say(self.ctx, f"    restart {r} (phase {phase}): {res.stats['return_status']} in "
+                          f"{res.stats['iter_count']} it, {res.n_active}/"
+                          f"{len(comp.all_pairs)} pairs, {t2 - t0:.2f} s"
+                          + ("" if res.ok else f"; {res.reason}"))
+            if last.ok:
+                return last
+        return last
+
+    def draw(self, r: int, kin_start: bool):
+        """Restart r's start: (score, x0, records). The seed targets' discrete choices
+        (which side, which way round) are drawn at random: a start equal to an earlier one
+        is drawn again (the solve is deterministic, it would only repeat; measured on the
+        two-arm cutting skeleton: restarts 0-2 had the same start and spent 5 s on the same
+        failure); of up to SCORED_DRAWS distinct draws the one nearest a clean start is
+        taken. The NLP's structure depends neither on the restart nor on the start poses:
+        the family's template is built once; every draw replays only its (random) IK seed
+        steps from this problem's start poses (``KeyframeTranslator.reseed``; measured on
+        the two-arm cutting board: up to 8 draws a plan, a build 35 ms). None: every draw
+        repeated an earlier start."""
+        ctx = self.ctx
+        best = None
         scored = 0
         for draw in range(1 if kin_start else START_DRAWS):
-            rng = np.random.default_rng([seed, 0 if kin_start else r] + ([draw] if draw else []))
-            # the NLP's structure depends neither on the restart nor on the start poses:
-            # the family's template is built once; every draw replays only its (random)
-            # IK seed steps from this problem's start poses (``KeyframeTranslator.reseed``;
-            # measured on the two-arm cutting board: up to 8 draws a plan, a build 35 ms)
+            rng = np.random.default_rng([self.seed, 0 if kin_start else r] +
+                                        ([draw] if draw else []))
             built = False
-            if comp1 is None:
-                tpl, built = keyframe_template(ctx, skeleton, rng)
-                ws1, records1, comp1 = tpl.ws1, tpl.records1, tpl.comp1
-                p1 = param_values(ctx.problem, ws1)
-                comp1.bind(p1)
+            if self.tpl is None:
+                self.tpl, built = keyframe_template(ctx, self.skeleton, rng)
+                self.p1 = param_values(ctx.problem, self.tpl.ws1)
+                self.tpl.comp1.bind(self.p1)
+            tpl = self.tpl
             # a template built now drew its seeds from this problem with ``rng`` (as
             # ``reseed`` does): the same starts whether or not the family had it
-            records_r = records1 if built else tpl.translator.reseed(records1, rng, poses0)
-            x0, ik_error = _seed_x0(ctx, ws1, records_r, rng, x_slices(ws1))
+            records_r = tpl.records1 if built else tpl.translator.reseed(tpl.records1, rng,
+                                                                          self.poses0)
+            x0, ik_error = _seed_x0(ctx, tpl.ws1, records_r, rng, x_slices(tpl.ws1))
             if kin_start:
-                best = (0.0, x0, records_r)
-                break
-            if any(np.allclose(x0, s, rtol=0.0, atol=1e-9) for s in starts):
+                return (0.0, x0, records_r)
+            if any(np.allclose(x0, s, rtol=0.0, atol=1e-9) for s in self.starts):
                 continue
-            score = _start_score(comp1, x0, ik_error)
+            score = _start_score(tpl.comp1, x0, ik_error)
             scored += 1
             if best is None or score < best[0]:
                 best = (score, x0, records_r)
             if score <= CLEAN_START or scored >= SCORED_DRAWS or \
-                    time.perf_counter() >= deadline:
+                    time.perf_counter() >= self.deadline:
                 break
-        if best is None:
-            say(ctx, f"    restart {r}: every start drawn equals an earlier one; skipped")
-            continue
-        _, x0, records_r = best
-        starts.append(x0)
+        return best
+
+    def restart(self, x0, records_r, kin_start: bool, t0: float):
+        """Phase 1 from ``x0`` and, when it holds, phase 2 (``phase2``): returns (the
+        solution, the last phase's result, its template NLPs, the phase, the time it ended)
+        or None at the time limit.
+
+        With a regulariser for objective (nominal, and --min-success: its success
+        probability is a constraint, and the needed frictions are tightened after the
+        solve, ``tighten_needed_friction``), phase 1 stops once its feasible objective
+        stalls for PHASE1_STALL iterations (measured on the vise cutting plans: feasible
+        from iteration 19-41, the objective then flat to 4 digits while IPOPT went on 6-11
+        iterations); for the most robust plan the objective is the success probability,
+        solved in full."""
+        ctx, tpl, deadline = self.ctx, self.tpl, self.deadline
         t1 = time.perf_counter()
         if kin_start:  # every IK start failed: restart 0's seed, solved kinematically first
-            x0 = _kinematic_start(comp1, x0, p1, deadline)
-            nlps += 1
-        # with a regulariser for objective (nominal, and --min-success: its success
-        # probability is a constraint, and the needed frictions are tightened after the
-        # solve, ``tighten_needed_friction``), phase 1 stops once its feasible objective
-        # stalls for PHASE1_STALL iterations (measured on the vise cutting plans: feasible
-        # from iteration 19-41, the objective then flat to 4 digits while IPOPT went on 6-11
-        # iterations); for the most robust plan the objective is the success probability,
-        # solved in full
-        res = _solve_phase(comp1, x0, p1, deadline,
-                           stall_window=None if most_robust else PHASE1_STALL,
-                           objective_is_result=most_robust)
+            x0 = _kinematic_start(tpl.comp1, x0, self.p1, deadline)
+            self.nlps += 1
+        res = _solve_phase(tpl.comp1, x0, self.p1, deadline,
+                           stall_window=None if self.most_robust else PHASE1_STALL,
+                           objective_is_result=self.most_robust)
         if res.nlp is None:  # its solver could not be built in time: a time limit
             return None
-        phase, comp, p, records = 1, comp1, p1, records_r
-        nlps += res.n_solves
+        phase, comp, p, records = 1, tpl.comp1, self.p1, records_r
+        self.nlps += res.n_solves
         phase1 = None
-        if res.ok and deadline - time.perf_counter() < (PHASE2_SETUP * (t1 - t0) if comp2 is None
-                                                        else 0.0):
+        if res.ok and deadline - time.perf_counter() < (
+                PHASE2_SETUP * (t1 - t0) if tpl.comp2 is None else 0.0):
             # phase 2's setup (its walk, pair screen and frozen start) would end past the
             # time limit
             return None
         if res.ok:
-            phase1_nlp = res.nlp
-            if comp2 is None:
-                tpl.phase2(skeleton, seed)
-                ws2, records2, comp2 = tpl.ws2, tpl.records2, tpl.comp2
-                p2 = param_values(ctx.problem, ws2)
-                comp2.bind(p2)
-            x0, frozen = _seed_approach(ctx, ws1, res.x, ws2, records2)
-            # first with the keyframes frozen at phase 1's solution: only the approach and
-            # retreat poses move (measured on the nut's one-arm skeleton: the joint phase 2
-            # took 100 iterations, 1.0 s); the joint NLP when that fails
-            # the most robust plan: when phase 1 ran out of iterations, its keyframes are
-            # not the most robust ones and freezing them would keep their probability
-            # (measured on the nut's medium weight: P 0.978 frozen, 0.989 by the joint NLP,
-            # of a bound of 0.996); a converged or stalled phase 1 is frozen as nominally
-            unfinished = most_robust and \
-                res.stats.get("return_status") == "Maximum_Iterations_Exceeded"
-            res = None if unfinished else _solve_phase(
-                comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen,
-                objective_is_result=most_robust)
-            nlps += 0 if res is None else res.n_solves
-            if (res is None or not res.ok) and time.perf_counter() < deadline:
-                res = _solve_phase(comp2, x0, p2, deadline, KF_ACTIVE_DISTANCE_WARM,
-                                   objective_is_result=most_robust)
-                nlps += res.n_solves
-            phase, comp, p, records = 2, comp2, p2, records2
-            phase1 = _Phase1(phase1_nlp, p1, ws1, ws2, comp2.screen, p2)
+            phase1 = _Phase1(res.nlp, self.p1, tpl.ws1, None, None, None)
+            res = self.phase2(res)
+            phase, comp, p, records = 2, tpl.comp2, self.p2, tpl.records2
+            phase1 = replace(phase1, ws2=tpl.ws2, screen2=tpl.comp2.screen, p2=self.p2)
         t2 = time.perf_counter()
-        build_s += t1 - t0
-        solve_s += t2 - t1
-        ok = res.ok
-        if ok and ctx.chance is not None and not most_robust:
+        self.build_s += t1 - t0
+        self.solve_s += t2 - t1
+        if res.ok and ctx.chance is not None and not self.most_robust:
             # the needed frictions at the plan's real needs (the most robust plan's
             # objective already pulls them there)
             x = tighten_needed_friction(res.nlp, res.x, p)
             res = replace(res, x=x, margins=res.nlp.term_margins(x, p))
-        last = KeyframeSolution(ok, res.x, p, res.nlp, records, res.margins, res.reason,
-                                build_s, solve_s, nlps, comp.compile_s, phase1)
-        say(ctx, f"    restart {r} (phase {phase}): {res.stats['return_status']} in "
-                  f"{res.stats['iter_count']} it, {res.n_active}/{len(comp.all_pairs)} pairs, "
-                  f"{t2 - t0:.2f} s" + ("" if ok else f"; {res.reason}"))
-        if ok:
-            return last
-    return last
+        last = KeyframeSolution(res.ok, res.x, p, res.nlp, records, res.margins, res.reason,
+                                self.build_s, self.solve_s, self.nlps, comp.compile_s, phase1)
+        return last, res, comp, phase, t2
+
+    def phase2(self, res1: PhaseResult) -> PhaseResult:
+        """The plan's NLP from phase 1's solution ``res1``: first with the keyframes frozen
+        there, only the approach and retreat poses moving (measured on the nut's one-arm
+        skeleton: the joint phase 2 took 100 iterations, 1.0 s); the joint NLP when that
+        fails. The most robust plan: when phase 1 ran out of iterations, its keyframes are
+        not the most robust ones and freezing them would keep their probability (measured
+        on the nut's medium weight: P 0.978 frozen, 0.989 by the joint NLP, of a bound of
+        0.996); a converged or stalled phase 1 is frozen as nominally."""
+        ctx, tpl, deadline = self.ctx, self.tpl, self.deadline
+        if tpl.comp2 is None or self.p2 is None:
+            tpl.phase2(self.skeleton, self.seed)
+            self.p2 = param_values(ctx.problem, tpl.ws2)
+            tpl.comp2.bind(self.p2)
+        x0, frozen = _seed_approach(ctx, tpl.ws1, res1.x, tpl.ws2, tpl.records2)
+        unfinished = self.most_robust and \
+            res1.stats.get("return_status") == "Maximum_Iterations_Exceeded"
+        res = None if unfinished else _solve_phase(
+            tpl.comp2, x0, self.p2, deadline, KF_ACTIVE_DISTANCE_WARM, frozen,
+            objective_is_result=self.most_robust)
+        self.nlps += 0 if res is None else res.n_solves
+        if (res is None or not res.ok) and time.perf_counter() < deadline:
+            res = _solve_phase(tpl.comp2, x0, self.p2, deadline, KF_ACTIVE_DISTANCE_WARM,
+                               objective_is_result=self.most_robust)
+            self.nlps += res.n_solves
+        return res

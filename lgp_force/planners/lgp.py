@@ -65,26 +65,118 @@ class _Outcome(Enum):
     TIMEOUT = "timeout"
 
 
-def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, motions=True,
-            t_start: float | None = None):
-    t_start = time.perf_counter() if t_start is None else t_start
-    problem = ctx.problem
-    tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem, max_depth=max_depth)
-    tried: list[Tried] = []
-    found: list[Plan] = []
-    timing = {"search_s": 0.0, "nlp_build_s": 0.0, "nlp_solve_s": 0.0, "skeletons_tried": 0,
-              "nlps_solved": 0}
-    status = Status.INFEASIBLE
-    retry = []  # (skeleton, strategy, band) whose keyframe NLP failed every restart
-    # the most robust plan (``--robust``): branch and bound on the success probability
-    bnb = collect and ctx.chance is not None and ctx.chance.min_success is None
-    candidates = []  # (order, skeleton, strategy, band) of the most robust search
-    abstained: dict[tuple, str] = {}  # strategy -> why the relaxation proved nothing
+class _Search:
+    """One search (Data side): breadth-first over the skeletons of ``ctx``'s problem
+    (``skeletons.SkeletonTree``), each screened by the statics relaxation
+    (``screen``), then solved (``attempt``: keyframes, motions, the plan); the most robust
+    search solves its candidates by decreasing success bound (``by_bound``), and
+    skeletons whose keyframe NLP failed every restart get a second pass
+    (``second_pass``). ``collect``: every minimal plan up to ``limit`` (else the first)."""
 
-    def attempt(skel, strat, band, first: int) -> _Outcome:
-        """Keyframes (restarts ``first`` on), motions, bands and the plan of one skeleton."""
-        deadline = t_start + time_limit_s
-        kf = solve_keyframes(ctx, skel, seed=seed, deadline=deadline, first=first,
+    def __init__(self, ctx: Context, *, seed, time_limit_s, max_depth, collect, limit,
+                 motions=True, t_start: float | None = None):
+        self.ctx, self.seed, self.time_limit_s = ctx, seed, time_limit_s
+        self.collect, self.limit, self.motions = collect, limit, motions
+        self.t_start = time.perf_counter() if t_start is None else t_start
+        problem = ctx.problem
+        self.tree = SkeletonTree(problem.symbolic_domain, problem.symbolic_problem,
+                                 max_depth=max_depth)
+        self.tried: list[Tried] = []
+        self.found: list[Plan] = []
+        self.timing = {"search_s": 0.0, "nlp_build_s": 0.0, "nlp_solve_s": 0.0,
+                       "skeletons_tried": 0, "nlps_solved": 0}
+        self.status = Status.INFEASIBLE
+        self.retry = []  # (skeleton, strategy, band) whose keyframe NLP failed every restart
+        # the most robust plan (``--robust``): branch and bound on the success probability
+        self.bnb = collect and ctx.chance is not None and ctx.chance.min_success is None
+        self.candidates = []  # (order, skeleton, strategy, band) of the most robust search
+        self.abstained: dict[tuple, str] = {}  # strategy -> why the relaxation proved nothing
+
+    @property
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t_start
+
+    def run(self):
+        """The search; returns (plans found, skeletons tried, timing, status)."""
+        for skel in self.tree.iter_skeletons():
+            if self.elapsed > self.time_limit_s:
+                self.status = Status.TIMEOUT
+                break
+            strat = tuple(action_str(a) for a in skel)
+            if self.collect and not is_minimal(self.ctx.problem, skel):
+                continue
+            self.timing["skeletons_tried"] += 1
+            say(self.ctx, f"[{self.elapsed:6.2f} s] skeleton {self.timing['skeletons_tried']}: "
+                          f"{' ; '.join(strat)}")
+            band = self.screen(skel, strat)
+            if band is None:
+                continue
+            if self.bnb:  # the most robust plan: every candidate first, then branch and bound
+                self.candidates.append((len(self.candidates), skel, strat, band))
+                continue
+            outcome = self.first_pass(skel, strat, band)
+            if outcome is _Outcome.TIMEOUT:
+                self.status = Status.TIMEOUT
+                break
+            if outcome is _Outcome.SOLVED and (not self.collect or len(self.found) >= self.limit):
+                break
+        else:
+            if self.candidates:
+                self.by_bound(self.candidates)
+            self.second_pass()
+        timing = self.timing
+        timing["total_s"] = self.elapsed
+        timing["search_s"] = timing["total_s"] - timing["nlp_build_s"] - timing["nlp_solve_s"]
+        # a skeleton the relaxation could not bound says so in ``tried``, whatever came of it
+        self.tried[:] = [replace(t, reason="; ".join(filter(None, (
+            t.reason, f"statics relaxation abstained ({self.abstained[t.strategy]})"))))
+            if t.strategy in self.abstained else t for t in self.tried]
+        return self.found, self.tried, timing, self.status
+
+    def screen(self, skel, strat) -> dict | None:
+        """The statics relaxation of every forceful action of ``skel`` (and, with
+        ``--min-success``, the lifting bound): None when one is infeasible (the prefix
+        ending in it is labelled infeasible, with the reason), else each action's statics
+        band."""
+        ctx, problem = self.ctx, self.ctx.problem
+        band = {}
+        for i, a in enumerate(skel):
+            f = forceful_contact(a)
+            if f is None:
+                continue
+            t0 = time.perf_counter()
+            state = fixture_of(problem, skel, i)
+            if not state.names(f[1]):
+                self.tree.label_infeasible(tuple(skel[: i + 1]))
+                return None
+            rel = relax_action(ctx, f[0], state, a.schema_name,
+                               tool_grasp_of(problem, skel, i) if f[0] == "tool" else None)
+            self.timing["nlp_solve_s"] += time.perf_counter() - t0
+            if not rel.proven:  # the relaxation abstained: it proves nothing; say why
+                if strat not in self.abstained:
+                    say(ctx, f"    statics relaxation abstained: {rel.reason}")
+                self.abstained.setdefault(strat, rel.reason)
+            if not rel.feasible:
+                self.tree.label_infeasible(tuple(skel[: i + 1]))
+                self.tried.append(Tried(strat, Status.INFEASIBLE, rel.reason))
+                say(ctx, f"    pruned: {rel.reason}")
+                return None
+            band[i] = list(rel.band) if rel.band else None
+        if ctx.chance is not None and ctx.chance.min_success is not None:
+            p_carry, why = carry_bound(problem, skel)
+            if p_carry < ctx.chance.min_success:
+                reason = (f"lifting what it picks succeeds with probability at most "
+                          f"{p_carry:.4f} < {ctx.chance.min_success:g} ({why})")
+                self.tried.append(Tried(strat, Status.INFEASIBLE, reason))
+                say(ctx, f"    pruned: {reason}")
+                return None
+        return band
+
+    def attempt(self, skel, strat, band, first: int) -> _Outcome:
+        """Keyframes (restarts ``first`` on), motions and the plan of one skeleton."""
+        ctx, timing = self.ctx, self.timing
+        deadline = self.t_start + self.time_limit_s
+        kf = solve_keyframes(ctx, skel, seed=self.seed, deadline=deadline, first=first,
                              restarts=RESTARTS if first == 0 else SECOND_PASS_RESTARTS)
         if kf is None:
             return _Outcome.TIMEOUT
@@ -95,26 +187,34 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
             return _Outcome.TIMEOUT
         if not kf.ok:
             if first == 0:
-                tree.label_infeasible(tuple(skel))
-                tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
+                self.tree.label_infeasible(tuple(skel))
+                self.tried.append(Tried(strat, Status.INFEASIBLE, kf.reason))
             return _Outcome.NLP_FAILED
         # a second pass's plan replaces the first pass's failure
-        tried[:] = [t for t in tried if t.strategy != strat]
+        self.tried[:] = [t for t in self.tried if t.strategy != strat]
         values = record_values(kf)
-        executed = None  # schedule.Execution: the timed, checked motions
-        if motions and deadline - time.perf_counter() < kf.compile_s:
+        executed = report = None  # schedule.Execution: the timed, checked motions
+        if self.motions and deadline - time.perf_counter() < kf.compile_s:
             return _Outcome.TIMEOUT  # the motion NLP (larger) could not even be built
-        if motions:
+        if self.motions:
             specs = motion_specs(ctx, skel, kf, values)
             mres, executed, report = motions_checked(ctx, skel, kf, specs, values, band,
-                                                      timing, deadline)
+                                                     timing, deadline)
             if mres is None and (time.perf_counter() >= deadline or report == TIME_LIMIT):
                 return _Outcome.TIMEOUT
             if mres is None:
-                tried.append(Tried(strat, Status.INFEASIBLE, report))
-                tree.label_infeasible(tuple(skel))
+                self.tried.append(Tried(strat, Status.INFEASIBLE, report))
+                self.tree.label_infeasible(tuple(skel))
                 return _Outcome.FAILED
-        tried.append(Tried(strat, Status.SOLVED, ""))
+        self.tried.append(Tried(strat, Status.SOLVED, ""))
+        self.found.append(self.plan(skel, strat, band, kf, values, executed, report))
+        return _Outcome.SOLVED
+
+    def plan(self, skel, strat, band, kf, values, executed, report) -> Plan:
+        """The ``Plan`` of a solved skeleton; its feasible bands are verified when the plan
+        is first read (``Plan.data``): nothing of the plan depends on them, and a solve
+        need not pay for them."""
+        ctx, problem = self.ctx, self.ctx.problem
         statics = {i: band.get(i) for i, a in enumerate(skel) if forceful_contact(a)}
         data = extract_plan_data(ctx, skel, kf, executed.motions if executed else [], band,
                                  {}, values)
@@ -122,136 +222,71 @@ def _search(ctx: Context, *, seed, time_limit_s, max_depth, collect, limit, moti
             data = executed.apply(data)
         if ctx.chance is not None:
             data["robust"] = robust_json(ctx, kf)
-        if motions:
+        if self.motions:
             data["check"] = check_json(report)
-        # the feasible bands are verified when the plan is first read (``Plan.data``):
-        # nothing of the plan depends on them, and a solve need not pay for them
-        found.append(Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data,
-                          pending=[band_verification(ctx, kf, statics, time_limit_s)]))
-        return _Outcome.SOLVED
+        return Plan(Status.SOLVED, "", problem.domain, problem.setting, self.seed, strat,
+                    data, pending=[band_verification(ctx, kf, statics, self.time_limit_s)])
 
-    def first_pass(skel, strat, band) -> _Outcome:
+    def first_pass(self, skel, strat, band) -> _Outcome:
         """``attempt`` from restart 0; a keyframe failure is queued for the second pass."""
-        outcome = attempt(skel, strat, band, 0)
+        outcome = self.attempt(skel, strat, band, 0)
         if outcome is _Outcome.NLP_FAILED:
-            retry.append((skel, strat, band))
+            self.retry.append((skel, strat, band))
         return outcome
 
-    def by_bound(cands) -> None:
+    def by_bound(self, cands) -> None:
         """``--robust``: attempt ``cands`` ((order, skeleton, strategy, band)) by
         decreasing success bound (``skeleton_success_bound``; a lone candidate needs
         none); one whose bound does not exceed the best plan's probability cannot beat it
         and is not solved."""
-        nonlocal status
+        ctx = self.ctx
         bounded = []
         for order, skel, strat, band in cands:
             bound, why = skeleton_success_bound(ctx, skel, steps=COARSE_BISECTIONS) \
                 if len(cands) > 1 else (1.0, "")
             if len(cands) > 1:
                 say(ctx, f"    success probability at most {bound:.4f} ({why}): "
-                          f"{' ; '.join(strat)}")
+                         f"{' ; '.join(strat)}")
             bounded.append((bound, order, skel, strat, band, why))
         for bound, _, skel, strat, band, why in sorted(bounded, key=lambda c: (-c[0], c[1])):
-            best = max((p.get("robust")["p_success"] for p in found), default=-1.0)
-            if found and bound > best and len(cands) > 1:
+            best = max((p.get("robust")["p_success"] for p in self.found), default=-1.0)
+            if self.found and bound > best and len(cands) > 1:
                 # the coarse bound does not decide: bisect on to the fine one
                 bound, why = skeleton_success_bound(ctx, skel)
             if bound <= best:
-                tried.append(Tried(strat, Status.DOMINATED,
-                                   f"success probability at most {bound:.4f} ({why}) <= "
-                                   f"{best:.4f}, the best plan's"))
+                self.tried.append(Tried(strat, Status.DOMINATED,
+                                        f"success probability at most {bound:.4f} ({why}) "
+                                        f"<= {best:.4f}, the best plan's"))
                 continue
-            elapsed = time.perf_counter() - t_start
-            if elapsed > time_limit_s:
-                status = Status.TIMEOUT
+            if self.elapsed > self.time_limit_s:
+                self.status = Status.TIMEOUT
                 return
             if len(cands) > 1:
-                say(ctx, f"[{elapsed:6.2f} s] bound {bound:.4f}: {' ; '.join(strat)}")
-            if first_pass(skel, strat, band) is _Outcome.TIMEOUT:
-                status = Status.TIMEOUT
+                say(ctx, f"[{self.elapsed:6.2f} s] bound {bound:.4f}: {' ; '.join(strat)}")
+            if self.first_pass(skel, strat, band) is _Outcome.TIMEOUT:
+                self.status = Status.TIMEOUT
                 return
 
-    for skel in tree.iter_skeletons():
-        elapsed = time.perf_counter() - t_start
-        if elapsed > time_limit_s:
-            status = Status.TIMEOUT
-            break
-        strat = tuple(action_str(a) for a in skel)
-        if collect and not is_minimal(problem, skel):
-            continue
-        timing["skeletons_tried"] += 1
-        say(ctx, f"[{elapsed:6.2f} s] skeleton {timing['skeletons_tried']}: {' ; '.join(strat)}")
-        pruned = False
-        band = {}
-        for i, a in enumerate(skel):
-            f = forceful_contact(a)
-            if f is None:
-                continue
-            t0 = time.perf_counter()
-            state = fixture_of(problem, skel, i)
-            if not state.names(f[1]):
-                tree.label_infeasible(tuple(skel[: i + 1]))
-                pruned = True
+    def second_pass(self) -> None:
+        """Nothing found: while time is left, the skeletons whose keyframe NLP failed (a
+        local failure, not a certificate) get more restarts, shortest first (measured on the
+        two-arm cutting board, seed 9: every one of the first four restarts failed,
+        restart 7 solved)."""
+        for skel, strat, band in self.retry:
+            if self.found:  # a plan (``collect``: every plan of the first pass) ends the pass
                 break
-            rel = relax_action(ctx, f[0], state, a.schema_name,
-                         tool_grasp_of(problem, skel, i) if f[0] == "tool" else None)
-            timing["nlp_solve_s"] += time.perf_counter() - t0
-            if not rel.proven:  # the relaxation abstained: it proves nothing; say why
-                if strat not in abstained:
-                    say(ctx, f"    statics relaxation abstained: {rel.reason}")
-                abstained.setdefault(strat, rel.reason)
-            if not rel.feasible:
-                tree.label_infeasible(tuple(skel[: i + 1]))
-                tried.append(Tried(strat, Status.INFEASIBLE, rel.reason))
-                say(ctx, f"    pruned: {rel.reason}")
-                pruned = True
+            if self.elapsed > self.time_limit_s:
+                self.status = Status.TIMEOUT
                 break
-            band[i] = list(rel.band) if rel.band else None
-        if pruned:
-            continue
-        if ctx.chance is not None and ctx.chance.min_success is not None:
-            p_carry, why = carry_bound(ctx.problem, skel)
-            if p_carry < ctx.chance.min_success:
-                reason = (f"lifting what it picks succeeds with probability at most "
-                          f"{p_carry:.4f} < {ctx.chance.min_success:g} ({why})")
-                tried.append(Tried(strat, Status.INFEASIBLE, reason))
-                say(ctx, f"    pruned: {reason}")
-                continue
-        if bnb:  # the most robust plan: every candidate first, then branch and bound
-            candidates.append((len(candidates), skel, strat, band))
-            continue
-        outcome = first_pass(skel, strat, band)
-        if outcome is _Outcome.TIMEOUT:
-            status = Status.TIMEOUT
-            break
-        if outcome is _Outcome.SOLVED and (not collect or len(found) >= limit):
-            break
-    else:
-        if candidates:
-            by_bound(candidates)
-        # nothing found: a second pass, while time is left. The skeletons whose keyframe NLP
-        # failed (a local failure, not a certificate) get more restarts, shortest first
-        # (measured on the two-arm cutting board, seed 9: every one of the first four
-        # restarts failed, restart 7 solved)
-        for skel, strat, band in retry:
-            if found:  # a plan (``collect``: every plan of the first pass) ends the pass
+            say(self.ctx, f"[{self.elapsed:6.2f} s] second pass: {' ; '.join(strat)}")
+            if self.attempt(skel, strat, band, RESTARTS) is _Outcome.TIMEOUT:
+                self.status = Status.TIMEOUT
                 break
-            elapsed = time.perf_counter() - t_start
-            if elapsed > time_limit_s:
-                status = Status.TIMEOUT
-                break
-            say(ctx, f"[{elapsed:6.2f} s] second pass: {' ; '.join(strat)}")
-            outcome = attempt(skel, strat, band, RESTARTS)
-            if outcome is _Outcome.TIMEOUT:
-                status = Status.TIMEOUT
-                break
-    timing["total_s"] = time.perf_counter() - t_start
-    timing["search_s"] = timing["total_s"] - timing["nlp_build_s"] - timing["nlp_solve_s"]
-    # a skeleton the relaxation could not bound says so in ``tried``, whatever came of it
-    tried[:] = [replace(t, reason="; ".join(filter(None, (
-        t.reason, f"statics relaxation abstained ({abstained[t.strategy]})"))))
-        if t.strategy in abstained else t for t in tried]
-    return found, tried, timing, status
+
+
+def _search(ctx: Context, **kwargs):
+    """``_Search(ctx, **kwargs).run()``."""
+    return _Search(ctx, **kwargs).run()
 
 
 def _finish(plan: Plan, tried, timing) -> Plan:
