@@ -453,33 +453,11 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         return MotionResult(True, [], np.inf, 0, 0.0, 0.0)
     split = split or {}
     timeout = MotionResult(False, [], np.inf, 0, 0.0, 0.0, TIME_LIMIT_REASON)
-    # every motion's warm start checked numerically first: only the motions it does not
-    # settle get variables, terms and an NLP (a motion the dense check split must move)
-    starts, fixed_paths, settled = {}, {}, set()
-    memo: dict = {}  # motion -> its clearance screen (``_numeric_check``)
-    d_settled = np.inf  # the settled motions' least clearance beyond the margin
-    for m, spec in enumerate(specs):
-        if time.perf_counter() > deadline:
-            return replace(timeout, build_s=time.perf_counter() - t0)
-        starts[m] = _straight_start(robots[spec.robot], spec,
-                                    segment_count(spec, split.get(m, 0)))
-        d = None if split.get(m, 0) else _numeric_check(problem, robots, kin, spec,
-                                                         starts[m], memo)
-        if d is not None:
-            settled.add(m)
-            fixed_paths[m] = np.vstack([spec.q_start, *starts[m], spec.q_end])
-            d_settled = min(d_settled, d)
-    # a transit / transfer whose straight joint line is not settled is tried lifted
-    # (measured on the vise cutting plans: the hand, or what it carries, swept through the
-    # object it had just released or lifted out of the vise); settled, it needs no NLP
-    for m, spec in enumerate(specs):
-        if m not in settled and not spec.line and not split.get(m, 0):
-            got = _lifted(problem, robots, kin, specs, m, deadline, memo)
-            if got is not None:
-                fixed_paths[m], d_m = got
-                settled.add(m)
-                d_settled = min(d_settled, d_m)
-    rest = [m for m in range(len(specs)) if m not in settled]
+    settled = _settle(problem, robots, kin, specs, split, deadline)
+    if settled is None:
+        return replace(timeout, build_s=time.perf_counter() - t0)
+    starts, fixed_paths, d_settled = settled
+    rest = [m for m in range(len(specs)) if m not in fixed_paths]
     if not rest:
         return MotionResult(True, [fixed_paths[m] for m in range(len(specs))], d_settled, 0,
                             time.perf_counter() - t0, 0.0)
@@ -489,32 +467,17 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         return replace(timeout, build_s=time.perf_counter() - t0)
     ws, spans = built
     screen = PairScreen(ws)
-    all_pairs = list(ws.pairs)
+    any_pairs = bool(ws.pairs)
     ws.pairs = screen.near(np.concatenate(ws.x0), ACTIVE_DISTANCE)
     # the solver's construction cannot be interrupted: measured, it takes up to three times
     # as long as building the terms did; do not begin one that would end past the deadline
     if deadline - time.perf_counter() < 4.0 * (time.perf_counter() - t0):
-        return MotionResult(False, [], np.inf, 0, time.perf_counter() - t0, 0.0,
-                            TIME_LIMIT_REASON)
+        return replace(timeout, build_s=time.perf_counter() - t0)
     nlp = compile_nlp(ws, options=options)
     t1 = time.perf_counter()
     if t1 > deadline:
-        return MotionResult(False, [], np.inf, 0, t1 - t0, 0.0, TIME_LIMIT_REASON)
-    x, stats = nlp.solve(nlp.x0, np.zeros(0), deadline=deadline)
-    iters = int(stats.get("iter_count", 0))
-    for _ in range(2):
-        bad = screen.violated(x)
-        if not bad or time.perf_counter() > deadline:
-            break
-        # pairs that were far at the warm start came close: add every pair near the solution
-        active = {(a, b) for a, b, _, _ in ws.pairs}
-        extra = [p for p in screen.near(x, ACTIVE_DISTANCE) if (p[0], p[1]) not in active]
-        if not extra:
-            break
-        ws.pairs = ws.pairs + extra
-        nlp = compile_nlp(ws, options=options)
-        x, stats = nlp.solve(x, np.zeros(0), deadline=deadline)
-        iters += int(stats.get("iter_count", 0))
+        return replace(timeout, build_s=t1 - t0)
+    nlp, x, stats, iters = _solve_screened(nlp, ws, screen, options, deadline)
     t2 = time.perf_counter()
     parts = nlp.split(x)
     paths = []
@@ -525,6 +488,67 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
         n_inner = spans[m_i].x[1] - spans[m_i].x[0]
         inner = [parts[f"q_m{m_i}_t{t}"] for t in range(1, n_inner + 1)]
         paths.append(np.vstack([spec.q_start, *inner, spec.q_end]))
+    ok, reason, failing = _verdict(nlp, screen, x, stats)
+    d_min = screen.least_clearance(x, ACTIVE_DISTANCE) if any_pairs else np.inf
+    return MotionResult(ok, paths, min(d_min, d_settled), iters, t1 - t0, t2 - t1, reason,
+                        failing)
+
+
+def _settle(problem, robots, kin, specs: list[MotionSpec], split: dict[int, int],
+            deadline: float) -> tuple[dict, dict, float] | None:
+    """The motions settled without an NLP: every warm start (the straight joint line)
+    checked numerically, then an unsettled transit / transfer tried lifted (measured on
+    the vise cutting plans: the hand, or what it carries, swept through the object it had
+    just released or lifted out of the vise). A motion the dense check split must move.
+
+    Returns ``(warm starts {m: inner waypoints}, settled paths {m: (n, nq)}, the settled
+    motions' least clearance beyond the margin)``, or None past ``deadline``."""
+    starts, fixed_paths = {}, {}
+    memo: dict = {}  # motion -> its clearance screen (``_numeric_check``)
+    d_settled = np.inf
+    for m, spec in enumerate(specs):
+        if time.perf_counter() > deadline:
+            return None
+        starts[m] = _straight_start(robots[spec.robot], spec,
+                                    segment_count(spec, split.get(m, 0)))
+        d = None if split.get(m, 0) else _numeric_check(problem, robots, kin, spec,
+                                                         starts[m], memo)
+        if d is not None:
+            fixed_paths[m] = np.vstack([spec.q_start, *starts[m], spec.q_end])
+            d_settled = min(d_settled, d)
+    for m, spec in enumerate(specs):
+        if m not in fixed_paths and not spec.line and not split.get(m, 0):
+            got = _lifted(problem, robots, kin, specs, m, deadline, memo)
+            if got is not None:
+                fixed_paths[m], d_m = got
+                d_settled = min(d_settled, d_m)
+    return starts, fixed_paths, d_settled
+
+
+def _solve_screened(nlp, ws, screen: PairScreen, options: SolveOptions, deadline: float):
+    """Solve with the pairs near the warm start; pairs that were far at the warm start
+    and came close are added (every pair near the solution) and the NLP re-solved from
+    there, at most twice. Returns ``(nlp, x, stats, total IPOPT iterations)``."""
+    x, stats = nlp.solve(nlp.x0, np.zeros(0), deadline=deadline)
+    iters = int(stats.get("iter_count", 0))
+    for _ in range(2):
+        if not screen.violated(x) or time.perf_counter() > deadline:
+            break
+        active = {(a, b) for a, b, _, _ in ws.pairs}
+        extra = [p for p in screen.near(x, ACTIVE_DISTANCE) if (p[0], p[1]) not in active]
+        if not extra:
+            break
+        ws.pairs = ws.pairs + extra
+        nlp = compile_nlp(ws, options=options)
+        x, stats = nlp.solve(x, np.zeros(0), deadline=deadline)
+        iters += int(stats.get("iter_count", 0))
+    return nlp, x, stats, iters
+
+
+def _verdict(nlp, screen: PairScreen, x: np.ndarray, stats: dict
+             ) -> tuple[bool, str, frozenset]:
+    """Whether the motions' solution holds (finite, in bounds, every term within 1e-5,
+    no screened pair violated), the reason when not, and the keyframes of failing terms."""
     margins = nlp.term_margins(x, np.zeros(0))
     worst = min(((float(np.min(m)), t.name) for t, m in margins), default=(np.inf, ""))
     failing = frozenset(t.keyframe for t, m in margins if float(np.min(m)) < -1e-5)
@@ -535,6 +559,4 @@ def solve_motions(problem, robots, kin, specs: list[MotionSpec], *,
     reason = "" if ok else (f"worst motion term {worst[1]} ({worst[0]:+.3g})" if
                             worst[0] < -1e-5 else f"{len(bad)} collision pairs violated, "
                             f"e.g. {bad[0][0]}|{bad[0][1]}" if bad else stats["return_status"])
-    d_min = screen.least_clearance(x, ACTIVE_DISTANCE) if all_pairs else np.inf
-    return MotionResult(ok, paths, min(d_min, d_settled), iters, t1 - t0, t2 - t1, reason,
-                        failing)
+    return ok, reason, failing

@@ -107,7 +107,33 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
     """
     scene = problem.scene
     pedestal = {r.name: r.pedestal for r in scene.robots}
-    # -- world bodies (shared by every tag; jaws named by their state)
+    world = _world_geometries(ws, scene, rules)
+    caps = _arm_geometries(ws, tag, robots, kin, arms)
+    parts, moving_obj = _object_geometries(ws, tag, scene, objects, moving_objects)
+
+    # -- the pairs: which slots (world body, arm capsule, object part) and margins depend
+    # on the arms' and objects' kinds and the rules, not on the configuration: one layout
+    # per kind of configuration (a motion's waypoints share it), kept in ``ws.cache``
+    key = (id(rules), tuple((r, cfg.moving) for r, cfg in arms.items()),
+           tuple((o, o in moving_obj) for o in parts), tuple(w for w, _ in world), margin,
+           touch_margin)
+    layouts = ws.cache.setdefault("pair_layouts", {})
+    hit = layouts.get(key)
+    if hit is None or hit[0] is not rules:
+        hit = layouts[key] = (rules, _pair_layout(
+            robots, pedestal, arms, world, caps, parts, moving_obj, rules, margin,
+            touch_margin))
+    slots = {"w": [w for w, _ in world]}
+    for r, names in caps.items():
+        slots[("c", r)] = [g for g, _ in names]
+    for o, names in parts.items():
+        slots[("p", o)] = [g for g, _ in names]
+    ws.pairs.extend((slots[sa][ia], slots[sb][ib], m, k) for sa, ia, sb, ib, m in hit[1])
+
+
+def _world_geometries(ws, scene, rules: ClearanceRules) -> list[tuple[str, str]]:
+    """The world bodies' geometries (shared by every tag; a vise's jaws named by their
+    state): ``[(geometry name, part name)]``."""
     world = []
     for part in scene.world_parts(rules.closed_vises):
         closed = any(part in v.closed_parts for v in scene.vises)
@@ -115,7 +141,13 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
         if gname not in ws.geometries:
             ws.add_geometry(CollisionObject(gname, part.shape, None, part.X_OP), None)
         world.append((gname, part.name))
-    # -- arms
+    return world
+
+
+def _arm_geometries(ws, tag: str, robots, kin, arms: Mapping[str, ArmConfig]
+                    ) -> dict[str, list[tuple[str, str]]]:
+    """Each arm's capsules at configuration ``tag``: symbolic sources on the decision
+    variables for a moving arm, numeric poses otherwise. ``{arm: [(geometry, frame)]}``."""
     caps: dict[str, list[tuple[str, str]]] = {}
     for rname, cfg in arms.items():
         rm = robots[rname]
@@ -144,7 +176,14 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
                 ws.add_geometry(CollisionObject(gname, c.coal_geometry(), None, X), None)
             names.append((gname, c.frame))
         caps[rname] = names
-    # -- objects
+    return caps
+
+
+def _object_geometries(ws, tag: str, scene, objects: Mapping[str, object],
+                       moving_objects: frozenset
+                       ) -> tuple[dict[str, list[tuple[str, str]]], dict[str, None]]:
+    """Each object's parts at configuration ``tag``: ``({object: [(geometry, part)]},
+    the objects moving within the NLP, insertion-ordered)``."""
     parts: dict[str, list[tuple[str, str]]] = {}
     moving_obj: dict[str, None] = {}  # insertion-ordered (a set's order is the hash seed's)
     for oname, X in objects.items():
@@ -167,25 +206,7 @@ def add_clearance(ws, tag: str, k: int, *, problem, robots, kin, arms: Mapping[s
                                                 _numeric(X) * part.X_OP), None)
             names.append((gname, part.name))
         parts[oname] = names
-
-    # -- the pairs: which slots (world body, arm capsule, object part) and margins depend
-    # on the arms' and objects' kinds and the rules, not on the configuration: one layout
-    # per kind of configuration (a motion's waypoints share it), kept in ``ws.cache``
-    key = (id(rules), tuple((r, cfg.moving) for r, cfg in arms.items()),
-           tuple((o, o in moving_obj) for o in parts), tuple(w for w, _ in world), margin,
-           touch_margin)
-    layouts = ws.cache.setdefault("pair_layouts", {})
-    hit = layouts.get(key)
-    if hit is None or hit[0] is not rules:
-        hit = layouts[key] = (rules, _pair_layout(
-            robots, pedestal, arms, world, caps, parts, moving_obj, rules, margin,
-            touch_margin))
-    slots = {"w": [w for w, _ in world]}
-    for r, names in caps.items():
-        slots[("c", r)] = [g for g, _ in names]
-    for o, names in parts.items():
-        slots[("p", o)] = [g for g, _ in names]
-    ws.pairs.extend((slots[sa][ia], slots[sb][ib], m, k) for sa, ia, sb, ib, m in hit[1])
+    return parts, moving_obj
 
 
 def _pair_layout(robots, pedestal, arms, world, caps, parts, moving_obj, rules, margin,

@@ -13,6 +13,7 @@ constraints by family, initial guess; then ``solve`` and ``extract``.
 
 from __future__ import annotations
 
+import functools
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -688,10 +689,57 @@ def _first_derivatives(ws: NLPWorkspace, x_sx, p_sx, f_sx, g_sx, X, P, g_mx, cal
             "jac_g": ca.Function("nlp_jac_g", [X, P], [g_mx, J], ["x", "p"], ["g", "jac_g_x"])}
 
 
+def _build_solver(ws: NLPWorkspace, x_sx: ca.SX, p_sx: ca.SX, f_sx: ca.SX, g_sx: ca.SX,
+                  pose_sx: ca.SX | None, dmodel: DistanceModel | None, npairs: int,
+                  options: SolveOptions) -> _Solver:
+    """IPOPT over ``ws``: MX inputs calling the SX smooth rows, the distances' Callback
+    appended, SX first and second derivatives (built on the first solve, kept by
+    `CompiledNLP`)."""
+    g_cse = _common_subexpressions(ws, g_sx)
+    X = ca.MX.sym("x", x_sx.numel())
+    P = ca.MX.sym("p", p_sx.numel())
+    if "smooth" not in ws.cache or ws.cache["smooth"][0] is not g_cse:
+        ws.cache["smooth"] = (g_cse, ca.Function("smooth", [x_sx, p_sx], [f_sx, g_cse],
+                                                 ["x", "p"], ["f", "g"]))
+    f_mx, g_mx = ws.cache["smooth"][1](X, P)
+    callbacks: list = []
+    if dmodel is not None:
+        if ws.cache.get("jac_poses") is None:
+            ws.cache["jac_poses"] = ca.Function("jac_poses", [x_sx, p_sx],
+                                                [ca.jacobian(pose_sx, x_sx)])
+        cb = DecisionDistanceCallback(dmodel, ws.cache["poses"][0], x_sx.numel(),
+                                      ws.cache["jac_poses"])
+        callbacks.append(cb)
+        g_mx = ca.vertcat(g_mx, cb(X, P))
+    nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
+    opts = {
+        # the Hessian of the Lagrangian, built in SX (~4x faster to construct than
+        # CasADi's MX derivative of the embedded SX call); the distances' curvature is
+        # zero, as their Callback declares (DESIGN section 5)
+        "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_cse, npairs),
+        # the constraint Jacobian and the objective gradient likewise, from SX
+        # (measured on the nut's phase 2, 130 variables: nlpsol built its own in
+        # 0.47 s, the SX Jacobian takes 0.07 s and is reused by every recompile)
+        **_first_derivatives(ws, x_sx, p_sx, f_sx, g_cse, X, P, g_mx, callbacks),
+        "ipopt.print_level": options.print_level,
+        "print_time": False,
+        "ipopt.max_iter": options.max_iter,
+        "ipopt.tol": options.tol,
+        "ipopt.constr_viol_tol": options.constr_viol_tol,
+        "ipopt.hessian_approximation": "exact",
+        "ipopt.max_wall_time": options.max_wall_time,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.sb": "yes",
+    }
+    stopper = _Stopper(x_sx.numel(), int(g_mx.numel()))
+    callbacks.append(stopper)  # the last callback (CompiledNLP.solve sets its deadline)
+    opts["iteration_callback"] = stopper
+    return _Solver(ca.nlpsol("keyframes", "ipopt", nlp, opts), callbacks, nlp, opts)
+
+
 def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
     """Fixed section order: variables, objective, constraints, (initial guess), solver.
     The NLP's distance pairs are ``ws.pairs`` now (the solver, built later, keeps them)."""
-    pairs = list(ws.pairs)
     x_sx = ca.vertcat(*ws.x)
     p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
     g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
@@ -732,48 +780,6 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
             _jacobian_sparsity(ws, pose_sx, x_sx, "poses"), 1.0)).sparsity())
     rows, cols = (np.array(v, int) for v in sp.get_triplet())
 
-    def build() -> _Solver:
-        g_cse = _common_subexpressions(ws, g_sx)
-        X = ca.MX.sym("x", x_sx.numel())
-        P = ca.MX.sym("p", p_sx.numel())
-        if "smooth" not in ws.cache or ws.cache["smooth"][0] is not g_cse:
-            ws.cache["smooth"] = (g_cse, ca.Function("smooth", [x_sx, p_sx], [f_sx, g_cse],
-                                                     ["x", "p"], ["f", "g"]))
-        f_mx, g_mx = ws.cache["smooth"][1](X, P)
-        callbacks: list = []
-        if dmodel is not None:
-            if ws.cache.get("jac_poses") is None:
-                ws.cache["jac_poses"] = ca.Function("jac_poses", [x_sx, p_sx],
-                                                    [ca.jacobian(pose_sx, x_sx)])
-            cb = DecisionDistanceCallback(dmodel, ws.cache["poses"][0], x_sx.numel(),
-                                          ws.cache["jac_poses"])
-            callbacks.append(cb)
-            g_mx = ca.vertcat(g_mx, cb(X, P))
-        nlp = {"x": X, "p": P, "f": f_mx, "g": g_mx}
-        opts = {
-            # the Hessian of the Lagrangian, built in SX (~4x faster to construct than
-            # CasADi's MX derivative of the embedded SX call); the distances' curvature is
-            # zero, as their Callback declares (DESIGN section 5)
-            "hess_lag": _hess_lag(ws, x_sx, p_sx, f_sx, g_cse, len(pairs)),
-            # the constraint Jacobian and the objective gradient likewise, from SX
-            # (measured on the nut's phase 2, 130 variables: nlpsol built its own in
-            # 0.47 s, the SX Jacobian takes 0.07 s and is reused by every recompile)
-            **_first_derivatives(ws, x_sx, p_sx, f_sx, g_cse, X, P, g_mx, callbacks),
-            "ipopt.print_level": options.print_level,
-            "print_time": False,
-            "ipopt.max_iter": options.max_iter,
-            "ipopt.tol": options.tol,
-            "ipopt.constr_viol_tol": options.constr_viol_tol,
-            "ipopt.hessian_approximation": "exact",
-            "ipopt.max_wall_time": options.max_wall_time,
-            "ipopt.mu_strategy": "adaptive",
-            "ipopt.sb": "yes",
-        }
-        stopper = _Stopper(x_sx.numel(), int(g_mx.numel()))
-        callbacks.append(stopper)  # the last callback (CompiledNLP.solve sets its deadline)
-        opts["iteration_callback"] = stopper
-        return _Solver(ca.nlpsol("keyframes", "ipopt", nlp, opts), callbacks, nlp, opts)
-
     slices, i = {}, 0
     for name, v in zip(ws.x_names, ws.x, strict=True):
         slices[name] = slice(i, i + v.numel())
@@ -784,7 +790,9 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         x0=np.concatenate(ws.x0), lbg=np.concatenate(lbg) if lbg else np.zeros(0),
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), eval_g=eval_g, eval_d=eval_d,
         distance_model=dmodel, n_smooth=int(g_sx.numel()),
-        x_slices=slices, pairs=list(ws.pairs), _build=build,
+        x_slices=slices, pairs=list(ws.pairs),
+        _build=functools.partial(_build_solver, ws, x_sx, p_sx, f_sx, g_sx, pose_sx,
+                                 dmodel, len(ws.pairs), options),
         x_scale=np.concatenate(ws.x_scale) if ws.x_scale else np.zeros(0),
     )
 

@@ -1220,39 +1220,80 @@ def _rot_y_to(d: np.ndarray) -> np.ndarray:
 
 
 def _build_scene(plan: dict, speed: float, loop: bool) -> _Scene:
-    import meshcat.geometry as mg
-    from meshcat.animation import Animation, AnimationClip
-    from meshcat.commands import SetObject, SetProperty, SetTransform
-    from meshcat.path import Path
+    """The meshcat commands and the animation of one plan (see `_SceneWriter`)."""
+    return _SceneWriter(plan, speed).scene(loop)
 
-    arms = _arms(plan)
-    builder = _Builder(plan, arms, speed)
-    tl = builder.build()
-    items: list = []
 
-    def P(*segs: str) -> Path:
-        return Path(("meshcat", "lgp_force") + tuple(segs))
+class _SceneWriter:
+    """Lowered meshcat commands for one plan's timeline, one method per kind of node.
 
-    def put(geom, material, path: Path, X: np.ndarray | None = None) -> None:
-        items.append(SetObject(geom, material, path).lower())
+    Paths live under ``/meshcat/lgp_force``: ``robots/<arm>/<geom>`` (animated link
+    meshes), ``bodies/<body>/<primitive>`` (animated when the body moves),
+    ``forces/<key>/<kind>`` (an arrow group shown during its keyframe's pause).
+    """
+
+    def __init__(self, plan: dict, speed: float) -> None:
+        import meshcat.geometry as mg
+        from meshcat.commands import SetObject, SetProperty, SetTransform
+        from meshcat.path import Path
+
+        self.mg, self.SetObject, self.SetProperty, self.SetTransform, self.Path = (
+            mg, SetObject, SetProperty, SetTransform, Path)
+        self.plan = plan
+        self.arms = _arms(plan)
+        self.builder = _Builder(plan, self.arms, speed)
+        self.tl = self.builder.build()
+        self.items: list = []
+        self.anim_nodes: dict = {}  # path -> one 4x4 per timeline sample
+
+    def P(self, *segs: str):
+        return self.Path(("meshcat", "lgp_force") + tuple(segs))
+
+    def put(self, geom, material, path, X: np.ndarray | None = None) -> None:
+        self.items.append(self.SetObject(geom, material, path).lower())
         if X is not None:
-            items.append(SetTransform(X, path).lower())
+            self.items.append(self.SetTransform(X, path).lower())
 
-    # -- arms: one node per visual geometry, animated ---------------------------------
-    anim_nodes: dict[Path, list[np.ndarray]] = {}
-    for r, arm in arms.items():
-        names = [g.name for g in arm.geoms]
-        per_frame = [arm.links(q, o) for q, o in zip(tl.q[r], tl.opening[r], strict=True)]
-        for k, g in enumerate(arm.geoms):
-            path = P("robots", _seg(r), _seg(names[k]))
-            col = HAND_COLOR if ("hand" in g.name or "finger" in g.name) else ARM_COLOR
-            items.append(_Mesh(path.lower(), g.meshPath, col))
-            items.append(SetTransform(_mat4(per_frame[0][k]), path).lower())
-            anim_nodes[path] = [_mat4(f[k]) for f in per_frame]
+    def scene(self, loop: bool) -> _Scene:
+        self.add_arms()
+        for b, desc in self.builder.shapes.items():
+            self.add_body(b, desc)
+        for a in self.tl.arrows:
+            self.add_arrow(a)
+        for key in self.tl.shown:
+            self.items.append(self.SetProperty("visible", False, self.P("forces", key)).lower())
+        self.add_camera()
+        tl, plan = self.tl, self.plan
+        info = {
+            "title": "lgp-force plan: {} / {} (seed {})".format(
+                plan.get("domain", "?"), plan.get("setting", "?"), plan.get("seed", "?")),
+            "status": str(plan.get("status", "")),
+            "reason": str(plan.get("reason") or ""),
+            "strategy": [str(s) for s in plan.get("strategy") or
+                         [_action_label(i, a)[len(f"k{i}: "):] for i, a in
+                          enumerate(plan.get("actions") or [])]],
+            "duration": tl.duration,
+            "loop": bool(loop),
+        }
+        return _Scene(self.items, self.animation(), tl.duration, tl.steps, info)
 
-    # -- bodies: a node per body (animated when it moves), primitives as children ------
-    for b, desc in builder.shapes.items():
-        node = P("bodies", _seg(b))
+    def add_arms(self) -> None:
+        """One node per visual geometry of each arm, animated."""
+        tl = self.tl
+        for r, arm in self.arms.items():
+            names = [g.name for g in arm.geoms]
+            per_frame = [arm.links(q, o) for q, o in zip(tl.q[r], tl.opening[r], strict=True)]
+            for k, g in enumerate(arm.geoms):
+                path = self.P("robots", _seg(r), _seg(names[k]))
+                col = HAND_COLOR if ("hand" in g.name or "finger" in g.name) else ARM_COLOR
+                self.items.append(_Mesh(path.lower(), g.meshPath, col))
+                self.items.append(self.SetTransform(_mat4(per_frame[0][k]), path).lower())
+                self.anim_nodes[path] = [_mat4(f[k]) for f in per_frame]
+
+    def add_body(self, b: str, desc: dict) -> None:
+        """A node per body (animated when it moves), its primitives as children."""
+        mg = self.mg
+        node = self.P("bodies", _seg(b))
         color, opacity = material_color(desc.get("material"))
         mat = mg.MeshPhongMaterial(color=color, opacity=opacity, transparent=opacity < 1.0)
         dims = [float(v) for v in desc.get("dims") or []]
@@ -1260,34 +1301,35 @@ def _build_scene(plan: dict, speed: float, loop: bool) -> _Scene:
         Rx = np.eye(4)
         Rx[:3, :3] = pin.rpy.rpyToMatrix(math.pi / 2, 0.0, 0.0)  # y (meshcat) -> z (plan)
         if shape == "box":
-            put(mg.Box(dims[:3]), mat, node.append("box"))
+            self.put(mg.Box(dims[:3]), mat, node.append("box"))
         elif shape == "sphere":
-            put(mg.Sphere(dims[0]), mat, node.append("sphere"))
+            self.put(mg.Sphere(dims[0]), mat, node.append("sphere"))
         elif shape == "cylinder":
-            put(mg.Cylinder(dims[1], dims[0]), mat, node.append("cylinder"), Rx)
+            self.put(mg.Cylinder(dims[1], dims[0]), mat, node.append("cylinder"), Rx)
             if _TWISTABLE.search(b):  # a stripe across the top shows the turn
                 stripe = mg.Box([1.6 * dims[0], 0.25 * dims[0], 0.002])
                 top = np.eye(4)
                 top[2, 3] = dims[1] / 2 + 0.001
-                put(stripe, mg.MeshPhongMaterial(color=0x222222), node.append("marker"), top)
+                self.put(stripe, mg.MeshPhongMaterial(color=0x222222), node.append("marker"), top)
         elif shape == "capsule":
             rad, length = dims[0], dims[1]
-            put(mg.Cylinder(length, rad), mat, node.append("cylinder"), Rx)
+            self.put(mg.Cylinder(length, rad), mat, node.append("cylinder"), Rx)
             for end, z in (("end_a", length / 2), ("end_b", -length / 2)):
                 T = np.eye(4)
                 T[2, 3] = z
-                put(mg.Sphere(rad), mat, node.append(end), T)
+                self.put(mg.Sphere(rad), mat, node.append(end), T)
         else:
             raise ValueError(f"body {b!r}: unknown shape {shape!r} (box, cylinder, sphere, "
                              "capsule)")
-        frames = [_mat4(X) for X in tl.X[b]]
-        items.append(SetTransform(frames[0], node).lower())
+        frames = [_mat4(X) for X in self.tl.X[b]]
+        self.items.append(self.SetTransform(frames[0], node).lower())
         if np.abs(np.asarray(frames) - frames[0]).max() > 1e-9:
-            anim_nodes[node] = frames
+            self.anim_nodes[node] = frames
 
-    # -- force arrows: one group per forceful keyframe, visible during its pause --------
-    for a in tl.arrows:
-        grp = P("forces", a.key, _seg(a.kind))
+    def add_arrow(self, a) -> None:
+        """One force arrow (shaft and head along +y, turned onto the force at its tail)."""
+        mg, items = self.mg, self.items
+        grp = self.P("forces", a.key, _seg(a.kind))
         L = _arrow_length(a.force)
         task = a.kind == "task"
         r = 0.0045 if task else 0.008
@@ -1297,63 +1339,54 @@ def _build_scene(plan: dict, speed: float, loop: bool) -> _Scene:
         shaft = np.eye(4)
         shaft[1, 3] = (L - head) / 2
         items.append(_with_render_order(
-            SetObject(mg.Cylinder(L - head, r), mg.MeshLambertMaterial(**mat),
-                      grp.append("shaft")).lower()))
-        items.append(SetTransform(shaft, grp.append("shaft")).lower())
+            self.SetObject(mg.Cylinder(L - head, r), mg.MeshLambertMaterial(**mat),
+                           grp.append("shaft")).lower()))
+        items.append(self.SetTransform(shaft, grp.append("shaft")).lower())
         tip = np.eye(4)
         tip[1, 3] = L - head / 2
         items.append(_with_render_order(
-            SetObject(mg.Cylinder(head, radiusTop=0.0, radiusBottom=2.6 * r),
-                      mg.MeshLambertMaterial(**mat), grp.append("head")).lower()))
-        items.append(SetTransform(tip, grp.append("head")).lower())
+            self.SetObject(mg.Cylinder(head, radiusTop=0.0, radiusBottom=2.6 * r),
+                           mg.MeshLambertMaterial(**mat), grp.append("head")).lower()))
+        items.append(self.SetTransform(tip, grp.append("head")).lower())
         T = np.eye(4)
         T[:3, :3] = _rot_y_to(a.force)
         T[:3, 3] = a.tail
-        items.append(SetTransform(T, grp).lower())
-    for key in tl.shown:
-        items.append(SetProperty("visible", False, P("forces", key)).lower())
+        items.append(self.SetTransform(T, grp).lower())
 
-    # -- viewer: camera on the workspace, no grid/axes (the table is the ground) -------
-    target, eye = _camera(arms, builder)
-    cam = np.eye(4)
-    cam[:3, 3] = target
-    items.append(SetTransform(cam, Path(("Cameras", "default"))).lower())
-    d = eye - target  # the camera node's frame is rotated: local (a, b, c) = world (a, -c, b)
-    items.append(SetProperty("position", [float(d[0]), float(d[2]), float(-d[1])],
-                             Path(("Cameras", "default", "rotated", "<object>"))).lower())
-    items.append(SetProperty("visible", False, Path(("Grid",))).lower())
-    items.append(SetProperty("visible", False, Path(("Axes",))).lower())
+    def add_camera(self) -> None:
+        """Camera on the workspace, no grid or axes (the table is the ground)."""
+        Path, SetProperty = self.Path, self.SetProperty
+        target, eye = _camera(self.arms, self.builder)
+        cam = np.eye(4)
+        cam[:3, 3] = target
+        self.items.append(self.SetTransform(cam, Path(("Cameras", "default"))).lower())
+        d = eye - target  # the camera node's frame is rotated: local (a, b, c) = world (a, -c, b)
+        self.items.append(SetProperty("position", [float(d[0]), float(d[2]), float(-d[1])],
+                                      Path(("Cameras", "default", "rotated", "<object>"))).lower())
+        self.items.append(SetProperty("visible", False, Path(("Grid",))).lower())
+        self.items.append(SetProperty("visible", False, Path(("Axes",))).lower())
 
-    # -- the animation: every animated node keyed at every sample, all ending at T -----
-    anim = Animation(default_framerate=FPS)
-    frames = [t * FPS for t in tl.t]
-    for path, mats in anim_nodes.items():
-        clip = AnimationClip(fps=FPS)
-        keep = _keep_keys(mats)
-        for j in keep:
-            M = mats[j]
-            clip.set_property(frames[j], "position", "vector3", [float(v) for v in M[:3, 3]])
-            quat = pin.Quaternion(M[:3, :3]).coeffs()  # x, y, z, w (three.js order)
-            clip.set_property(frames[j], "quaternion", "quaternion", [float(v) for v in quat])
-        anim.clips[path] = clip
-    T = frames[-1] if frames else 0.0
-    for key, (t0, t1) in tl.shown.items():
-        clip = AnimationClip(fps=FPS)
-        for f, v in ((0.0, False), (t0 * FPS, True), (t1 * FPS, False), (T, False)):
-            clip.set_property(f, "visible", "boolean", v)
-        anim.clips[P("forces", key)] = clip
-    info = {
-        "title": "lgp-force plan: {} / {} (seed {})".format(
-            plan.get("domain", "?"), plan.get("setting", "?"), plan.get("seed", "?")),
-        "status": str(plan.get("status", "")),
-        "reason": str(plan.get("reason") or ""),
-        "strategy": [str(s) for s in plan.get("strategy") or
-                     [_action_label(i, a)[len(f"k{i}: "):] for i, a in
-                      enumerate(plan.get("actions") or [])]],
-        "duration": tl.duration,
-        "loop": bool(loop),
-    }
-    return _Scene(items, anim, tl.duration, tl.steps, info)
+    def animation(self):
+        """Every animated node keyed at every kept sample, all clips ending at T."""
+        from meshcat.animation import Animation, AnimationClip
+
+        anim = Animation(default_framerate=FPS)
+        frames = [t * FPS for t in self.tl.t]
+        for path, mats in self.anim_nodes.items():
+            clip = AnimationClip(fps=FPS)
+            for j in _keep_keys(mats):
+                M = mats[j]
+                clip.set_property(frames[j], "position", "vector3", [float(v) for v in M[:3, 3]])
+                quat = pin.Quaternion(M[:3, :3]).coeffs()  # x, y, z, w (three.js order)
+                clip.set_property(frames[j], "quaternion", "quaternion", [float(v) for v in quat])
+            anim.clips[path] = clip
+        T = frames[-1] if frames else 0.0
+        for key, (t0, t1) in self.tl.shown.items():
+            clip = AnimationClip(fps=FPS)
+            for f, v in ((0.0, False), (t0 * FPS, True), (t1 * FPS, False), (T, False)):
+                clip.set_property(f, "visible", "boolean", v)
+            anim.clips[self.P("forces", key)] = clip
+        return anim
 
 
 def _with_render_order(cmd: dict, order: int = 10) -> dict:

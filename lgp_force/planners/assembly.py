@@ -246,99 +246,120 @@ def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[M
     """Split the plan into one-arm motions, in execution order (``motion.py``): after
     keyframe k-1 first the retreats of the contacts it broke, then the idle arms stepping
     aside, then the acting arm's transit / transfer to its approach pose and the approach."""
-    P = ctx.problem
-    scene = P.scene
-    rmods = ctx.robots
-    q_cur = {r: m.q_home.copy() for r, m in rmods.items()}
-    op_cur = {r: MAX_OPENING_M for r in rmods}
-    poses = {m.name: m.X_W_init for m in scene.movables}
-    support = {m.name: frozenset({m.support, scene.table.name, *m.rests_also})
-               for m in scene.movables}
-    closed: frozenset = frozenset()
-    carried: dict[str, str] = {}  # object -> robot
-    held: dict[str, str] = {}
-    X_TO: dict[str, pin.SE3] = {}
-    grip: dict[str, float] = {}
-    specs: list[MotionSpec] = []
-    pending: list = []  # retreats of the keyframe just passed
-    needed = needed_friction(kf)
+    walk = _MotionWalk(ctx, kf)
+    for rec, a in zip(kf.records, skeleton, strict=True):
+        walk.retreats(rec.index - 1)
+        walk.arrive(rec, a, values[rec.index])
+        walk.keyframe(rec, a, values[rec.index])
+    walk.retreats(len(kf.records) - 1)
+    return walk.specs
 
-    def tcp(r, q):
-        data = rmods[r].model.createData()
-        pin.framesForwardKinematics(rmods[r].model, data, q)
-        return data.oMf[rmods[r].frame_id(rmods[r].ee_frame)]
 
-    def emit(r, k, phase, q_end, opening, *, touch=None, carry=None, resting=frozenset(),
-             touching=frozenset(), exempt_parts=frozenset()):
-        if np.allclose(q_end, q_cur[r], atol=1e-9):
+class _MotionWalk:
+    """The scene's state between keyframes as the plan executes: each arm's configuration
+    and opening, the objects' poses and supports, closed vises, what each arm carries or
+    holds (with the grasp's X_TO and grip), and the motions emitted so far."""
+
+    def __init__(self, ctx: Context, kf: KeyframeSolution) -> None:
+        self.ctx, self.P = ctx, ctx.problem
+        scene = self.P.scene
+        self.rmods = ctx.robots
+        self.q_cur = {r: m.q_home.copy() for r, m in self.rmods.items()}
+        self.op_cur = {r: MAX_OPENING_M for r in self.rmods}
+        self.poses = {m.name: m.X_W_init for m in scene.movables}
+        self.support = {m.name: frozenset({m.support, scene.table.name, *m.rests_also})
+                        for m in scene.movables}
+        self.closed: frozenset = frozenset()
+        self.carried: dict[str, str] = {}  # object -> robot
+        self.held: dict[str, str] = {}
+        self.X_TO: dict[str, pin.SE3] = {}
+        self.grip: dict[str, float] = {}
+        self.specs: list[MotionSpec] = []
+        self.pending: list = []  # retreats of the keyframe just passed
+        self.needed = needed_friction(kf)
+
+    def tcp(self, r: str, q: np.ndarray) -> pin.SE3:
+        rm = self.rmods[r]
+        data = rm.model.createData()
+        pin.framesForwardKinematics(rm.model, data, q)
+        return data.oMf[rm.frame_id(rm.ee_frame)]
+
+    def emit(self, r, k, phase, q_end, opening, *, touch=None, carry=None,
+             resting=frozenset(), touching=frozenset(), exempt_parts=frozenset()) -> None:
+        """Arm ``r``'s motion from where it is to ``q_end`` (none if it is there)."""
+        if np.allclose(q_end, self.q_cur[r], atol=1e-9):
             return
         obj = carry if carry is not None else next(
-            (o for o, rb in carried.items() if rb == r), None)
+            (o for o, rb in self.carried.items() if rb == r), None)
         if phase == "transit" and obj is not None:
             phase = "transfer"
-        others = {o: (q_cur[o], op_cur[o]) for o in rmods if o != r}
-        specs.append(MotionSpec(
-            r, k, phase, q_cur[r].copy(), np.asarray(q_end, float).copy(), others,
-            dict(poses), opening, closed, obj, X_TO.get(obj), touch, resting, touching,
-            exempt_parts, {o: rb for o, rb in held.items() if rb != r},
-            _payload(ctx, r, obj, X_TO[obj], grip[r], needed) if obj is not None else None))
-        q_cur[r] = np.asarray(q_end, float).copy()
+        others = {o: (self.q_cur[o], self.op_cur[o]) for o in self.rmods if o != r}
+        self.specs.append(MotionSpec(
+            r, k, phase, self.q_cur[r].copy(), np.asarray(q_end, float).copy(), others,
+            dict(self.poses), opening, self.closed, obj, self.X_TO.get(obj), touch, resting,
+            touching, exempt_parts, {o: rb for o, rb in self.held.items() if rb != r},
+            _payload(self.ctx, r, obj, self.X_TO[obj], self.grip[r], self.needed)
+            if obj is not None else None))
+        self.q_cur[r] = np.asarray(q_end, float).copy()
         if obj is not None:
-            poses[obj] = tcp(r, q_cur[r]) * X_TO[obj]
+            self.poses[obj] = self.tcp(r, self.q_cur[r]) * self.X_TO[obj]
 
-    def retreats(k):
-        for aux, q in pending:
-            rs = support[aux.carried] if aux.carried else frozenset()
-            touching = _tool_touching(P, aux)
-            emit(aux.robot, k, "retreat", q, aux.opening, touch=aux.touch, carry=aux.carried,
-                 resting=frozenset((aux.carried, b) for b in rs), touching=touching,
-                 exempt_parts=_tool_parts(P, aux))
-            op_cur[aux.robot] = aux.opening
-        pending.clear()
+    def retreats(self, k: int) -> None:
+        """The retreats of the contacts keyframe ``k`` broke."""
+        for aux, q in self.pending:
+            rs = self.support[aux.carried] if aux.carried else frozenset()
+            self.emit(aux.robot, k, "retreat", q, aux.opening, touch=aux.touch,
+                      carry=aux.carried, resting=frozenset((aux.carried, b) for b in rs),
+                      touching=_tool_touching(self.P, aux), exempt_parts=_tool_parts(self.P, aux))
+            self.op_cur[aux.robot] = aux.opening
+        self.pending.clear()
 
-    for rec, a in zip(kf.records, skeleton, strict=True):
-        k = rec.index
-        v = values[k]
-        retreats(k - 1)
-        changed = [r for r in rmods if not np.allclose(v["q"][r], q_cur[r], atol=1e-7)]
+    def arrive(self, rec, a, v: dict) -> None:
+        """Every arm whose configuration changes at keyframe ``rec.index`` moves there, the
+        acting arm last: a transit (or transfer), and through its approach pose when the
+        keyframe has one."""
+        P, k = self.P, rec.index
+        changed = [r for r in self.rmods if not np.allclose(v["q"][r], self.q_cur[r], atol=1e-7)]
         pres = {aux.robot: aux for aux in rec.aux if aux.role == "pre"}
         for r in [r for r in changed if r != a.robot] + [r for r in changed if r == a.robot]:
             pre = pres.get(r)
             if pre is None:
-                emit(r, k - 1, "transit", v["q"][r], op_cur[r])
+                self.emit(r, k - 1, "transit", v["q"][r], self.op_cur[r])
                 continue
             q_pre = v["aux"][(r, "pre")]
-            emit(r, k - 1, "transit", q_pre, pre.opening if pre.carried is None else op_cur[r])
+            self.emit(r, k - 1, "transit", q_pre,
+                      pre.opening if pre.carried is None else self.op_cur[r])
             lowering = pre.carried is not None and pre.carried != (P.data.tool.name if
                                                                      P.data.tool else None)
             rs = _place_support(P, a) if lowering else frozenset()
             host = _place_host(P, a) if lowering else None
-            emit(r, k - 1, "approach", v["q"][r], pre.opening, touch=pre.touch,
-                 carry=pre.carried, resting=frozenset((pre.carried, b) for b in rs),
-                 touching=_tool_touching(P, pre) | (
-                     {frozenset((pre.carried, host))} if host else frozenset()),
-                 exempt_parts=_tool_parts(P, pre))
-        # the keyframe: grasps close, objects change hands, vises change state
-        for r in rmods:
-            q_cur[r] = np.asarray(v["q"][r], float).copy()
-            op_cur[r] = rec.opening[r]
-        poses = dict(v["poses"])
-        closed = rec.closed_vises
+            self.emit(r, k - 1, "approach", v["q"][r], pre.opening, touch=pre.touch,
+                      carry=pre.carried, resting=frozenset((pre.carried, b) for b in rs),
+                      touching=_tool_touching(P, pre) | (
+                          {frozenset((pre.carried, host))} if host else frozenset()),
+                      exempt_parts=_tool_parts(P, pre))
+
+    def keyframe(self, rec, a, v: dict) -> None:
+        """The keyframe itself: grasps close, objects change hands, vises change state."""
+        for r in self.rmods:
+            self.q_cur[r] = np.asarray(v["q"][r], float).copy()
+            self.op_cur[r] = rec.opening[r]
+        self.poses = dict(v["poses"])
+        self.closed = rec.closed_vises
         for mode in a.modes:
             if mode.kind in (ModeKind.PLACE_ON, ModeKind.PLACE_IN_VISE):
-                support[mode.arg("obj")] = _place_support(P, a)
-        carried = {o: r for o, r in rec.carried.items()}
-        held.update({mode.arg("obj"): a.robot for mode in a.modes if mode.kind is ModeKind.HOLD})
-        for o, r in carried.items():
-            if o not in X_TO or a.robot == r and any(
+                self.support[mode.arg("obj")] = _place_support(self.P, a)
+        self.carried = dict(rec.carried)
+        self.held.update({mode.arg("obj"): a.robot for mode in a.modes
+                          if mode.kind is ModeKind.HOLD})
+        for o, r in self.carried.items():
+            if o not in self.X_TO or a.robot == r and any(
                     m.kind in (ModeKind.GRASP, ModeKind.GRASP_AS) and m.arg("obj") == o
                     for m in a.modes):
-                X_TO[o] = tcp(r, q_cur[r]).actInv(poses[o])
-                grip[r] = v["forces"][f"grip_{r}"]
-        pending.extend((aux, v["aux"][(aux.robot, "post")]) for aux in rec.aux
-                       if aux.role == "post")
-    retreats(len(kf.records) - 1)
-    return specs
+                self.X_TO[o] = self.tcp(r, self.q_cur[r]).actInv(self.poses[o])
+                self.grip[r] = v["forces"][f"grip_{r}"]
+        self.pending.extend((aux, v["aux"][(aux.robot, "post")]) for aux in rec.aux
+                            if aux.role == "post")
 
 
 def _place_support(problem, action) -> frozenset:
