@@ -82,11 +82,27 @@ class Friction:
 
 
 # --------------------------------------------------------------------------- models
+#: weight of the cost that moves a grasp's tilt split toward the pads' pressure (its
+#: friction couple toward the least the tilt needs): small beside the stage's centring
+TILT_SPLIT_WEIGHT = 0.1
+
+
 @dataclass(frozen=True)
 class GraspModel:
     """Two-pad grasp limit surface (DESIGN 3(a)); frame G: y pad normal, z approach.
-    Term ``<label>_ellipsoid`` = (2 mu N)^2 - (f_x^2 + f_z^2) - tau_y^2/(c r)^2
-    [- tau_a^2/R^2] >= 0 [N^2], scaled by (2 mu N)^2."""
+
+    Terms (``mechanics.grasp_margins``, its derivation in ``docs/chain.md``):
+    ``<label>_ellipsoid`` = (2 mu N)^2 - (f_x^2 + f_z^2) - tau_y^2/(c r)^2 [- tau_a^2/R^2]
+    - sum_t (tau_t - p_t)^2/(w/2)^2 >= 0 [N^2], scaled by (2 mu N)^2, and ``<label>_tilt``
+    = (2 r N)^2 - |p|^2 >= 0 [N^2 m^2]: the tilting torques tau_t about the in-plane axes
+    the part is not round about are split into the pads' pressure part p (a variable per
+    axis, ``tilt_<label>``, role ``friction_split``: it moves with mu like a cone hull's
+    friction components) and a friction couple across the pad gap ``gap`` w [m].
+    ``tilt_scale`` [N m]: the largest tilt the pressure holds, 2 r at the largest grip (the
+    variables' bound and scale).
+    ``couple=False``: the pressure alone holds the tilt (p = tau_t, no variables; a
+    sufficient condition): a carried payload's grasp, as along its motions (``motion.py``),
+    so that a carry that holds at its keyframes holds at its waypoints' first steps too."""
 
     mu: object
     N: object
@@ -95,14 +111,42 @@ class GraspModel:
     round_axis: str | None
     R: float | None
     pair: tuple[str, str]
+    gap: float = 0.0
+    tilt_scale: float = 1.0
+    couple: bool = True
     name: str = "grasp"
 
     def add(self, ws, k, label, w) -> dict:
+        params = {"mu": self.mu, "N": self.N, "r": self.r, "c": self.c,
+                  "round_axis": self.round_axis, "R": self.R, "gap": self.gap,
+                  "pair": list(self.pair)}
+        if not self.couple:
+            m = mech.grasp_margins(w, self.N, mu=self.mu, r=self.r, c=self.c,
+                                   round_axis=self.round_axis, part_radius=self.R)
+            ws.ineq(f"{label}_ellipsoid", m["ellipsoid"], k, scale=(2 * self.mu * self.N) ** 2)
+            ws.ineq(f"{label}_tilt", m["tilt"], k, scale=(2 * self.r * self.N) ** 2)
+            return params
+        axes = mech.tilt_axes(self.round_axis)
+        # |p| <= 2 r N <= tilt_scale: bounds the tilt row implies (finite for the sampling
+        # planner's QP, which an unbounded variable left to 1e20 stalled for seconds)
+        name = f"tilt_{label.replace('/', '_')}"
+        p = ws.var(name, len(axes), -self.tilt_scale,
+                   self.tilt_scale, 0.0, scale=self.tilt_scale, role="friction_split")
         m = mech.grasp_margins(w, self.N, mu=self.mu, r=self.r, c=self.c,
-                               round_axis=self.round_axis, part_radius=self.R)
+                               round_axis=self.round_axis, part_radius=self.R,
+                               pad_gap=self.gap, tilt=p)
         ws.ineq(f"{label}_ellipsoid", m["ellipsoid"], k, scale=(2 * self.mu * self.N) ** 2)
-        return {"mu": self.mu, "N": self.N, "r": self.r, "c": self.c,
-                "round_axis": self.round_axis, "R": self.R, "pair": list(self.pair)}
+        ws.ineq(f"{label}_tilt", m["tilt"], k, scale=(2 * self.r * self.N) ** 2)
+        # toward the split that leaves the least to friction (the checker's), so that the
+        # ellipsoid's margin is the grasp's own rather than an arbitrary split's
+        t = ca.vertcat(*(w[i] for i in axes))
+        ws.add_cost(f"{label}/tilt_couple", (t - p) / self.tilt_scale, TILT_SPLIT_WEIGHT)
+        # that split in closed form, t projected onto the disc |p| <= 2 r N: the sampling
+        # planner sets the variables to it instead of searching for them
+        rho, size = 2.0 * self.r * self.N, ca.norm_2(t)
+        ws.cache.setdefault("tilt_split", []).append(
+            (name, ca.if_else(size <= rho, t, t * rho / ca.fmax(size, 1e-12))))
+        return params
 
 
 @dataclass(frozen=True)
@@ -381,14 +425,30 @@ def support_material(scene, support: str) -> str:
     return scene.table.material
 
 
+def support_body(scene, state: FixtureState) -> str:
+    """The body that carries a held or clamped object's normal load, on whose surface the
+    object's base frame lies: the surface it stands on, or in a vise the vise's bed when
+    that is a body of the scene (the cutting vise's column ``vise_bed``), else the table
+    between the jaws (the bottle's vise is mounted on the table top). Never the vise
+    itself: its jaws only clamp."""
+    if state.vise is None:
+        return state.support
+    bed = scene.vise(state.vise).bed.name
+    return bed if any(p.name == bed for p in scene.world_parts()) else scene.table.name
+
+
 def grasp_joint(fr: Friction, gripper, spec, holder: str, obj: str, X_WG: Pose, N, label: str,
-                *, material: str | None = None, what: str = "") -> Joint:
+                *, material: str | None = None, what: str = "", jaws: bool = False) -> Joint:
     """A two-pad grasp on ``spec``'s part by ``holder`` (pads of ``material``, default the
-    gripper's; a vise passes its jaws' material) with grip ``N`` per pad."""
+    gripper's; a vise passes its jaws' material and ``jaws=True``) with grip ``N`` per pad.
+    The pads' gap: the hand's opening on the part (``GraspSpec.width``); a vise's jaws
+    close on its full width, ``2 round_radius``."""
     mat = material or gripper.pad_material
+    gap = 2.0 * spec.round_radius if jaws else spec.width
+    n_max = N if isinstance(N, float | int) else gripper.grip_max
     model = GraspModel(fr(mat, spec.material), N, gripper.pad_radius, gripper.c_disc,
                        spec.round_axis, spec.round_radius if spec.round_axis else None,
-                       (mat, spec.material))
+                       (mat, spec.material), gap, 2.0 * gripper.pad_radius * float(n_max))
     return Joint(model, (holder, obj), X_WG, label, what or f"{holder}'s grasp on {obj}")
 
 
@@ -417,9 +477,9 @@ def fixture_joints(fr: Friction, problem, state: FixtureState, obj: Movable, *, 
     if state.held_by is None and state.vise is None:
         return [], footprint_joint(fr, scene, obj, state.support, X_WO, f"{name}/{state.support}",
                                    c=data.gripper.c_disc, scale=scale)
-    supports = [(Joint(SupportModel(), (state.support, obj.name), X_WO,
-                       f"{name}/{state.support}_support", f"{state.support}'s support"),
-                 N_support)]
+    below = support_body(scene, state)
+    supports = [(Joint(SupportModel(), (below, obj.name), X_WO, f"{name}/{below}_support",
+                       f"{below}'s support"), N_support)]
     spec = data.grasps[obj.name]
     if state.held_by is not None:
         closing = grasp_joint(fr, data.gripper, spec, state.held_by, obj.name, X_WT_holder,
@@ -429,7 +489,7 @@ def fixture_joints(fr: Friction, problem, state: FixtureState, obj: Movable, *, 
         vise = scene.vise(state.vise)
         closing = grasp_joint(fr, data.gripper, spec, vise.name, obj.name, X_WT_holder,
                               vise.jaw_force, f"{name}/{vise.name}", material=vise.jaw_material,
-                              what=f"{vise.name}'s jaws")
+                              what=f"{vise.name}'s jaws", jaws=True)
     return supports, closing
 
 

@@ -451,17 +451,31 @@ def trapezoid_min_time(dq: np.ndarray, v_max: Sequence[float], a_max: Sequence[f
 
 def grasp_utilisation(w_T: np.ndarray, *, grip_N: float, mu: float, pad_radius: float,
                       c: float, round_axis: str | None = None,
-                      round_radius: float | None = None) -> float:
+                      round_radius: float | None = None, pad_gap: float | None = None) -> float:
     """Left side of the two-pad grasp limit surface (DESIGN 3(a)); <= 1 holds.
 
     ``w_T = (f, tau)`` is the wrench through the grasp in the TCP (grasp) frame, tau about
     the TCP origin (y = pad normal, z = approach): ``(f_x^2 + f_z^2)/(2 mu N)^2 +
-    tau_y^2/(2 mu N c r)^2 [+ tau_a^2/(2 mu N R)^2 for a part round about axis a]``.
+    tau_y^2/(2 mu N c r)^2 [+ tau_a^2/(2 mu N R)^2 for a part round about axis a] [+
+    e^2/(2 mu N w/2)^2]``. The torques about the other in-plane axes (tau_x, tau_z, but
+    not tau_a) tilt the part between the pads: each pad's centre of pressure lies within
+    its radius r, so the pressure holds a tilt vector up to ``|tau_t| <= 2 N r``; the rest
+    ``e = max(0, |tau_t| - 2 N r)`` (the least remainder over every split of the tilt
+    between pressure and friction) must be a friction couple of the two pads ``pad_gap``
+    w apart. Without a gap (None or 0) a tilt beyond ``2 N r`` cannot be held: inf. With
+    every force fixed the value scales exactly as ``(mu0 / mu)^2`` (e does not depend on
+    mu).
     """
     cap = 2.0 * mu * grip_N
     u = (w_T[0] ** 2 + w_T[2] ** 2) / cap ** 2 + w_T[4] ** 2 / (cap * c * pad_radius) ** 2
     if round_axis is not None:
         u += w_T[3 if round_axis == "x" else 5] ** 2 / (cap * round_radius) ** 2
+    tilt = [w_T[i] for i, a in ((3, "x"), (5, "z")) if a != round_axis]
+    excess = max(0.0, math.hypot(*tilt) - 2.0 * grip_N * pad_radius)
+    if excess > 0.0:
+        if not pad_gap or pad_gap <= 0.0:
+            return math.inf
+        u += excess ** 2 / (cap * 0.5 * pad_gap) ** 2
     return float(u)
 
 
@@ -709,14 +723,25 @@ def link_terms(ln: dict) -> tuple[LinkTerm, ...]:
                                           f"({type(exc).__name__}: {exc})"),)
 
 
+def _tilt_note(w: np.ndarray, prm: dict) -> str:
+    """How much of a grasp's tilting torque its pads' pressure holds ("" when all)."""
+    tilt = math.hypot(*(w[i] for i, a in ((3, "x"), (5, "z")) if a != prm.get("round_axis")))
+    cap = 2.0 * float(prm["N"]) * float(prm["r"])
+    if tilt <= cap:
+        return ""
+    return (f" (tilt {tilt:.4g} N m: the pads' pressure holds 2 N r = {cap:.4g} N m, the rest "
+            f"a friction couple across the {1e3 * float(prm.get('gap', 0.0)):.3g} mm gap)")
+
+
 def _link_terms(model: str | None, w: np.ndarray, prm: dict) -> tuple[LinkTerm, ...]:
     pair = _pair(prm)
     if model == "grasp":
         u = grasp_utilisation(w, grip_N=prm["N"], mu=prm["mu"], pad_radius=prm["r"],
                               c=prm["c"], round_axis=prm.get("round_axis"),
-                              round_radius=prm.get("R"))
+                              round_radius=prm.get("R"), pad_gap=prm.get("gap", 0.0))
         return (LinkTerm("grasp limit surface", u <= 1.0 + SURFACE_TOL,
-                         f"grasp limit surface at {u:.4f} > 1", u, 2, float(prm["mu"]), pair),)
+                         f"grasp limit surface at {u:.4f} > 1{_tilt_note(w, prm)}", u, 2,
+                         float(prm["mu"]), pair),)
     if model == "patch":
         N, fric, cop = patch_utilisation(w, mu=prm["mu"], r=prm["r"], c=prm["c"])
         msg = (f"patch N {N:.4g} N, friction {fric:.4f}, centre of pressure {cop:.4f} "
@@ -1077,6 +1102,8 @@ class _Run:
                     if not t.ok and t.message not in said:
                         said.append(t.message)
                         self.fail(f"{where}: {t.message}")
+                if ln.get("model") == "support":
+                    self.check_support(where, f, X, a, b)
                 if ln.get("model") == "grasp" and a in tcp:
                     T = tcp[a]
                     dp = float(np.linalg.norm(T[:3, 3] - p))
@@ -1097,6 +1124,33 @@ class _Run:
             if err > 1e-6:
                 self.fail(f"{label}: {name} is not in equilibrium: the chains' wrenches and "
                           f"its weight leave {np.round(total[name], 6).tolist()}")
+
+    def check_support(self, where: str, f: int, X: np.ndarray, a: str, b: str) -> None:
+        """A support link (``a`` carries the load of ``b``) names bodies of the keyframe
+        and sits where they touch: its origin on the surface of ``a`` and of ``b`` (1 mm),
+        its z axis the inward normal of ``b``'s face there (2 degrees)."""
+        p = X[:3, 3]
+        for who in (a, b):
+            named = [bd for bd in self.frame_bodies[f] if who in (bd.name, bd.owner)
+                     or bd.name.startswith(who + "/")]
+            if not named:
+                self.fail(f"{where}: support names {who!r}, which is no body of the keyframe")
+                continue
+            d, near = min(((abs(float(_point_sd(_inv(bd.X)[:3, :3] @ p + _inv(bd.X)[:3, 3],
+                                                 bd.kind, bd.dims))), bd) for bd in named),
+                          key=lambda t: t[0])
+            if d > CONTACT_TOL:
+                self.fail(f"{where}: the support frame is {d * 1e3:.2f} mm from the surface "
+                          f"of {who!r} (nearest body {near.name}; a support link names the "
+                          f"body that carries the load, its frame on that body's surface)")
+            elif who == b:
+                inv = _inv(near.X)
+                normals = _inward_normals(inv[:3, :3] @ p + inv[:3, 3], near.kind, near.dims,
+                                          CONTACT_TOL)
+                if normals and min(_line_angle_signed(X[:3, 2], near.X[:3, :3] @ n)
+                                   for n in normals) > ANGLE_TOL:
+                    self.fail(f"{where}: the support frame's z axis is not the inward normal "
+                              f"of {near.name}'s face")
 
     def check_contact_geometry(self, f: int, tcp: dict, shapes: dict) -> None:
         fr, label = self.frames[f], self.frame_label(f)
@@ -1389,7 +1443,8 @@ class _Run:
                 worst_tau = (float(ratio[j]), s, j, float(tau[j]))
             u = grasp_utilisation(np.r_[R.T @ f, R.T @ tau_W], grip_N=N, mu=mu, pad_radius=r,
                                   c=c, round_axis=axis,
-                                  round_radius=None if R_round is None else float(R_round))
+                                  round_radius=None if R_round is None else float(R_round),
+                                  pad_gap=opening)
             if u > worst_u:
                 worst_u, worst_s = u, s
         if worst_u > 1.0 + SURFACE_TOL:

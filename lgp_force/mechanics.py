@@ -25,7 +25,7 @@ Conventions
   ==============================  =================================================
   model                           margins
   ==============================  =================================================
-  grasp limit surface (3a)        ``"ellipsoid"`` [N^2]
+  grasp limit surface (3a)        ``"ellipsoid"`` [N^2], ``"tilt"`` [N^2 m^2]
   patch contact (3b)              ``"unilateral"`` [N], ``"friction"`` [N^2],
                                   ``"cop"`` [N^2 m^2]
   friction-cone hull (3c)         ``"lambda"``, ``"lambda_sum"`` [-], ``"normal"`` [N]
@@ -68,6 +68,8 @@ __all__ = [
     "cone_hull_residuals",
     "grasp_force_capacity",
     "grasp_margins",
+    "grasp_tilt_capacity",
+    "grasp_tilt_excess",
     "grasp_torsion_capacity",
     "grasp_twist_capacity",
     "grasp_utilisation",
@@ -78,6 +80,7 @@ __all__ = [
     "patch_tilt_capacity",
     "patch_torsion_capacity",
     "patch_utilisation",
+    "tilt_axes",
     "transport_wrench",
 ]
 
@@ -208,20 +211,53 @@ def grasp_twist_capacity(mu: Expr, N: Expr, part_radius: Expr) -> Expr:
     return 2.0 * mu * N * part_radius
 
 
-def _grasp_terms(w_G, N, mu, r, c, round_axis, part_radius):
+def grasp_tilt_capacity(N: Expr, r: Expr) -> Expr:
+    """Largest tilting torque about an in-plane axis of a flat grasp that the pads'
+    pressure holds: ``2 N r`` [N m] (each pad's centre of pressure at its edge)."""
+    return 2.0 * N * r
+
+
+def tilt_axes(round_axis: RoundAxis | None) -> tuple[int, ...]:
+    """Indices in ``w_G`` of the in-plane torques the pads' pressure resists: tau_x (3) and
+    tau_z (5), but not the torque about the axis the part is round about (DESIGN 3(a))."""
+    return tuple(i for i, a in ((3, "x"), (5, "z")) if a != round_axis)
+
+
+def grasp_tilt_excess(w_G, N: float, r: float, round_axis: RoundAxis | None = None) -> float:
+    """Numeric: the part of the tilting torque the pads' pressure cannot hold,
+    ``max(0, |tau_t| - 2 N r)`` [N m], with ``tau_t`` the torques about the non-round
+    in-plane axes (:func:`tilt_axes`). It is the least friction couple a grasp needs: the
+    pressure parts ``p`` with ``|p| <= 2 N r`` that leave the smallest ``|tau_t - p|`` are
+    ``tau_t`` projected onto that disc (:func:`grasp_margins`)."""
+    w = np.asarray(w_G, dtype=float).ravel()
+    t = float(np.linalg.norm([w[i] for i in tilt_axes(round_axis)]))
+    return max(0.0, t - 2.0 * float(N) * float(r))
+
+
+def _grasp_terms(w_G, N, mu, r, c, round_axis, part_radius, pad_gap=None, tilt=None):
     if round_axis not in (None, "x", "z"):
         raise ValueError(f"round_axis must be None, 'x' or 'z', got {round_axis!r}")
     if round_axis is not None and part_radius is None:
         raise ValueError("round_axis needs part_radius (the round part's radius R [m])")
-    cm = _any_ca(w_G, N, mu, r, c, part_radius)
+    axes = tilt_axes(round_axis)
+    cm = _any_ca(w_G, N, mu, r, c, part_radius, pad_gap, tilt)
     w = _vec(w_G, cm)
     _check_len("w_G", w, 6)
     lhs = w[0] ** 2 + w[2] ** 2 + w[4] ** 2 / (c * r) ** 2
     if round_axis is not None:
         tau_a = w[3] if round_axis == "x" else w[5]
         lhs = lhs + tau_a**2 / part_radius**2
+    if tilt is None:  # the pads' pressure carries the whole tilt: no friction couple
+        p = [w[i] for i in axes]
+    else:
+        if pad_gap is None:
+            raise ValueError("a tilt split needs pad_gap (the distance between the pads [m])")
+        p = [tilt[j] for j in range(len(axes))]
+        for j, i in enumerate(axes):  # the rest of each tilt torque: a friction couple
+            lhs = lhs + (w[i] - p[j]) ** 2 / (0.5 * pad_gap) ** 2
     cap = (2.0 * mu * N) ** 2
-    return lhs, cap
+    tilt_lhs = sum((pj ** 2 for pj in p), 0.0 * N)
+    return lhs, cap, tilt_lhs, (2.0 * N * r) ** 2
 
 
 def grasp_margins(
@@ -233,6 +269,8 @@ def grasp_margins(
     c: Expr = C_DISC,
     round_axis: RoundAxis | None = None,
     part_radius: Expr | None = None,
+    pad_gap: Expr | None = None,
+    tilt: Expr | None = None,
 ) -> dict[str, Expr]:
     """Two-pad parallel-jaw grasp limit surface (DESIGN section 3(a), paper section 5.1).
 
@@ -245,19 +283,33 @@ def grasp_margins(
     Both pads together resist in-plane force up to ``2 mu N`` and torsion about y up to
     ``2 mu N c r``; the frictional wrench must lie in the ellipsoid::
 
-        (f_x^2 + f_z^2)/(2 mu N)^2 + tau_y^2/(2 mu N c r)^2 [+ tau_a^2/(2 mu N R)^2] <= 1
+        (f_x^2 + f_z^2)/(2 mu N)^2 + tau_y^2/(2 mu N c r)^2 [+ tau_a^2/(2 mu N R)^2]
+            [+ sum_t (tau_t - p_t)^2/(2 mu N w/2)^2] <= 1
 
-    f_y, tau_x, tau_z are resisted by the fingers' geometry (unlimited), except when the
-    part is round about ``round_axis`` a in {"x", "z"} with radius ``part_radius`` R [m]
-    (cap / nut from above: "z"; bottle from the side: "x"): twisting about a slides the
-    pads, adding the bracketed term.
+    f_y is resisted by the fingers' geometry. About a round part's axis ``round_axis`` a
+    in {"x", "z"} of radius ``part_radius`` R [m] (cap / nut from above: "z"; bottle from
+    the side: "x") a twist slides the pads: the friction couple of the two pads R from
+    the axis, the first bracket. The torques tau_t about the other in-plane axes
+    (:func:`tilt_axes`) tilt the part between the pads: each pad's pressure shifts toward
+    one edge, and the two pads' centres of pressure, each within r of its pad's centre,
+    resist a tilt p with ``|p| <= 2 N r`` (the set of ``N (c_1 - c_2)`` over two points of
+    a disc of radius r is the disc of radius 2 N r; :func:`grasp_tilt_capacity`). What
+    the pressure does not carry, ``tau_t - p``, the pads carry as a friction couple across
+    the gap ``pad_gap`` w between them (tangential forces +-f on the two pads, w apart,
+    sharing the friction of the ellipsoid like the round part's twist, whose couple is
+    the same with w = 2 R): the second bracket. ``tilt`` = p (one entry per axis of
+    :func:`tilt_axes`, e.g. decision variables); None: the pressure carries the whole
+    tilt (p = tau_t, no couple) -- a sufficient condition, since p = tau_t is one split.
 
-    Written multiplied out (no division by N), margin units N^2::
+    Written multiplied out (no division by N), margins [N^2] and [N^2 m^2]::
 
         "ellipsoid" = (2 mu N)^2 - (f_x^2 + f_z^2) - tau_y^2/(c r)^2 [- tau_a^2/R^2]
+                      [- sum_t (tau_t - p_t)^2/(w/2)^2]
+        "tilt"      = (2 N r)^2 - sum_t p_t^2
     """
-    lhs, cap = _grasp_terms(w_G, N, mu, r, c, round_axis, part_radius)
-    return {"ellipsoid": cap - lhs}
+    lhs, cap, tilt_lhs, tilt_cap = _grasp_terms(w_G, N, mu, r, c, round_axis, part_radius,
+                                                pad_gap, tilt)
+    return {"ellipsoid": cap - lhs, "tilt": tilt_cap - tilt_lhs}
 
 
 def grasp_utilisation(
@@ -269,17 +321,25 @@ def grasp_utilisation(
     c: float = C_DISC,
     round_axis: RoundAxis | None = None,
     part_radius: float | None = None,
+    pad_gap: float | None = None,
 ) -> Utilisation:
     """Numeric grasp utilisation ``u`` = left side of the 3(a) ellipsoid (``<= 1`` holds).
 
-    ``u = [(f_x^2 + f_z^2) + tau_y^2/(c r)^2 (+ tau_a^2/R^2)] / (2 mu N)^2``, margin
-    ``1 - u``; same arguments as :func:`grasp_margins`. ``u = inf`` for a nonzero
-    frictional wrench at ``N = 0``.
+    With ``pad_gap`` w: at the best split of the tilt (:func:`grasp_tilt_excess`), the
+    pads' pressure carrying as much of it as it can and the rest e a friction couple,
+    ``u = [(f_x^2 + f_z^2) + tau_y^2/(c r)^2 (+ tau_a^2/R^2) + e^2/(w/2)^2] / (2 mu N)^2``
+    -- the whole model, which holds when ``u <= 1``. Without it: the ellipsoid of
+    :func:`grasp_margins` with ``tilt=None`` (the pressure carrying the whole tilt, which
+    its ``"tilt"`` margin bounds separately). Margin ``1 - u``; same arguments as
+    :func:`grasp_margins`. ``u = inf`` for a nonzero frictional wrench at ``N = 0``.
     """
-    lhs, cap = _grasp_terms(
-        np.asarray(w_G, dtype=float), float(N), float(mu), float(r), float(c), round_axis,
+    w = np.asarray(w_G, dtype=float).ravel()
+    lhs, cap, _, _ = _grasp_terms(
+        w, float(N), float(mu), float(r), float(c), round_axis,
         None if part_radius is None else float(part_radius),
     )
+    if pad_gap is not None:
+        lhs = float(lhs) + grasp_tilt_excess(w, N, r, round_axis) ** 2 / (0.5 * pad_gap) ** 2
     return _utilisation(float(lhs), float(cap))
 
 

@@ -147,10 +147,12 @@ def segment_count(spec: MotionSpec, split: int = 0) -> int:
 
 
 def _payload_function(rm, kin, pl: Payload) -> ca.Function:
-    """``Function('payload', [q], [ellipsoid, tau_upper, tau_lower])``: the grasp limit
-    surface and the joint torque margins of the carried payload ``pl`` at configuration q
-    (DESIGN 3(a) and 3(d)). Built once per arm and payload (``Kinematics.function``): a
-    motion's numeric check evaluates it at every waypoint with one call."""
+    """``Function('payload', [q], [ellipsoid, tau_upper, tau_lower, tilt])``: the grasp
+    limit surface and the joint torque margins of the carried payload ``pl`` at
+    configuration q (DESIGN 3(a) and 3(d)). Built once per arm and payload
+    (``Kinematics.function``): a motion's numeric check evaluates it at every waypoint with
+    one call. Along a motion the pads' pressure alone holds the payload's tilting torque
+    (``grasp_margins`` without a tilt split: sufficient, and no variables per waypoint)."""
 
     def build(q):
         X_WT = kin.fk(rm.ee_frame)(q)
@@ -163,17 +165,19 @@ def _payload_function(rm, kin, pl: Payload) -> ca.Function:
                                part_radius=pl.round_radius)
         tq = mech.joint_torque_margins(kin.gravity(q), kin.jacobian(rm.ee_frame)(q), w_W,
                                        ca.DM(rm.tau_max))
-        return ca.Function("payload", [q], [m["ellipsoid"], tq["tau_upper"], tq["tau_lower"]],
-                           ["q"], ["ellipsoid", "tau_upper", "tau_lower"])
+        return ca.Function("payload", [q], [m["ellipsoid"], tq["tau_upper"], tq["tau_lower"],
+                                            m["tilt"]],
+                           ["q"], ["ellipsoid", "tau_upper", "tau_lower", "tilt"])
 
     return kin.function(("payload", rm.ee_frame, pl), build)
 
 
 def _payload_terms(ws, m_i, t, rm, kin, qv, pl: Payload):
     """Grasp limit surface and joint torques of the carried payload at one waypoint."""
-    ellipsoid, upper, lower = _payload_function(rm, kin, pl)(qv)
+    ellipsoid, upper, lower, tilt = _payload_function(rm, kin, pl)(qv)
     mu = pl.mu * (1.0 - pl.margin)
     ws.ineq(f"m{m_i}/t{t}/payload_ellipsoid", ellipsoid, m_i, scale=(2 * mu * pl.grip_N) ** 2)
+    ws.ineq(f"m{m_i}/t{t}/payload_tilt", tilt, m_i, scale=(2 * pl.pad_radius * pl.grip_N) ** 2)
     ws.ineq(f"m{m_i}/t{t}/torque_upper", upper, m_i, scale=ca.DM(rm.tau_max))
     ws.ineq(f"m{m_i}/t{t}/torque_lower", lower, m_i, scale=ca.DM(rm.tau_max))
 

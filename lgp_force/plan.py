@@ -11,7 +11,8 @@ import pinocchio as pin
 
 PLAN_FORMAT = "lgp-force/plan@2"
 #: substrings of the wrench-stability terms the summary lists (tightest first)
-PHYSICAL_TERMS = ("ellipsoid", "friction", "cop", "torque", "unilateral", "corner", "tipping")
+PHYSICAL_TERMS = ("ellipsoid", "tilt", "friction", "cop", "torque", "unilateral", "corner",
+                  "tipping")
 
 
 class Status(StrEnum):

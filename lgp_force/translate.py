@@ -711,6 +711,7 @@ class KeyframeTranslator:
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])
         joint = chain.grasp_joint(self.friction(ws), gr, spec, robot, oname, X_WT,
                                   N, f"{name}/payload")
+        joint = replace(joint, model=replace(joint.model, couple=False))  # as along motions
         if self.chance is not None:
             # a robust plan drives the friction it needs down to where the payload's
             # grasp is at its limit at the keyframes; the motions between them (checked

@@ -13,7 +13,10 @@ beam gives ``R_0 = 30.2/2 - 2.55/0.4 = 8.725 N`` (x = -0.2 end), ``R_L = 21.475 
 corner normal forces (4.3625, 4.3625, 10.7375, 10.7375) N.
 
 One Panda ("right", at (0, -0.3, 0) on its pedestal) stands at a home configuration clear
-of everything in both states; there are no motions, so only the chain can fail.
+of everything in both states; there are no motions, so only the chain can fail. The
+keyframe lists the beam (``beam/body``) and the weight (``weight/body``, a steel cylinder
+of radius 0.035 m standing where its support link is) as bodies: a support link names
+bodies whose surfaces meet at its frame.
 """
 
 from __future__ import annotations
@@ -77,13 +80,24 @@ def beam_chain(x_load: float = 0.1, tau: float = 0.0, mu: float = 0.5) -> dict:
                         "com_W": (P_FOOT + [0.0, 0.0, 0.01]).tolist()}]}
 
 
+WEIGHT_R, WEIGHT_H = 0.035, 0.086  # [m] the weight's cylinder (2.6 kg of steel)
+
+
 def beam_plan(chains: list[dict] | None = None, friction: dict | None = None) -> dict:
     """A solved plan@2 with one action ``press`` whose keyframe lists ``chains``."""
     bodies = [_box("table", (0.7, 1.2, 0.04), (0.55, 0.0, -0.02), "wood"),
               _box("pedestal_right", (0.24, 0.24, 0.70), (0.0, -0.30, -0.35), "steel")]
+    chains = chains if chains is not None else [beam_chain()]
+    on_beam = [{**_box("beam/body", (L, W, 0.02), P_FOOT + [0.0, 0.0, 0.01], "wood"),
+                "object": "beam"}]
+    for ln in (ln for ch in chains for ln in ch["links"] if ln["between"][0] == "weight"):
+        on_beam.append({"name": "weight/body", "object": "weight", "shape": "cylinder",
+                        "dims": [WEIGHT_R, WEIGHT_H], "material": "steel",
+                        "X_W": pose(np.asarray(ln["X_W"][:3]) + [0.0, 0.0, WEIGHT_H / 2])})
+        break
     kf = {"q": {"right": list(Q_HOME)}, "gripper_opening": {"right": 0.08},
-          "bodies": copy.deepcopy(bodies), "contacts": [], "contact_geometry": [],
-          "chains": copy.deepcopy(chains if chains is not None else [beam_chain()]),
+          "bodies": copy.deepcopy(bodies) + on_beam, "contacts": [], "contact_geometry": [],
+          "chains": copy.deepcopy(chains),
           "carried": {}, "ee_wrench_W": {}, "joint_torques": {}, "terms": []}
     plan = {
         "format": "lgp-force/plan@2", "status": "solved", "reason": "", "domain": "test",
@@ -92,7 +106,7 @@ def beam_plan(chains: list[dict] | None = None, friction: dict | None = None) ->
                               "X_W_base": pose((0.0, -0.30, 0.0)),
                               "ee_frame": "panda_hand_tcp", "pedestal": "pedestal_right"}]},
         "initial": {"q": {"right": list(Q_HOME)}, "gripper_opening": {"right": 0.08},
-                    "bodies": copy.deepcopy(bodies)},
+                    "bodies": copy.deepcopy(bodies) + copy.deepcopy(on_beam)},
         "actions": [{"name": "press", "args": ["weight", "beam"], "robot": None,
                      "contact": None, "fixture": "table", "forces": {}, "keyframe": kf}],
         "motions": [], "execution_time_s": 0.0,

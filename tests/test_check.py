@@ -468,7 +468,14 @@ def test_grasp_utilisation_closed_form():
     assert check.grasp_utilisation(np.array([10.0, 99, 0, 0, 0, 0]), **kw) == pytest.approx(1.0)
     assert check.grasp_utilisation(np.array([0, 0, 0, 0, 0.06, 0]), **kw) == pytest.approx(1.0)
     w = np.array([0, 0, 0, 0, 0, 0.3])
-    assert check.grasp_utilisation(w, **kw) == 0.0
+    # a flat part tilted about the approach axis (DESIGN 3(a) revised, issue 25): the pads'
+    # pressure holds 2 N r = 2 x 10 x 0.01 = 0.2 N m without friction (this assertion was
+    # "0.3 N m at utilisation 0", the unlimited tilt of the first model); the 0.1 N m rest
+    # is a friction couple across the pads' gap w, at most 2 mu N (w/2) = 0.1 N m at w =
+    # 0.02 m (utilisation 1), and nothing without a gap
+    assert check.grasp_utilisation(np.array([0, 0, 0, 0, 0, 0.2]), **kw) == 0.0
+    assert check.grasp_utilisation(w, **kw) == math.inf
+    assert check.grasp_utilisation(w, **kw, pad_gap=0.02) == pytest.approx(1.0)
     assert check.grasp_utilisation(w, **kw, round_axis="z", round_radius=0.03) == \
         pytest.approx(1.0)
 

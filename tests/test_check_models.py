@@ -219,6 +219,9 @@ def test_check_plan_reports_cone_hull_failures(panda):
     plan = beam_plan()
     weight = plan["actions"][0]["keyframe"]["chains"][0]["links"][1]
     weight["X_W"][0] += 0.05
+    for state in (plan["initial"], plan["actions"][0]["keyframe"]):  # the weight with it:
+        body = next(b for b in state["bodies"] if b["object"] == "weight")  # its support
+        body["X_W"][0] += 0.05  # stays where the two touch
     v = _chain_violations(plan, panda)
     assert len(v) == 1 and "beam is not in equilibrium" in v[0], v
 

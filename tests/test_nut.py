@@ -4,6 +4,7 @@ calculations), and every plan through the independent checker."""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -123,11 +124,19 @@ def test_every_weight_holds_nominally_and_heavier_holds_more():
     p = nut.problem("fixturing", without=("second_arm",))
     caps = [check_action(p, "tool", FixtureState("table", loads=(w,))).capacity
             for w in nut.scene.WEIGHTS]
-    assert all(c > 1.2 for c in caps) and caps == sorted(caps), caps
-    # lower bound by hand (the two end reactions' couple alone, weight at x_B = 0.05)
+    # heavier holds more, until the spanner's grasp binds (issue 25, its tilt limit): at
+    # 70 N the pads' pressure holds 2 N r = 1.12 N m and their friction couple across the
+    # 0.02 m handle (w/2) sqrt((2 mu N)^2 - (m_s g)^2) = 0.01 sqrt(84^2 - 1.962^2) =
+    # 0.8398 N m: 1.9598 N m, which the medium and the heavy weight's beam both exceed
+    spanner_cap = 2 * 70 * 0.008 + 0.01 * math.sqrt(84.0 ** 2 - (0.2 * 9.81) ** 2)
+    assert all(c > 1.2 for c in caps) and caps[0] < caps[1], caps
+    assert caps[1] == pytest.approx(spanner_cap, rel=1e-6), caps
+    assert caps[2] == pytest.approx(spanner_cap, rel=1e-6), caps
+    # lower bound by hand (the two end reactions' couple alone, weight at x_B = 0.05; the
+    # action holds the smaller of that and the spanner's grasp)
     for w, c in zip(nut.scene.WEIGHTS, caps, strict=True):
         R0 = 0.5 * 9.81 * 0.7 + 9.81 * nut.scene.WEIGHTS[w] * 0.375
-        assert c >= 0.3 * R0 * 0.40 - 1e-6
+        assert c >= min(0.3 * R0 * 0.40, spanner_cap) - 1e-6
 
 
 def test_the_fingers_slip_on_a_tight_nut(tmp_path):

@@ -174,9 +174,10 @@ def test_success_bound_matches_a_scan_of_placements(monkeypatch):
     weight's place a variable) against an independent route: the weight fixed at each of
     41 places along the part of its region clear of the spanner (``placement.clear_place``,
     tested in ``test_placement.py``; for these fixed places it is switched off), the
-    capacity at the nominal friction (``check_action``), the beam's needed friction
-    mu0 tau / capacity (the table hull binds, so the capacity is linear in mu) and its
-    survival. The bisection's bound is an upper bound on the best place's probability,
+    capacity at half the nominal friction (``check_action``), the beam's needed friction
+    mu tau / capacity (the table hull binds there -- asserted --, so the capacity is
+    linear in mu; at the nominal friction the spanner's grasp binds the heavier weights,
+    issue 25) and its survival. The bisection's bound is an upper bound on the best place's probability,
     within its resolution (0.5 % of 1 - P)."""
     from dataclasses import replace
 
@@ -190,6 +191,9 @@ def test_success_bound_matches_a_scan_of_placements(monkeypatch):
     p0 = nut.problem("fixturing", without=("second_arm",))
     params = p0.scene.params
     bt = params.friction("beam", "table")
+    mu_half = 0.5 * params["friction.beam.table"]
+    p_half = nut.problem("fixturing", without=("second_arm",),
+                         overrides={"friction.beam.table": mu_half})
     region = p0.scene.regions[0]
     task = p0.data.task_for("twist_nut_tool")
     for w in ("weight_light", "weight_medium", "weight_heavy"):
@@ -202,10 +206,10 @@ def test_success_bound_matches_a_scan_of_placements(monkeypatch):
                       lambda problem, task, fixture, load, r: ClearPlace(r.lo, r.hi, ""))
             for x in np.linspace(lo, region.hi[0], 41):
                 r = replace(region, lo=(float(x), 0.0), hi=(float(x), 0.0))
-                prob = replace(p0, scene=replace(p0.scene, regions=(r,)))
+                prob = replace(p_half, scene=replace(p_half.scene, regions=(r,)))
                 res = relaxation.check_action(prob, "tool", FixtureState("table", loads=(w,)))
-                best = max(best, bt.survival(params["friction.beam.table"] *
-                                             params["task.torque"] / res.capacity))
+                assert "table" in res.binding_term, res.binding_term
+                best = max(best, bt.survival(mu_half * params["task.torque"] / res.capacity))
         assert b.pairs == {"friction.beam.table"}
         assert best <= b.p_max <= 1.0 - 0.99 * (1.0 - best), (w, best, b.p_max)
 

@@ -174,11 +174,19 @@ class SkeletonProgram:
         aux_sym = ca.vertcat(*aux) if aux else None
         self.uses_aux = [aux_sym is not None and bool(ca.depends_on(e, aux_sym))
                          for e in ws.g]
+        # the grasps' tilt splits, set to their closed form (``chain.GraspModel``: the
+        # pads' pressure part of the tilt, the tilt projected onto |p| <= 2 r N) before the
+        # QP decides the rest, and again after it
+        splits = ws.cache.get("tilt_split", [])
+        self.split_names = [n for n, _ in splits]
+        self.eval_split = ca.Function("tilt_split", [X, P], [ca.vertcat(
+            *(e for _, e in splits))]) if splits else None
         # the force variables completed by the QP: neither kinematic, nor offsets,
-        # standoffs, grips or stage parameters; per keyframe, those its terms use
+        # standoffs, grips, stage parameters or tilt splits; per keyframe, those its
+        # terms use
         sampled = ("q_", "h_", "standoff_")
         comp = [n for n in ws.x_names if not n.startswith(sampled)
-                and ws.x_roles.get(n) not in ("grip", "stage")]
+                and ws.x_roles.get(n) not in ("grip", "stage") and n not in self.split_names]
         cols = np.concatenate([np.arange(self.slices[n].start, self.slices[n].stop)
                                for n in comp]) if comp else np.zeros(0, int)
         sym = {n: v for n, v in zip(ws.x_names, ws.x, strict=True)}
@@ -336,8 +344,7 @@ class SkeletonProgram:
                 sl = self.slices[name]
                 x[sl] = rng.uniform(self.lbx[sl], self.ubx[sl])
         t0 = stats.timed("streams", t0)
-        if len(self.comp_of[k]):
-            x = self._complete(k, x)
+        x = self._complete(k, x) if len(self.comp_of[k]) else self._splits(x)
         t0 = stats.timed("force_qp", t0)
         # -- tests at the keyframe: geometry, both chains, payload, torques
         failed = self._failed(x, k, aux=False)
@@ -430,18 +437,36 @@ class SkeletonProgram:
         self.set_var(x, sn, s)
         return q
 
+    def _splits(self, x: np.ndarray) -> np.ndarray:
+        """``x`` with every grasp's tilt split at its closed form (a holding grasp's wrench
+        depends on the QP's support force, so this follows each QP)."""
+        if self.eval_split is None:
+            return x
+        x = x.copy()
+        v = np.array(self.eval_split(x, self.p)).ravel()
+        i = 0
+        for name in self.split_names:
+            sl = self.slices[name]
+            n = sl.stop - sl.start
+            self.set_var(x, name, v[i:i + n])
+            i += n
+        return x
+
     def _complete(self, k: int, x: np.ndarray, iters: int = 3) -> np.ndarray:
         """The force variables of keyframe k that the QP decides (module docstring):
         ``max t`` s.t. the linearised equalities hold and every linearised inequality's
-        normalised margin >= t, within their bounds (proxsuite, dense)."""
+        normalised margin >= t, within their bounds (proxsuite, dense); the grasps' tilt
+        splits at their closed form before each linearisation and after the last."""
         cols = self.comp_cols[self.comp_of[k]]
         rows = self.comp_rows[k]
+        x = self._splits(x)
         if not len(rows):
             return x
         eq = self.eq_row[rows]
         n = len(cols)
         lb, ub = self.lbx[cols], self.ubx[cols]
         for _ in range(iters):
+            x = self._splits(x)
             g, s = (np.array(v).ravel() for v in self.eval_g(x, self.p))
             g, s = g[rows], np.abs(s[rows]) + 1e-9
             if np.all(np.abs(g[eq]) < 0.1 * FEAS_TOL) and np.all(g[~eq] / s[~eq] >= 0.0) \
@@ -470,7 +495,7 @@ class SkeletonProgram:
                 return x
             x = x.copy()
             x[cols] = np.clip(v, lb, ub)
-        return x
+        return self._splits(x)
 
 
 def _term_family(name: str) -> str:
