@@ -9,6 +9,8 @@
     lgp-force params bottle
     lgp-force replay PLAN.json [--html PATH] [--open]
     lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]
+    lgp-force simulate PLAN.json [--trials N] [--seed S] [--friction sampled|nominal]
+              [--set friction.A.B=V ...] [--json OUT] [--html OUT]
 
 Exit codes: 0 solved, 1 no feasible plan (infeasible / timeout), 2 bad input (one line
 naming the offending value). Every input -- option ranges, output paths (their directory
@@ -305,9 +307,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--html", metavar="PATH")
     r.add_argument("--open", action="store_true")
     r.set_defaults(fn=cmd_replay)
-    from lgp_force import check
+    from lgp_force import check, sim
 
     check.add_parser(sub)
+    sim.add_parser(sub)  # lgp-force simulate (MuJoCo, the optional extra [sim])
     return ap
 
 

@@ -101,7 +101,7 @@ class MonteCarloReport:
 # --------------------------------------------------------------------------- input
 
 
-def _friction_map(plan: dict) -> dict[str, tuple[str, tuple[float, ...]]]:
+def friction_map(plan: dict) -> dict[str, tuple[str, tuple[float, ...]]]:
     """The plan's ``"friction"`` map, validated: ``{"a.b": (dist, params)}``."""
     fm = plan.get("friction")
     if not isinstance(fm, Mapping):
@@ -159,7 +159,9 @@ def chain_terms(plan: dict) -> list[tuple[str, LinkTerm]]:
     return out
 
 
-def _sample(dist: str, prm: tuple[float, ...], rng: np.random.Generator, n: int) -> np.ndarray:
+def sample_friction(dist: str, prm: tuple[float, ...], rng: np.random.Generator, n: int
+                    ) -> np.ndarray:
+    """n draws of a friction coefficient (module docstring: normal truncated at 0)."""
     if dist == "fixed" or (dist == "normal" and prm[1] == 0.0):
         return np.full(n, prm[0])
     if dist == "uniform":
@@ -186,7 +188,7 @@ def monte_carlo(plan: dict, n: int = MC_SAMPLES, seed: int | None = 0) -> MonteC
     n = int(n)
     if n < 1:
         raise ValueError(f"n = {n} samples: need at least 1")
-    friction = _friction_map(plan)
+    friction = friction_map(plan)
     terms = chain_terms(plan)
     failed = tuple(f"{where}: {t.message}" for where, t in terms
                    if t.mu_power == 0 and not t.ok)
@@ -206,7 +208,7 @@ def monte_carlo(plan: dict, n: int = MC_SAMPLES, seed: int | None = 0) -> MonteC
     for key in sorted(need):
         mu_needed, binding, count = need[key]
         dist, prm = friction[key]
-        held = _sample(dist, prm, rng, n) >= mu_needed
+        held = sample_friction(dist, prm, rng, n) >= mu_needed
         ok &= held
         pairs.append(PairNeed(key, _shown(dist, prm), mu_needed, binding, float(held.mean()),
                               count))

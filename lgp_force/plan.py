@@ -159,6 +159,32 @@ def _fmt(v: float, digits: int = 3) -> str:
     return f"{v:+.{digits}f}"
 
 
+def execution_json(problem) -> dict:
+    """What executing the plan in a physics simulation needs beyond the bodies' shapes and
+    poses (``lgp_force.sim``; docs/plan_format.md, ``scene``): every movable's mass [kg],
+    centre of mass and parts in its frame O, base material and footprint; every vise's
+    jaws and clamping force [N]; the hands' pads (radius [m], material, grip bounds
+    [N])."""
+    scene, gr = problem.scene, problem.data.gripper
+    objects = [{"name": m.name, "mass": float(m.mass), "com_O": [float(v) for v in m.com_O],
+                "material": m.base_material,
+                "footprint": {"kind": m.footprint.kind,
+                              "dims": [float(v) for v in m.footprint.dims]},
+                "parts": {p.name: pose7(p.X_OP) for p in m.parts}} for m in scene.movables]
+    vises = [{"name": v.name, "force": float(v.jaw_force), "material": v.jaw_material,
+              "jaws": [p.name for p in v.closed_parts]} for v in scene.vises]
+    return {"objects": objects, "vises": vises,
+            "gripper": {"pad_radius": float(gr.pad_radius), "pad_material": gr.pad_material,
+                        "grip_min": float(gr.grip_min), "grip_max": float(gr.grip_max)}}
+
+
+def mechanism_json(task) -> dict | None:
+    """A forceful action's task as a mechanism (``tasks.TaskMechanism``), or None."""
+    if task.mechanism is None:
+        return None
+    return task.mechanism.to_json(follows=task.follows)
+
+
 def pose7(X: pin.SE3) -> list[float]:
     """``[x, y, z, qx, qy, qz, qw]`` (Pinocchio's SE3ToXYZQUAT)."""
     return [float(v) for v in pin.SE3ToXYZQUAT(X)]

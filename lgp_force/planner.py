@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from lgp_force.carry import carry_time_scale
 from lgp_force.chain import FixtureState
 from lgp_force.ik import best_ik
 from lgp_force.kinematics import GRAVITY_W, SymbolicKinematics
@@ -36,7 +37,15 @@ from lgp_force.motion import (
 )
 from lgp_force.nlp import FEASIBLE_ABS, NLPWorkspace, PairScreen, SolveOptions, compile_nlp
 from lgp_force.params import friction_table_json
-from lgp_force.plan import PLAN_FORMAT, Plan, Status, Tried, pose7
+from lgp_force.plan import (
+    PLAN_FORMAT,
+    Plan,
+    Status,
+    Tried,
+    execution_json,
+    mechanism_json,
+    pose7,
+)
 from lgp_force.relaxation import (
     SUCCESS_BISECTIONS,
     check_action,
@@ -888,6 +897,8 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
             entry["band"] = {"param": rec.band[0], "unit": rec.band[1],
                              "verified": full_band.get(rec.index),
                              "statics": band.get(rec.index)}
+        if rec.task_wrench_W is not None:  # the task as a mechanism (lgp_force.sim)
+            entry["task"] = mechanism_json(problem.data.task_for(a.schema_name))
         actions.append(entry)
     scene = problem.scene
     initial = {
@@ -898,7 +909,7 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
     return {
         "scene": {"robots": [{"name": r.name, "model": "panda", "X_W_base": pose7(r.X_W_base),
                               "ee_frame": ctx.robots[r.name].ee_frame, "pedestal": r.pedestal}
-                             for r in scene.robots]},
+                             for r in scene.robots], **execution_json(problem)},
         "initial": initial,
         "actions": actions,
         "motions": motions,
@@ -1066,6 +1077,8 @@ def motions_json(ctx, specs, paths) -> list[dict]:
     for s, path in zip(specs, paths, strict=True):
         rm = ctx.robots[s.robot]
         t = polyline_times(path, rm.v_max, rm.a_max)
+        if s.payload is not None:  # slowed so that the grasp holds the carry's inertia too
+            t = t * carry_time_scale(rm, path, t, s.payload)
         out.append({"robot": s.robot, "after_action": s.after_action, "phase": s.phase,
                     "q": path.tolist(), "t": t.tolist(), "duration_s": float(t[-1]),
                     "gripper_opening": s.opening, "carried": s.carried, "touch": s.touch,

@@ -171,6 +171,44 @@ class WrenchStage:
         return float(np.linalg.norm(self.w0))
 
 
+class MechanismJoint(StrEnum):
+    """How a task's part yields (``TaskMechanism``)."""
+
+    HINGE = "hinge"  # turns about the axis (a cap, a nut)
+    SLIDE = "slide"  # moves along it (a blade's cut)
+
+
+@dataclass(frozen=True)
+class TaskMechanism:
+    """The task as a mechanism, for executing a plan in a physics simulation
+    (``lgp_force.sim``; the planner does not use it): the part ``part`` (a body of the
+    task's object; None: a cut, a sliver of the object under the tool's contact that the
+    simulation makes) moves relative to the object by a ``joint`` along / about
+    ``axis_F`` (unit, in the task frame F), and the task is done when it has moved
+    ``travel`` [rad | m] in that direction. It moves only against ``resist`` [N m | N]
+    (a Coulomb resistance: the generalised force along the axis must exceed it -- the
+    stage's torque or least force) and, with ``gate`` = (force [N], unit axis in F), only
+    while pushed along that axis with at least that force (a childproof cap's push).
+    ``driven_by``: "keyframe" -- the effector moves it at its keyframe; "motion" -- the
+    plan's motion into the keyframe moves it (a continued contact, the blade drawn
+    through the cut), the part being the one of the task it ``follows``."""
+
+    joint: MechanismJoint
+    axis_F: tuple[float, float, float]
+    travel: float
+    resist: float
+    part: str | None = None
+    gate: tuple[float, tuple[float, float, float]] | None = None
+    driven_by: str = "keyframe"
+
+    def to_json(self, follows: str | None = None) -> dict:
+        return {"joint": self.joint.value, "axis_F": list(self.axis_F), "travel": self.travel,
+                "resist": self.resist, "part": self.part,
+                "gate": None if self.gate is None else {"force": self.gate[0],
+                                                        "axis_F": list(self.gate[1])},
+                "driven_by": self.driven_by, "follows": follows}
+
+
 @dataclass(frozen=True)
 class ForcefulTask:
     """A forceful action's task: ``stage`` applied to ``obj`` at its frame ``frame`` (z out
@@ -207,6 +245,8 @@ class ForcefulTask:
     #: False: the effector stays in contact for the action that follows this one (no
     #: retreat pose after it)
     retreat: bool = True
+    #: the task as a mechanism (what a simulation of the plan executes); None: none
+    mechanism: TaskMechanism | None = None
 
 
 @dataclass(frozen=True)

@@ -43,3 +43,31 @@ def polyline_times(path: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -> np
     dts = [segment_time(b - a, v_max, a_max) for a, b in zip(path[:-1], path[1:], strict=True)]
     return np.concatenate([[0.0], np.cumsum(dts)])
 
+
+
+def segment_profile(dq: np.ndarray, v_max: np.ndarray, a_max: np.ndarray, T: float):
+    """``s(tau), ds/dtau`` on [0, T] of the rest-to-rest traversal of a straight segment
+    ``dq`` in time T: the trapezoid (or triangle) of its binding joint -- the joint whose
+    own minimum time ``segment_time`` is -- scaled to T (the executed profile of a timed
+    polyline: every joint follows it, each within its own limits)."""
+    d = np.abs(np.asarray(dq, float))
+    v = np.asarray(v_max, float)
+    a = np.asarray(a_max, float)
+    if T <= 0.0 or not np.any(d > 0):
+        return lambda tau: (1.0, 0.0)
+    tri = d <= v * v / a
+    Tj = np.where(tri, 2.0 * np.sqrt(d / a), d / v + v / a)
+    j = int(np.argmax(Tj))
+    ta = T * (0.5 if tri[j] else (v[j] / a[j]) / Tj[j])  # the accelerating share of T
+    peak = 1.0 / (T - ta)  # ds/dtau while coasting: the trapezoid's area is 1
+
+    def profile(tau: float) -> tuple[float, float]:
+        tau = min(max(tau, 0.0), T)
+        if tau < ta:
+            return 0.5 * peak * tau ** 2 / ta, peak * tau / ta
+        if tau > T - ta:
+            r = T - tau
+            return 1.0 - 0.5 * peak * r ** 2 / ta, peak * r / ta
+        return 0.5 * peak * ta + peak * (tau - ta), peak
+
+    return profile

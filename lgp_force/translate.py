@@ -705,7 +705,10 @@ class KeyframeTranslator:
         obj = P.scene.movable(oname)
         gr = P.data.gripper
         spec = spec or P.data.grasps[oname]
-        N = grip if grip is not None else grip_var(ws, gr, robot, k)
+        # a carried object is held at the hand's full grip: the payload terms are
+        # quasi-static, and the carry's accelerations need the room (issue 25: at the
+        # NLP's 54 N of 70 the 4.4 kg weight kept 5 % and slipped in simulation)
+        N = grip if grip is not None else ca.SX(gr.grip_max)
         p_com = X_WO[0] + X_WO[1] @ ca.DM(obj.com_O)
         w_support_W = ca.vertcat(ca.DM(obj.mass * -GRAVITY_W), ca.DM.zeros(3))
         w_T_W = move_wrench(w_support_W, p_com, X_WT[0])

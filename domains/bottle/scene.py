@@ -36,6 +36,8 @@ from lgp_force.tasks import (
     GraspSpec,
     GripperSpec,
     HandPatch,
+    MechanismJoint,
+    TaskMechanism,
     ToolSpec,
     WrenchStage,
 )
@@ -101,6 +103,7 @@ VISE_XY = (0.62, 0.30)
 PUSHER_XY = (0.30, 0.0)
 PEDESTAL_SIZE = (0.24, 0.24, 0.70)
 PUSHER_ROD = 0.14  # [m] length of the pusher's rod above its 0.01 m tip
+CAP_TURN = 30.0  # [deg] the cap's turn that opens it (the task's mechanism)
 
 
 def _tr(x, y, z, yaw=0.0) -> pin.SE3:
@@ -220,8 +223,13 @@ def push_twist_task(P: ParamTable) -> ForcefulTask:
                         basis=((0.0, 0.0, -1.0, 0.0, 0.0, 0.0),), params=("push",),
                         bounds=((P["task.push_min"], P["task.push_max"]),), units=("N",),
                         band="push")
+    # the cap turns open (about +z_F) against the twist, only while pushed down with at
+    # least the least push (the childproof lugs); 30 degrees opens it
+    cap = TaskMechanism(MechanismJoint.HINGE, (0.0, 0.0, 1.0), float(np.radians(CAP_TURN)),
+                        P["task.twist"], "bottle/cap",
+                        gate=(P["task.push_min"], (0.0, 0.0, -1.0)))
     return ForcefulTask("bottle", "cap_top", stage, P["radius.cap"], "cap", cap_grasp,
-                        "bottle/cap", "twist")
+                        "bottle/cap", "twist", mechanism=cap)
 
 
 def grasps(P: ParamTable) -> dict[str, GraspSpec]:

@@ -81,6 +81,8 @@ from lgp_force.tasks import (
     GraspKind,
     GraspSpec,
     GripperSpec,
+    MechanismJoint,
+    TaskMechanism,
     ToolSpec,
     WrenchStage,
 )
@@ -97,6 +99,7 @@ EDGE_X = 0.06  # the edge frame (where the blade presses) from the heel [m]
 #: straight line) to 0.07 m: the edge point in the cut moves to 0.11-0.13 m (tip: 0.14)
 STROKE = (-0.07, -0.05)
 CUT_RANGE = (-0.07, 0.03)  # the cut's position along the vegetable x_O [m]
+CUT_DEPTH = 0.003  # [m] how far the press sinks the blade into the cut (its mechanism)
 GRIP_Z = 0.027  # a hand grasping a vegetable: TCP height above its base [m]
 BLOCKER = (0.05, 0.04, 0.08)  # length (along x_O = world y in the vise), width, height [m]
 #: the cutting board on its stand (top 0.12 m: a hand gripping the knife from the side
@@ -312,10 +315,17 @@ def cut_tasks(P: ParamTable, kind: str) -> dict[str, ForcefulTask]:
     common = dict(obj=kind, frame="top", face_radius=W / 2, face_material="vegetable",
                   grasp=None, face_part=f"{kind}/body", offset_range=CUT_RANGE,
                   offset_axis=offset, aligned=True)
+    # the cut yields to a press of at least task.press (the blade sinks CUT_DEPTH into it)
+    # and then to the slice's force along the edge, drawn across the vegetable's width W
+    # (the least stroke, 0.05 m, exceeds it)
+    sink = TaskMechanism(MechanismJoint.SLIDE, (0.0, 0.0, -1.0), CUT_DEPTH, lo)
+    draw = TaskMechanism(MechanismJoint.SLIDE, (-1.0, 0.0, 0.0), W,
+                         P[f"task.slice.{kind}"], driven_by="motion")
     return {
         "press": ForcefulTask(stage=press, what="press force", required_unit="N",
-                              tool_contact=ContactModel.PATCH, retreat=False, **common),
+                              tool_contact=ContactModel.PATCH, retreat=False, mechanism=sink,
+                              **common),
         "slice": ForcefulTask(stage=slice_, what="slice force", required_unit="N",
                               tool_contact=ContactModel.RIGID, follows="press", stroke=STROKE,
-                              **common),
+                              mechanism=draw, **common),
     }

@@ -62,6 +62,8 @@ from lgp_force.tasks import (
     GraspKind,
     GraspSpec,
     GripperSpec,
+    MechanismJoint,
+    TaskMechanism,
     ToolSpec,
     WrenchStage,
 )
@@ -81,6 +83,7 @@ BOLT_RADIUS, NUT_HEIGHT, NUT_ABOVE = 0.006, 0.02, 0.03  # [m]; NUT_ABOVE: nut ce
 SPANNER_T = 0.008  # spanner thickness [m]
 RACK_XY = (0.22, -0.06)  # the spanner's jaw centre on the rack
 RACK_HEIGHT = 0.04
+NUT_TURN = 30.0  # [deg] the nut's turn that tightens it (the task's mechanism)
 
 ROBOT_BASES = {"left": (0.0, 0.30), "right": (0.0, -0.30)}
 TABLE_SIZE = ((0.55, 0.0), (0.7, 1.2))
@@ -211,8 +214,11 @@ def tighten_task(P: ParamTable) -> ForcefulTask:
     # the pads (radius 0.008) on the 0.02 m nut: the TCP within +-0.002 of its centre
     nut_grasp = GraspSpec("beam", "nut", GraspKind.TOP, (-0.002, 0.002), R, "nut", "beam/nut")
     stage = WrenchStage("tighten", (0.0, 0.0, 0.0, 0.0, 0.0, -P["task.torque"]))
+    # the nut turns on the bolt (about -z_F: tightening) against the torque; 30 degrees
+    nut_turn = TaskMechanism(MechanismJoint.HINGE, (0.0, 0.0, -1.0),
+                             float(np.radians(NUT_TURN)), P["task.torque"], "beam/nut")
     return ForcefulTask("beam", "nut_top", stage, R, "nut", nut_grasp, "beam/nut",
-                        "tightening torque")
+                        "tightening torque", mechanism=nut_turn)
 
 
 def grasps(P: ParamTable) -> dict[str, GraspSpec]:

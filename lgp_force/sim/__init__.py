@@ -1,0 +1,276 @@
+"""Execute a plan in the MuJoCo physics simulator, with friction drawn from its distributions.
+
+    lgp-force simulate PLAN.json [--trials N] [--seed S] [--friction sampled|nominal]
+                                 [--set friction.A.B=V ...] [--json OUT] [--html OUT]
+
+``simulate(plan, ...)`` builds the model from the plan JSON alone and the Panda URDF
+(``lgp_force.sim.model``), runs ``trials`` executions (``lgp_force.sim.trial``), each with
+every material pair's friction drawn from the plan's ``friction`` map (``sampled``: one
+coefficient per pair per trial, pairs independent, the distributions of
+``docs/plan_format.md``; ``nominal``: the nominal values) and reports the success rate with
+its Wilson 95 % interval and the failures by their first cause. Trials that draw the same
+coefficients are the same simulation (nothing else is random): it runs once.
+``docs/simulation.md`` describes the model, the controllers and the criteria.
+
+MuJoCo is an optional dependency (``pip install -e ".[sim]"``); this package imports it,
+``lgp_force`` does not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from lgp_force.check import PlanFormatError, load_plan
+from lgp_force.montecarlo import friction_map, sample_friction
+
+#: the Wilson score interval's z for 95 %
+Z95 = 1.959963984540054
+
+
+class FrictionMode(StrEnum):
+    SAMPLED = "sampled"  # each trial draws every pair from its distribution
+    NOMINAL = "nominal"  # every trial at the nominal values
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """``trials``; ``seed`` of the friction draws; ``friction`` mode; ``overrides``:
+    ``{"a.b": value or distribution text}`` replacing pairs of the plan's map (a number
+    sets the nominal value and keeps the spread, as ``lgp-force solve --set``);
+    ``record``: keep the first trial's body poses for a replay."""
+
+    trials: int = 20
+    seed: int = 0
+    friction: FrictionMode = FrictionMode.SAMPLED
+    overrides: Mapping[str, str | float] = field(default_factory=dict)
+    record: bool = False
+
+
+@dataclass(frozen=True)
+class SimReport:
+    """The trials' outcome: ``successes`` of ``trials``, the Wilson 95 % interval,
+    failures by first cause, every trial (``results``), the friction map used, the
+    simulations actually run (distinct draws) and the wall time [s]."""
+
+    trials: int
+    successes: int
+    interval: tuple[float, float]
+    causes: dict[str, int]
+    results: tuple
+    friction: dict
+    simulations: int
+    seconds: float
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.trials if self.trials else 0.0
+
+    def summary(self) -> str:
+        lo, hi = self.interval
+        lines = [f"simulated {self.trials} trials ({self.simulations} distinct simulations, "
+                 f"{self.seconds:.1f} s): {self.successes} succeeded, rate {self.rate:.3f} "
+                 f"(Wilson 95 % interval {lo:.3f}-{hi:.3f})"]
+        for cause, n in sorted(self.causes.items(), key=lambda kv: -kv[1]):
+            first = next(r for r in self.results if r.failure is not None and
+                         r.failure.cause.value == cause)
+            lines.append(f"  {n} x {cause}  (e.g. {first.failure})")
+        return "\n".join(lines)
+
+    def to_json(self) -> dict:
+        return {"format": "lgp-force/simulation@1", "trials": self.trials,
+                "successes": self.successes, "rate": self.rate,
+                "wilson95": list(self.interval), "causes": self.causes,
+                "simulations": self.simulations, "seconds": self.seconds,
+                "friction": self.friction,
+                "results": [{"ok": r.ok, "cause": None if r.ok else r.failure.cause.value,
+                             "t": None if r.ok else r.failure.t,
+                             "detail": None if r.ok else r.failure.detail,
+                             "friction": r.friction,
+                             "travel": {str(k): v for k, v in r.travel.items()},
+                             "sim_time": r.sim_time} for r in self.results]}
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (successes of n)::
+
+        (p + z^2/2n -+ z sqrt(p (1 - p)/n + z^2/4n^2)) / (1 + z^2/n),  p = successes / n
+    """
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def _apply_overrides(fm: dict, overrides: Mapping[str, str | float]) -> dict:
+    """The plan's friction map with ``overrides`` (``"a.b"`` -> number or distribution
+    text) applied; an unknown pair or a bad value raises ``ValueError`` naming it."""
+    from lgp_force.params import FrictionSpec, ParameterError
+
+    out = {k: {"dist": d, "params": list(p)} for k, (d, p) in fm.items()}
+    for key, value in overrides.items():
+        pair = key.split(".")
+        if len(pair) != 2 or not all(pair):
+            raise ValueError(f"--set friction.{key}: a friction pair is friction.A.B")
+        known = key if key in out else f"{pair[1]}.{pair[0]}"
+        if known not in out:
+            raise ValueError(f"--set friction.{key}: the plan has no friction pair {key} "
+                             f"(its pairs: {', '.join(out) or 'none'})")
+        a, b = known.split(".")
+        try:
+            if isinstance(value, int | float) or _is_number(value):
+                spec = FrictionSpec.from_json(a, b, out[known]).with_nominal(float(value))
+            else:
+                spec = FrictionSpec.parse(a, b, str(value), key=f"friction.{key}")
+        except ParameterError as exc:
+            raise ValueError(f"--set friction.{key}={value}: {exc}") from None
+        out[known] = spec.to_json()
+    return out
+
+
+def _is_number(text) -> bool:
+    try:
+        float(text)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _nominal(dist: str, prm) -> float:
+    if dist == "uniform":
+        return 0.5 * (prm[0] + prm[1])
+    return float(prm[0])
+
+
+def simulate(plan: dict, *, options: SimOptions | None = None, progress=None) -> SimReport:
+    """Run ``options.trials`` simulated executions of the solved ``plan`` (module
+    docstring). ``progress(i, n)`` is called after each distinct simulation."""
+    from lgp_force.sim.model import build_model
+    from lgp_force.sim.trial import Trial, TrialResult
+
+    opts = options or SimOptions()
+    if int(opts.trials) < 1:
+        raise ValueError(f"trials = {opts.trials}: need at least 1")
+    if plan.get("status") != "solved":
+        raise PlanFormatError(f"the plan's status is {plan.get('status')!r}, not 'solved'")
+    t0 = time.perf_counter()
+    fm = _apply_overrides(friction_map(plan), opts.overrides)
+    rng = np.random.default_rng(opts.seed)
+    keys = sorted(fm)
+    n = int(opts.trials)
+    if opts.friction is FrictionMode.NOMINAL:
+        draws = np.array([[_nominal(fm[k]["dist"], fm[k]["params"]) for k in keys]] * n)
+    else:
+        draws = np.stack([sample_friction(fm[k]["dist"], tuple(fm[k]["params"]), rng, n)
+                          for k in keys], axis=1) if keys else np.zeros((n, 0))
+    sm = build_model(plan)
+    default = sm.params.incidental_friction
+    done: dict[tuple, TrialResult] = {}
+    results = []
+    for i in range(n):
+        key = tuple(np.round(draws[i], 12))
+        friction = dict(zip(keys, (float(v) for v in draws[i]), strict=True))
+        if key not in done:
+            sm.set_friction(friction, default)
+            res = Trial(sm, plan, record=opts.record and not done).run()
+            done[key] = res
+            if progress is not None:
+                progress(len(done), n)
+        r = done[key]
+        results.append(TrialResult(r.ok, r.failure, friction, r.travel, r.sim_time,
+                                   r.frames if i == 0 else []))
+    succ = sum(r.ok for r in results)
+    causes = Counter(r.failure.cause.value for r in results if not r.ok)
+    return SimReport(n, succ, wilson(succ, n), dict(causes), tuple(results), fm, len(done),
+                     time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------------------ CLI
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("simulate", help="execute a plan in MuJoCo with sampled "
+                                               "friction: success rate and failure causes")
+    p.add_argument("plan")
+    p.add_argument("--trials", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0, help="seed of the friction draws (>= 0)")
+    p.add_argument("--friction", choices=[m.value for m in FrictionMode], default="sampled")
+    p.add_argument("--set", action="append", default=[], metavar="friction.A.B=V")
+    p.add_argument("--json", metavar="OUT")
+    p.add_argument("--html", metavar="OUT", help="replay the first trial in meshcat (HTML)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(fn=run)
+    return p
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, str]:
+    """``friction.A.B=V`` items -> ``{"A.B": "V"}`` (``ValueError`` naming a bad one)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.startswith("friction.") or not value.strip():
+            raise ValueError(f"--set {item!r}: expected friction.A.B=VALUE")
+        out[key[len("friction."):]] = value.strip()
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """``lgp-force simulate``: exit 0 when the trials ran (whatever they show), 2 on bad
+    input (one line)."""
+    from lgp_force.cli import InputError, check_output_path
+
+    try:
+        if args.trials < 1:
+            raise InputError(f"--trials={args.trials} must be a positive integer")
+        if args.seed < 0:
+            raise InputError(f"--seed={args.seed} must be a non-negative integer")
+        check_output_path("--json", args.json)
+        check_output_path("--html", args.html)
+        overrides = parse_overrides(args.set)
+        plan = load_plan(args.plan)
+        if plan.get("status") != "solved":
+            raise PlanFormatError(f"{args.plan}: status {plan.get('status')!r}, not solved")
+    except (InputError, ValueError, PlanFormatError) as exc:
+        print(f"lgp-force: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        print("lgp-force: error: simulate needs MuJoCo: pip install -e \".[sim]\"",
+              file=sys.stderr)
+        return 2
+
+    def progress(i, n):
+        if not args.quiet:
+            print(f"  simulation {i} done ({n} trials)", file=sys.stderr)
+
+    try:
+        report = simulate(plan, options=SimOptions(
+            trials=args.trials, seed=args.seed, friction=FrictionMode(args.friction),
+            overrides=overrides, record=bool(args.html)), progress=progress)
+    except (ValueError, PlanFormatError) as exc:
+        print(f"lgp-force: error: {exc}", file=sys.stderr)
+        return 2
+    print(report.summary())
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report.to_json(), f, indent=1)
+    if args.html:
+        from lgp_force.sim.replay import write_html
+
+        write_html(plan, report.results[0], args.html)
+        print(f"replay of trial 0 written to {args.html}")
+    return 0
+
+
+__all__ = ["FrictionMode", "SimOptions", "SimReport", "add_parser", "simulate", "wilson"]
