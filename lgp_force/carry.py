@@ -77,19 +77,30 @@ def carry_time_scale(rm, path: np.ndarray, t: np.ndarray, payload) -> float:
     a[1:-1] = (v2 - v1) / (0.5 * (dt1 + dt2))[:, None]
     g_up = np.array([0.0, 0.0, 9.81])
 
+    # the wrench in the TCP frame, w_T = (R^T f, R^T (r x f)) with f = m (a / k^2 + g):
+    # linear in the acceleration part, so both parts are rotated once
+    r = p_com - p_T
+    Rt = np.transpose(R_T, (0, 2, 1))
+    axes = mech.tilt_axes(payload.round_axis)
+    c, rp = payload.c, payload.pad_radius
+    mu, N = payload.mu * U_MAX, payload.grip_N * U_MAX
+
+    def wrench(f):
+        return np.concatenate([np.einsum("nij,nj->ni", Rt, f),
+                               np.einsum("nij,nj->ni", Rt, np.cross(r, f))], axis=1)
+
+    w_a, w_g = wrench(payload.mass * a), wrench(payload.mass * np.broadcast_to(g_up, a.shape))
+
     def holds(k: float) -> bool:
-        f = payload.mass * (a / k ** 2 + g_up)
-        for i in range(len(f)):
-            w_W = np.r_[f[i], np.cross(p_com[i] - p_T[i], f[i])]
-            R = R_T[i]
-            w_T = np.r_[R.T @ w_W[:3], R.T @ w_W[3:]]
-            m = mech.grasp_margins(w_T, U_MAX * payload.grip_N, mu=payload.mu * U_MAX,
-                                   r=payload.pad_radius, c=payload.c,
-                                   round_axis=payload.round_axis,
-                                   part_radius=payload.round_radius)
-            if m["ellipsoid"] < 0.0 or m["tilt"] < 0.0:
-                return False
-        return True
+        """The grasp limit surface (``mechanics.grasp_margins``, the pressure carrying
+        the tilt) at every sample, at stretch k."""
+        w = w_g + w_a / k ** 2
+        lhs = w[:, 0] ** 2 + w[:, 2] ** 2 + w[:, 4] ** 2 / (c * rp) ** 2
+        if payload.round_axis is not None:
+            lhs = lhs + w[:, 3 if payload.round_axis == "x" else 5] ** 2 / \
+                payload.round_radius ** 2
+        tilt = np.sum(w[:, list(axes)] ** 2, axis=1)
+        return bool(np.all(lhs <= (2 * mu * N) ** 2) and np.all(tilt <= (2 * N * rp) ** 2))
 
     if holds(1.0):
         return 1.0

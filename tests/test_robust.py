@@ -176,9 +176,9 @@ def test_success_bound_matches_a_scan_of_placements(monkeypatch):
     tested in ``test_placement.py``; for these fixed places it is switched off), the
     capacity at half the nominal friction (``check_action``), the beam's needed friction
     mu tau / capacity (the table hull binds there -- asserted --, so the capacity is
-    linear in mu; at the nominal friction the spanner's grasp binds the heavier weights,
-    issue 25) and its survival. The bisection's bound is an upper bound on the best place's probability,
-    within its resolution (0.5 % of 1 - P)."""
+    linear in mu; at the nominal friction the spanner's grasp binds the heavier
+    weights, issue 25) and its survival. The bisection's bound is an upper bound on the
+    best place's probability, within its resolution (0.5 % of 1 - P)."""
     from dataclasses import replace
 
     import numpy as np

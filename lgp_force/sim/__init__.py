@@ -154,13 +154,23 @@ def _nominal(dist: str, prm) -> float:
     return float(prm[0])
 
 
-def simulate(plan: dict, *, options: SimOptions | None = None, progress=None) -> SimReport:
-    """Run ``options.trials`` simulated executions of the solved ``plan`` (module
-    docstring). ``progress(i, n)`` is called after each distinct simulation."""
+def simulate(plan, *, options: SimOptions | None = None, progress=None, **kw) -> SimReport:
+    """Run ``options.trials`` simulated executions of the solved ``plan`` (a plan dict, or
+    a ``Plan``; module docstring). The options as a ``SimOptions``, or as its fields by
+    keyword (``simulate(plan, trials=50, friction="nominal")``). ``progress(i, n)`` is
+    called after each distinct simulation."""
     from lgp_force.sim.model import build_model
     from lgp_force.sim.trial import Trial, TrialResult
 
-    opts = options or SimOptions()
+    if hasattr(plan, "to_json"):
+        plan = plan.to_json()
+    if options is None:
+        if "friction" in kw:
+            kw["friction"] = FrictionMode(kw["friction"])
+        options = SimOptions(**kw)
+    elif kw:
+        raise TypeError("give the options as a SimOptions or as keywords, not both")
+    opts = options
     if int(opts.trials) < 1:
         raise ValueError(f"trials = {opts.trials}: need at least 1")
     if plan.get("status") != "solved":

@@ -15,10 +15,13 @@ Control (every time step, torques within the Panda's limits ``TAU_MAX``):
   axis-angle) against a set point that the effector's mechanism drive moves (turned about
   the task axis through the task frame, or moved along it, by the travel plus the
   overdrive, from the plan's keyframe pose), w_ff the planned wrench ramped in and out, N
-  the null-space projector. The stiffness term is saturated at ``ControlGains.boost`` of
-  the planned wrench (at least ``boost_floor``; its damping is not): the hand pushes at
-  most that much harder than planned before the mechanism yields, as a force-limited
-  Franka controller would.
+  the null-space projector. Along the planned force (when it exceeds ``force_axis_min``)
+  the translational stiffness is zero: the hand pushes with the planned force wherever
+  the contact puts it (hybrid force / impedance control; a spring there would take the
+  push back as the hand sinks in). The stiffness term is saturated at
+  ``ControlGains.boost`` of the planned wrench (at least ``boost_floor``; its damping is
+  not): the hand pushes at most that much harder than planned before the mechanism
+  yields, as a force-limited Franka controller would.
 * **Gripper**: each finger force-controlled, ``f = clip(k (w_d/2 - x) - d xd, -F, F)``:
   closing on a part the clip binds, so each pad presses with the plan's grip force F;
   opening, it moves to the motion's opening. **Vise**: each jaw likewise, with its force.
@@ -99,6 +102,7 @@ class ControlGains:
     D_null: float = 5.0
     boost: float = 1.0
     boost_floor: tuple = (3.0, 0.15)
+    force_axis_min: float = 1.0
     finger_k: float = 2.0e4
     finger_d: float = 2.0e3
     finger_open_force: float = 30.0
@@ -246,6 +250,10 @@ class Trial:
         e_r = pin.log3(X_d.rotation @ X.rotation.T)
         # damping 2 sqrt(K) (franka_ros' cartesian_impedance_example)
         f, m = g.K_trans * e_p, g.K_rot * e_r
+        f_ref = float(np.linalg.norm(w_ref[:3]))
+        if f_ref > g.force_axis_min:  # along the planned force: force-controlled, no spring
+            n = w_ref[:3] / f_ref
+            f = f - n * float(n @ f)
         f_cap = max(g.boost * float(np.linalg.norm(w_ref[:3])), g.boost_floor[0])
         m_cap = max(g.boost * float(np.linalg.norm(w_ref[3:])), g.boost_floor[1])
         nf, nm = float(np.linalg.norm(f)), float(np.linalg.norm(m))
