@@ -1,6 +1,6 @@
 """Predicted success probability against simulated success rate (MuJoCo, issue 25).
 
-    python benchmarks/simulate.py [--trials 200] [--validate 10] [--seed 0]
+    python benchmarks/simulate.py [--trials 200] [--validate 20] [--seed 0]
                                   [--out benchmarks/out/simulate]
                                   [--workers 2 | --scheduler tcp://HOST:PORT]
 
@@ -186,10 +186,11 @@ def _run_case(case: dict) -> dict:
     if not uncertain:
         ok[:] = base.ok
     # validation: the first draws simulated in full
-    agree, checked, causes = 0, [], {}
+    agree, checked, causes, full_ok = 0, [], {}, 0
     for i in range(min(case["validate"], case["trials"])):
         res = trial({k: float(draws[k][i]) for k in keys})
         agree += int(res.ok == bool(ok[i]))
+        full_ok += int(res.ok)
         checked.append(int(i))
         if not res.ok:
             causes[res.failure.cause.value] = causes.get(res.failure.cause.value, 0) + 1
@@ -203,6 +204,7 @@ def _run_case(case: dict) -> dict:
             "sim_needs": needs, "bracket": {k: list(v) for k, v in bracket.items()},
             "plan_needs": {k: pred_needs.get(k) for k in uncertain},
             "strategy": plan["strategy"], "validated": len(checked), "agree": agree,
+            "full_ok": full_ok,
             "validation_causes": causes, "simulations": sims, "sim_seconds": t_sim,
             "seconds_per_sim": t_sim / max(sims, 1), "plan_seconds": t_plan,
             "execution_s": plan.get("execution_time_s")}
@@ -210,7 +212,8 @@ def _run_case(case: dict) -> dict:
 
 def _table(rows: list[dict]) -> str:
     head = ("| case | strategy | predicted P | source | simulated rate (Wilson 95 %) | "
-            "needed mu: plan / simulation | nominal run | full sims agree | sims | s/sim |")
+            "needed mu: plan / simulation | nominal run | simulated in full: succeeded, "
+            "agree | sims | s/sim |")
     lines = [head, "|" + "---|" * 10]
     for r in rows:
         lo, hi = r["wilson95"]
@@ -220,7 +223,8 @@ def _table(rows: list[dict]) -> str:
         nom = "ok" if r["nominal_ok"] else r["nominal_failure"].split(" at t")[0]
         lines.append(f"| {r['key']} | {strat} | {r['p_predicted']:.3f} | {r['source']} | "
                      f"{r['rate']:.3f} ({lo:.3f}-{hi:.3f}) | {needs} | {nom} | "
-                     f"{r['agree']}/{r['validated']} | {r['simulations']} | "
+                     f"{r['full_ok']}/{r['validated']}, {r['agree']}/{r['validated']} | "
+                     f"{r['simulations']} | "
                      f"{r['seconds_per_sim']:.1f} |")
     return "\n".join(lines)
 
@@ -241,7 +245,8 @@ def _figure(rows: list[dict], path: str) -> None:
     ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="calibrated")
     for r in rows:
         lo, hi = r["wilson95"]
-        ax.errorbar(r["p_predicted"], r["rate"], yerr=[[r["rate"] - lo], [hi - r["rate"]]],
+        ax.errorbar(r["p_predicted"], r["rate"], yerr=[[max(r["rate"] - lo, 0.0)],
+                                                       [max(hi - r["rate"], 0.0)]],
                     fmt="o", capsize=3, label=r["key"])
     ax.set_xlabel("predicted success probability (the planner)")
     ax.set_ylabel("simulated success rate (MuJoCo), Wilson 95 %")
@@ -255,7 +260,7 @@ def _figure(rows: list[dict], path: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--trials", type=int, default=200)
-    ap.add_argument("--validate", type=int, default=10)
+    ap.add_argument("--validate", type=int, default=20)
     ap.add_argument("--steps", type=int, default=7, help="bisection steps per pair")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "out" / "simulate"))

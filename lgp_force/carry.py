@@ -31,8 +31,10 @@ from lgp_force.timing import segment_profile
 SAMPLES = 24
 #: the largest stretch looked for; beyond it the carry keeps it (and the checker decides)
 K_MAX = 8.0
-#: the grasp's utilisation the stretched carry may reach (the planner's keyframe margin)
-U_MAX = 0.98
+#: the grasp's utilisation the stretched carry may reach: the executed path lags and
+#: overshoots the planned one (measured in simulation: at 0.98 the 3.5 kg weight's pads
+#: turned 5.2 degrees in a carry that held at 0.8)
+U_MAX = 0.8
 
 
 def _com_track(rm, path: np.ndarray, t: np.ndarray, com_T) -> tuple:

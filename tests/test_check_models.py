@@ -273,3 +273,18 @@ def test_solved_plan_with_its_support_as_cone_hull_or_rigid(two_arm_plan):
     v = check.check_plan(with_link(hull(uneven))).violations
     assert v and all("cone_hull" in x for x in v), v
     assert any("simply supported beam" in x for x in v), v
+
+
+def test_a_support_names_the_body_that_carries_the_load(vise_plan, panda):
+    """Issue 25: in the vise the bottle stands on the table between the jaws, so its
+    support link names the table, with its frame on the table's top; the old label
+    (``vise``: the jaws, 23-38 mm away) fails the check, naming the distance."""
+    plan = vise_plan.to_json()
+    act = next(a for a in plan["actions"] if a["name"] == "push_twist")
+    support = next(ln for ch in act["keyframe"]["chains"] for ln in ch["links"]
+                   if ln["model"] == "support")
+    assert support["between"] == ["table", "bottle"]
+    assert _chain_violations(plan, panda) == []
+    support["between"] = ["vise", "bottle"]
+    v = _chain_violations(plan, panda)
+    assert len(v) == 1 and "from the surface of 'vise'" in v[0], v

@@ -7,6 +7,7 @@ slice, the blade drawn along its edge between press and slice.
 """
 
 import json
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -204,3 +205,24 @@ def test_strategies_list_grasp_kinds_with_their_press_bands():
     for ln in rows:
         hi = float(ln.split("press band ")[1].split("-")[1].split(" ")[0])
         assert (hi < 6.9) if "knife, top" in ln else hi == pytest.approx(8.0, abs=0.05)
+
+
+def test_the_side_grasp_holds_the_press_by_its_pads_tilt_limit(vise_run):
+    """Issue 25: the side grasp meets the press's lever as a tilt about its approach axis,
+    held by the pads' pressure up to 2 N r = 2 x 40 x 0.02 = 1.6 N m and the rest by their
+    friction couple across the 0.022 m handle (at most mu N w = 0.6 x 40 x 0.022 = 0.53 N
+    m): recomputed from the plan's own link, its tilt stays within 2.13 N m, and a 12 N
+    press at the 0.09 m lever is inside it."""
+    _, d = vise_run
+    press = _action(d, "press")
+    grasp = next(ln for ch in press["keyframe"]["chains"] for ln in ch["links"]
+                 if ln["model"] == "grasp" and ln["between"][0] == press["robot"])
+    prm, w = grasp["params"], grasp["w"]
+    assert prm["round_axis"] is None and prm["gap"] == pytest.approx(0.022, abs=1e-6)
+    tilt = math.hypot(w[3], w[5])
+    assert tilt <= 2 * prm["N"] * prm["r"] + prm["mu"] * prm["N"] * prm["gap"] + 1e-6
+    assert 12.0 * 0.09 < 2 * 40 * 0.02 + 0.6 * 40 * 0.022
+    # the support carrying the cucumber is the vise's bed, its frame on the bed's top
+    support = next(ln for ch in press["keyframe"]["chains"] for ln in ch["links"]
+                   if ln["model"] == "support")
+    assert support["between"] == ["vise_bed", "cucumber"]

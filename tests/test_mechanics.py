@@ -468,3 +468,43 @@ def test_joint_torques_casadi_path(arm):
         np.testing.assert_allclose(tau, ref, atol=1e-9)
         np.testing.assert_allclose(up, arm.tau_max - ref, atol=1e-9)
         np.testing.assert_allclose(lo, arm.tau_max + ref, atol=1e-9)
+
+
+# ------------------------------------------------- grasp tilt (3a revised, issue 25)
+def test_grasp_tilt_limit_by_hand():
+    """A flat part tilted about the approach axis z: the two pads' pressure holds up to
+    2 N r = 2 x 20 x 0.02 = 0.8 N m; about a round axis it is the twist term instead."""
+    assert mech.grasp_tilt_capacity(N_GRIP, R_PAD) == pytest.approx(0.8)
+    for i in (3, 5):
+        inside = mech.grasp_margins(_unit(i, 0.8 * (1 - EPS)), N_GRIP, mu=MU, r=R_PAD)
+        outside = mech.grasp_margins(_unit(i, 0.8 * (1 + EPS)), N_GRIP, mu=MU, r=R_PAD)
+        assert inside["tilt"] >= 0.0 > outside["tilt"]
+    # a tilt vector: the pressure disc, not a box -- (0.6, 0.6) has |t| = 0.85 > 0.8
+    assert mech.grasp_margins(np.array([0, 0, 0, 0.6, 0, 0.6]), N_GRIP, mu=MU,
+                              r=R_PAD)["tilt"] < 0.0
+    # round about z (a cap): tau_z is the twist, tau_x still tilts
+    m = mech.grasp_margins(_unit(5, 5.0), N_GRIP, mu=MU, r=R_PAD, round_axis="z",
+                           part_radius=0.03)
+    assert m["tilt"] == pytest.approx((2 * N_GRIP * R_PAD) ** 2)
+
+
+def test_grasp_friction_couple_across_the_gap():
+    """What the pressure does not hold, the pads hold as a couple: pads w = 0.02 m apart
+    with 2 mu N = 20 N of friction carry (w/2) 2 mu N = 0.2 N m. tau_z = 1.0 N m with the
+    pressure at its 0.8 N m leaves 0.2: on the limit surface."""
+    w = _unit(5, 1.0)
+    split = np.array([0.0, 0.8])  # (p_x, p_z)
+    m = mech.grasp_margins(w, N_GRIP, mu=MU, r=R_PAD, pad_gap=0.02, tilt=split)
+    assert m["tilt"] == pytest.approx(0.0, abs=1e-12)
+    assert m["ellipsoid"] == pytest.approx(0.0, abs=1e-9)
+    assert mech.grasp_tilt_excess(w, N_GRIP, R_PAD) == pytest.approx(0.2)
+    u = mech.grasp_utilisation(w, N_GRIP, mu=MU, r=R_PAD, pad_gap=0.02)
+    assert u.u == pytest.approx(1.0)
+    # the couple shares the friction: with f_x = 12 N (0.36 of it) the same tilt is out
+    assert mech.grasp_utilisation(np.r_[12.0, 0, 0, 0, 0, 1.0], N_GRIP, mu=MU, r=R_PAD,
+                                  pad_gap=0.02).u == pytest.approx(1.36)
+    # the optimal split leaves the least to friction: any other split needs more
+    for p_z in (0.5, 0.7):
+        worse = mech.grasp_margins(w, N_GRIP, mu=MU, r=R_PAD, pad_gap=0.02,
+                                   tilt=np.array([0.0, p_z]))
+        assert worse["ellipsoid"] < 0.0

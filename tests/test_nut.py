@@ -87,6 +87,14 @@ def test_one_arm_carries_a_weight_onto_the_beam(one_arm):
     total = 9.81 * (m["mass.beam"] + m[f"mass.{weight}"])
     assert sum(hull[0]["params"]["normal_forces"]) == pytest.approx(total, rel=1e-6)
     assert any(ln["model"] == "support" and ln["between"] == [weight, "beam"] for ln in links)
+    # the spanner's grasp (issue 25): the 1.2 N m about its approach axis exceeds what the
+    # pads' pressure holds at any grip (2 N r = 2 x 70 x 0.008 = 1.12 N m); with the pads'
+    # friction couple across the 0.02 m handle, N (2 r + mu w) >= 1.2 needs N >= 42.9 N
+    grasp = next(ln for ln in links if ln["model"] == "grasp")
+    assert grasp["between"] == [act["robot"], "spanner"] and grasp["params"]["gap"] == 0.02
+    assert math.hypot(grasp["w"][3], grasp["w"][5]) == pytest.approx(1.2, abs=1e-6)
+    assert 2 * 70.0 * 0.008 < 1.2
+    assert act["forces"][f"grip_{act['robot']}"] >= 1.2 / (2 * 0.008 + 0.6 * 0.02) - 1e-6
     assert_executable(plan)
 
 

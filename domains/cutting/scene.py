@@ -49,9 +49,13 @@ Hand calculations (``tests/test_cutting.py`` re-derives them through the CLI; N,
   the grasp's offset (the relaxation's certified bound, the grasp offset's product with
   the press lifted to its McCormick envelope, is 6.87 N);
 * side grasp (pads on the handle's top and bottom, from the side): the press is along the
-  pad normal and its lever turns the knife about the approach axis, both resisted by the
-  fingers' geometry; only the slice's 3 N along the handle meets the force limit (48 N):
-  every press up to the controller's bound holds (the arm's torques permitting);
+  pad normal (the fingers' geometry) and its lever tilts the knife about the approach
+  axis (DESIGN 3(a) revised, issue 25): the pads' pressure holds 2 N r = 2 x 40 x 0.02 =
+  1.6 N m, their friction couple across the 0.022 m handle up to mu N w = 0.6 x 40 x
+  0.022 = 0.53 N m more: 2.13 N m, which the 12 N press holds at every lever up to
+  0.177 m (the handle's offsets give 0.09-0.15 m) and the 20 N bound up to 0.106 m (the
+  plans grasp near the blade: a verified band of 12-20 N); the slice's 3 N along the
+  handle meets the force limit (48 N);
 * board friction (vegetable on the board, mu = 0.4): the press is vertical (the board
   carries it); the slice's along-edge force must be carried by friction, at most
   mu (m g + F_down): cucumber 0.4 (2.94 + 1.5) = 1.78 N < 3 N -> infeasible (and the

@@ -25,9 +25,15 @@ Hand calculations (``tests/test_nut.py`` re-derives them through the CLI):
 * the fingers on the nut (pads mu 0.5 on steel, hex inscribed radius R = 0.012 m, grip
   up to 70 N per pad): twist limit 2 mu N R = 2 * 0.5 * 70 * 0.012 = 0.84 N m < 1.2 ->
   a tight nut needs the spanner (a loose one, 0.5 N m, needs N >= 41.7 N);
-* the spanner's jaw on the hex is rigid; the hand's grasp across its flat handle holds
-  the couple about the approach axis by the fingers' geometry (DESIGN 3(a)) and carries
-  the spanner's weight (0.2 kg); the twist loads the arm (joint 7: 12 N m);
+* the spanner's jaw on the hex is rigid; the hand's grasp across its flat handle (pads
+  r = 0.008 m, mu 0.6, on the 0.02 m wide handle) meets the couple about its approach
+  axis as a tilt (DESIGN 3(a) revised, issue 25): the pads' pressure holds at most
+  2 N r = 2 x 70 x 0.008 = 1.12 N m < 1.2 N m at the hand's largest grip, so the pads'
+  friction couple across the handle (at most mu N w = 0.6 x 70 x 0.02 = 0.84 N m) must
+  carry the rest: N (2 r + mu w) = N x 0.028 m >= 1.2 N m needs N >= 42.9 N per pad (less
+  the friction the spanner's 0.2 kg takes); the twist loads the arm (joint 7: 12 N m);
+  the spanner grasp caps what any fixture can be asked for at 2 N r + (w / 2)
+  sqrt((2 mu N)^2 - (m g)^2) = 1.12 + 0.01 sqrt(84^2 - 1.96^2) = 1.96 N m;
 * the beam's own friction (mu 0.3 on the table, 0.7 kg: 6.87 N): a couple on the beam
   is resisted by opposite friction forces at its two ends, at most mu min(R_0, R_L) each
   over the lever L = 0.40 m (plus a little from the corners' 0.07 m width): 0.3 * 3.43 *
@@ -36,7 +42,13 @@ Hand calculations (``tests/test_nut.py`` re-derives them through the CLI):
   3.43 + 9.81 m * 0.35, R_L = 3.43 + 9.81 m * 0.65 (N); the smaller one governs: 2.6 kg
   -> 0.3 * 0.40 * 12.36 = 1.48 N m; 3.5 kg -> 1.85; 4.4 kg -> 2.22 N m, each > 1.2: every
   weight holds nominally; 0.5 kg -> 0.62 N m < 1.2 (``--set mass.weight_light=0.5``).
-  (Conic-solver values, which add the width's share: ``lgp-force strategies nut``.)
+  (Conic-solver values, which add the width's share: 1.63 N m for the light weight; the
+  medium and heavy weights' actions are capped by the spanner's grasp at 1.96 N m.)
+* carrying a weight (TOP grasp at its top, pads on steel mu 0.42, the hand's full 70 N):
+  2 mu N = 58.8 N >= 43.2 N for the 4.4 kg weight; its centre of mass 0.073 m below the
+  grasp makes a horizontal acceleration a a torsion 4.4 a 0.073 about the pad normal,
+  held up to 2 mu N c r = 0.28 N m: a <= 0.9 m/s^2, so the carry is slowed until it
+  holds (``lgp_force/carry.py``; its transfer 1.3 -> 5.0 s).
 """
 
 from __future__ import annotations

@@ -95,7 +95,7 @@ class ContactParams:
     gate_travel: float = 0.001
     gate_stiffness: float = 1000.0
     lock_friction: float = 50.0
-    mechanism_armature: tuple[float, float] = (1e-3, 0.05)
+    mechanism_armature: tuple[float, float] = (1e-3, 0.01)
 
 
 # ------------------------------------------------------------------------- geometry
@@ -110,11 +110,13 @@ def mj_quat(R: np.ndarray) -> list[float]:
     return [q.w, q.x, q.y, q.z]
 
 
-def patch_points(kind: str, dims, n_rings: int = 2) -> np.ndarray:
+def patch_points(kind: str, dims, *, ends: bool = False) -> np.ndarray:
     """Points (k x 2, metres) spread over a patch in its plane: a disc of radius
     ``dims[0]`` -- the centre, 8 points at r/2, 6 at r: their mean radius is 2 r / 3, the
     uniform-pressure disc's torsion lever, and the outer ring is the disc's edge -- or a
-    rectangle ``dims = (length, width)``: a 5 x 3 grid with its corners."""
+    rectangle ``dims = (length, width)``: a 5 x 3 grid with its corners; ``ends``: only
+    its two short ends (3 points across each), where the plan's simply supported beam
+    has its base carried (the cone hull's load model, DESIGN 3(c))."""
     if kind == "disc":
         r = float(dims[0])
         pts = [(0.0, 0.0)]
@@ -123,8 +125,8 @@ def patch_points(kind: str, dims, n_rings: int = 2) -> np.ndarray:
         pts += [(r * math.cos(a), r * math.sin(a)) for a in np.arange(6) * math.pi / 3]
         return np.array(pts)
     L, W = (float(v) for v in dims)
-    xs, ys = np.linspace(-L / 2, L / 2, 5), np.linspace(-W / 2, W / 2, 3)
-    return np.array([(x, y) for x in xs for y in ys])
+    xs = (-L / 2, L / 2) if ends else np.linspace(-L / 2, L / 2, 5)
+    return np.array([(x, y) for x in xs for y in np.linspace(-W / 2, W / 2, 3)])
 
 
 def _mj_shape(shape: str, dims) -> tuple[int, list[float]]:
@@ -432,24 +434,33 @@ class _Builder:
     def _base_points(self, o: dict) -> np.ndarray:
         """The footprint's patch points (in O's x-y plane) that lie on the object's
         bottom: within 1 mm of one of its parts (a footprint drawn larger than the part,
-        the spanner's, keeps only its points under the spanner)."""
-        pts = patch_points(o["footprint"]["kind"], o["footprint"]["dims"])
+        the spanner's, keeps only its points under the spanner). A rectangular base stands
+        on its two short ends, as the plan's simply supported beam (its cone hull's
+        corners carry the load), when both ends lie under it (else its whole grid); a
+        uniformly carried 0.40 m beam would hold a couple with about half the lever
+        (measured: the light weight's fixture then slipped)."""
         parts = [(self.bodies0[p], plan_pose(X)) for p, X in o["parts"].items()]
-        keep = [pt for pt in pts if min(_point_sd(X.actInv(np.array([pt[0], pt[1], 0.0])),
-                                                  b["shape"], b["dims"])
-                                        for b, X in parts) < 1e-3]
-        return np.array(keep) if keep else pts
+
+        def on_bottom(pts):
+            return np.array([pt for pt in pts if min(
+                _point_sd(X.actInv(np.array([pt[0], pt[1], 0.0])), b["shape"], b["dims"])
+                for b, X in parts) < 1e-3]).reshape(-1, 2)
+
+        fp = o["footprint"]
+        ends = on_bottom(patch_points(fp["kind"], fp["dims"], ends=True))
+        if fp["kind"] == "rect" and len(ends) and np.ptp(ends[:, 0]) > 0:  # both ends
+            return ends
+        full = on_bottom(patch_points(fp["kind"], fp["dims"]))
+        return full if len(full) else patch_points(fp["kind"], fp["dims"])
 
     def _supports(self, name: str, o: dict) -> list[str]:
-        """Bodies an object's base stands on at some state of the plan where no hand
-        holds it (within 2 mm of its footprint points): a knife's edge on the vegetable it
+        """Bodies an object's base stands on at some state of the plan where it is not
+        carried (within 2 mm of its footprint points): a knife's edge on the vegetable it
         cuts is no support."""
         out = []
         pts = self._base_points(o)
         for fr in self.frames:
-            held = set((fr.get("carried") or {}).values()) | {
-                c["object"] for c in fr.get("contact_geometry") or [] if c["kind"] == "grasp"}
-            if name in held:
+            if name in set((fr.get("carried") or {}).values()):
                 continue
             bodies = {b["name"]: b for b in fr["bodies"]}
             X_WO = self._object_pose(o, bodies)
@@ -539,7 +550,7 @@ class _Builder:
         body.add_joint(name=f"cut:{ai}:sink", type=mujoco.mjtJoint.mjJNT_SLIDE,
                        axis=list(m["axis_F"]), range=[0.0, 2.0 * float(m["travel"])],
                        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                       frictionloss=float(m["resist"]), damping=1.0,
+                       frictionloss=float(m["resist"]),
                        armature=self.params.mechanism_armature[1],
                        solref_limit=list(self.params.solref),
                        solref_friction=list(self.params.solref))
@@ -549,7 +560,7 @@ class _Builder:
                                axis=list(mm["axis_F"]),
                                range=[-0.01, 2.0 * float(mm["travel"])],
                                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                               frictionloss=float(mm["resist"]), damping=1.0,
+                               frictionloss=float(mm["resist"]),
                                armature=self.params.mechanism_armature[1],
                                solref_limit=list(self.params.solref),
                                solref_friction=list(self.params.solref))
@@ -557,11 +568,12 @@ class _Builder:
         body.mass, body.ipos, body.inertia = 0.005, [0.0, 0.0, 0.0], [1e-7, 1e-7, 1e-7]
         body.explicitinertial = True
         g = body.add_geom(name=f"cut:{ai}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                          size=[0.03, 0.002, 0.001], pos=[0, 0, self.params.protrude - 0.001],
+                          size=[0.03, 0.008, 0.001], pos=[0, 0, self.params.protrude - 0.001],
                           contype=0, conaffinity=0, rgba=[0.2, 0.8, 0.2, 1], mass=0.0)
         self.geom_meta[g.name] = (obj, f"{obj} (cut)")
         self.mech_bodies[ai] = (body.name, f"cut:{ai}:sink", None)
         self.cut_geoms[ai] = g.name
+        self.geom_material[g.name] = self.objects[obj]["material"]
 
     # ---------------------------------------------------------------- robots
     def robots(self):
@@ -673,6 +685,8 @@ class _Builder:
     # ---------------------------------------------------------------- patches
     def _patch(self, body, name: str, owner: str, material: str, centres, *, targets):
         patch = Patch(name, owner, material)
+        for i in range(len(centres)):
+            self.geom_material[f"{name}#{i}"] = material
         for i, c in enumerate(centres):
             g = body.add_geom(name=f"{name}#{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                               size=[self.params.sphere, 0, 0], pos=np.asarray(c).tolist(),
@@ -717,6 +731,7 @@ class _Builder:
         return None
 
     def build(self) -> SimModel:
+        self.geom_material: dict[str, str] = {}  # geom name -> material (explicit pairs)
         self.jaw_info: dict[str, list] = {}
         self.part_body_name: dict[str, str] = {}
         self.object_body_name: dict[str, str] = {}
@@ -810,13 +825,19 @@ class _Builder:
             geom_owner.append(o)
             geom_label.append(lbl)
         patch = np.array([m.geom(i).name in self.patch_geom_names for i in range(m.ngeom)])
+        # each compiled pair's materials, from its geoms (the compiler orders the pairs)
+        pair_mats = []
+        for i in range(m.npair):
+            names = [m.geom(int(g)).name for g in (m.pair_geom1[i], m.pair_geom2[i])]
+            pair_mats.append(tuple(self.geom_material.get(n) or self._material(
+                n.split(":", 1)[1] if ":" in n else n) for n in names))
         world = {b["name"] for b in self.plan["initial"]["bodies"] if b["object"] is None}
         sm = SimModel(m, self.params, robots, arm_q, arm_v, fq, fv,
                       {r: m.site(f"{r}/tcp").id for r in robots}, rb, hb,
                       {r["name"]: r.get("pedestal") for r in self.plan["scene"]["robots"]},
                       obj_body, part_body, owner, world,
                       {o: m.joint(f"obj:{o}").qposadr[0] for o in obj_body}, jaws, mechs,
-                      welds, list(self.pair_materials), geom_owner, geom_label, patch)
+                      welds, pair_mats, geom_owner, geom_label, patch)
         return sm
 
 

@@ -5,12 +5,11 @@ Motions run in list order, each after its keyframe's events (``docs/plan_format.
 * a hand closes on the part of a grasp that appears at a keyframe (``contact_geometry``),
   at the finger speed ``FINGER_SPEED``, then grips with the plan's force;
 * a vise closes (or opens) when its jaws' poses change at a keyframe;
-* a forceful action (``task`` set) ramps the planned hand wrenches in, drives its
-  mechanism (the effector's Cartesian set point turned / moved by the task's travel),
-  holds and ramps out (``ForcefulTiming``);
-* before a robot's motion whose opening is wider than its grasp, it opens its hand; before
-  a motion that starts elsewhere than where the robot is (after a forceful drive moved it)
-  it returns there (joint interpolation, ``RETURN_S``).
+* a forceful action (``task`` set) ramps the planned hand wrench in, drives its mechanism
+  (the effector's Cartesian set point turned / moved by the task's travel), holds (the
+  mechanism is judged and, done, freed), ramps the wrench out and drives the set point
+  back to the keyframe pose, the part going back with it (``ForcefulTiming``);
+* before a robot's motion whose opening is wider than its grasp, it opens its hand.
 
 A motion is followed as its ``traj`` samples (``dt``, ``q``, ``qd``) when the plan has them,
 else as the polyline of its waypoints at the plan's per-segment times ``t``, each segment
@@ -35,17 +34,16 @@ GRIP_SETTLE_S = 0.3
 #: a vise's jaws' speed [m/s] and the time to build its force [s]
 VISE_SPEED = 0.05
 VISE_SETTLE_S = 0.3
-#: a robot's return to a motion's start after a forceful drive moved it [s]
-RETURN_S = 0.6
 #: the end of the plan: everything at rest [s]
 SETTLE_S = 0.5
 
 
 @dataclass(frozen=True)
 class ForcefulTiming:
-    """A forceful action's phases [s]: the planned wrenches ramped in, the mechanism
-    driven (hinge: its travel in ``hinge_s``; slide: ``slide_s``; the set point leads by
-    ``overdrive`` of the travel, which the effector's compliance lags), held, ramped out."""
+    """A forceful action's phases [s]: the planned wrench ramped in, the mechanism driven
+    (hinge: its travel in ``hinge_s``; slide: ``slide_s``; the set point leads by
+    ``overdrive`` of the travel, which the effector's compliance lags), held, the wrench
+    ramped out, the set point driven back as long."""
 
     ramp_s: float = 0.3
     hinge_s: float = 2.0
@@ -139,7 +137,6 @@ def timeline(plan: dict, timing: ForcefulTiming = ForcefulTiming()) -> list[Phas
     t = 0.0
     opening = dict(plan["initial"]["gripper_opening"])
     closed: dict[str, dict] = {}  # robot -> {object, part, width, grip}
-    moved: set[str] = set()  # robots a forceful drive moved off their keyframe configuration
     jaws_prev = {b["name"]: b["X_W"] for b in plan["initial"]["bodies"]}
     vises = plan["scene"].get("vises", [])
 
@@ -187,21 +184,18 @@ def timeline(plan: dict, timing: ForcefulTiming = ForcefulTiming()) -> list[Phas
                 drive = 0.0
                 if task.get("driven_by", "keyframe") == "keyframe" and task["travel"] > 0:
                     drive = timing.hinge_s if task["joint"] == "hinge" else timing.slide_s
-                add("forceful", 2 * timing.ramp_s + drive + timing.hold_s, robot=a["robot"],
-                    index=k, data={"ramp": timing.ramp_s, "drive": drive,
-                                   "hold": timing.hold_s, "overdrive": timing.overdrive,
-                                   "grips": {r: c["grip"] for r, c in closed.items()}})
-                if drive > 0:
-                    moved.add(a["robot"])
+                # ramp in, drive, hold (the mechanism judged), ramp out, drive back
+                add("forceful", 2 * timing.ramp_s + 2 * drive + timing.hold_s,
+                    robot=a["robot"], index=k,
+                    data={"ramp": timing.ramp_s, "drive": drive, "hold": timing.hold_s,
+                          "overdrive": timing.overdrive,
+                          "grips": {r: c["grip"] for r, c in closed.items()}})
         for i, m in motions_after(k):
             r = m["robot"]
             if r in closed and float(m["gripper_opening"]) > closed[r]["width"] + 0.005:
                 add("release", max(float(m["gripper_opening"]) - closed[r]["width"], 0.0) /
                     2.0 / FINGER_SPEED + 0.1, robot=r, index=i,
-                    data={"width": float(m["gripper_opening"]), **closed.pop(r)})
-            if r in moved:
-                add("return", RETURN_S, robot=r, index=i)
-                moved.discard(r)
+                    data={**closed.pop(r), "width": float(m["gripper_opening"])})
             if m.get("payload") and r in closed:
                 closed[r]["grip"] = float(m["payload"]["grip_N"])
             add("motion", float(m["duration_s"]), robot=r, index=i,

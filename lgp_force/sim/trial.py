@@ -22,9 +22,10 @@ Control (every time step, torques within the Panda's limits ``TAU_MAX``):
   ``ControlGains.boost`` of the planned wrench (at least ``boost_floor``; its damping is
   not): the hand pushes at most that much harder than planned before the mechanism
   yields, as a force-limited Franka controller would.
-* **Gripper**: each finger force-controlled, ``f = clip(k (w_d/2 - x) - d xd, -F, F)``:
-  closing on a part the clip binds, so each pad presses with the plan's grip force F;
-  opening, it moves to the motion's opening. **Vise**: each jaw likewise, with its force.
+* **Gripper**: each finger force-limited, ``f = clip(k (x_d - x) - d xd, -F, F)``:
+  closing, x_d is shut and on the part the clip binds, so each pad presses with the
+  plan's grip force F; opening, it moves to the motion's opening (at most 100 N).
+  **Vise**: each jaw force-controlled to its force.
 
 Mechanisms: a gated hinge (the childproof cap) has the dry friction ``lock_friction``
 until its spring slide is pressed home, then the task's ``resist``; once the part has
@@ -38,7 +39,8 @@ Monitors, the first failure is the trial's cause (``FailureCause``):
 * *fixture slipped*: in a forceful action, the task's object more than 5 mm or 2 degrees
   from its planned pose (the keyframe's);
 * *grasp slipped*: a grasped part more than 5 mm or 5 degrees from where it sat in the
-  hand when the grip was built;
+  hand when the grip was built, or the hand slid onto another part of the object it
+  grasps (a cap's pads pushed down onto the bottle's shoulder);
 * *task incomplete*: a forceful action ends with its mechanism short of its travel;
 * *collision*: a contact the plan does not declare (an arm's shapes against anything but
   what that arm grasps, carries or is declared to touch in the current phase, another arm,
@@ -104,8 +106,8 @@ class ControlGains:
     boost_floor: tuple = (3.0, 0.15)
     force_axis_min: float = 1.0
     finger_k: float = 2.0e4
-    finger_d: float = 2.0e3
-    finger_open_force: float = 30.0
+    finger_d: float = 1.0e3
+    finger_open_force: float = 100.0
     jaw_k: float = 2.0e4
     jaw_d: float = 3.0e3
 
@@ -206,7 +208,6 @@ class Trial:
         self.failure: Failure | None = None
         self.force: dict | None = None  # the forceful action in progress
         self.slice: tuple | None = None  # a motion driving a continued contact
-        self.ret: tuple | None = None  # a return: (from, to)
         mujoco.mj_forward(m, d)
         self.frames: list = []
 
@@ -339,9 +340,9 @@ class Trial:
 
     def _arm_allowed(self, r: str, phase: Phase) -> set[str]:
         """Objects robot r's shapes may touch in ``phase`` (what the plan declares): what
-        it grasps or carries; at a keyframe's events, that keyframe's contacts of r; on a
-        motion of r, its ``touch`` and ``carried``, and on an approach or retreat also r's
-        contacts at the keyframes the line joins."""
+        it grasps or carries; at a keyframe's events, or standing still after it, that
+        keyframe's contacts of r; on a motion of r, its ``touch`` and ``carried``, and on
+        an approach or retreat also r's contacts at the keyframes the line joins."""
         ok = {c["object"] for rr, c in self.carry.items() if rr == r}
         if r in self.grasp:
             ok.add(self.grasp[r]["object"])
@@ -353,14 +354,16 @@ class Trial:
 
         if phase.kind in ("grasp", "vise", "forceful"):
             return ok | contacts(phase.index)
-        if phase.kind in ("release", "return", "motion") and phase.index >= 0:
+        if phase.kind == "release" and phase.index >= 0:
+            return ok | contacts(self.plan["motions"][phase.index]["after_action"])
+        if phase.kind == "motion" and phase.index >= 0:
             mo = self.plan["motions"][phase.index]
             k = mo["after_action"]
-            ok |= contacts(k)
-            if phase.kind == "motion" and mo["robot"] == r:
-                ok |= {x for x in (mo.get("touch"), mo.get("carried")) if x}
-                if mo["phase"] in ("approach", "retreat"):
-                    ok |= contacts(k + 1)
+            if mo["robot"] != r:  # standing still at keyframe k
+                return ok | contacts(k)
+            ok |= {x for x in (mo.get("touch"), mo.get("carried")) if x}
+            if mo["phase"] in ("approach", "retreat"):  # a line out of / into a contact
+                ok |= contacts(k) | contacts(k + 1)
         return ok
 
     def _contact_rules(self, phase: Phase):
@@ -403,6 +406,16 @@ class Trial:
         deep = (dist < -CONTACT_DEPTH) & ~self.patch[geom[:, 0]] & ~self.patch[geom[:, 1]]
         if not deep.any():
             return
+        for j in np.flatnonzero(deep):  # a hand on another part of what it grasps
+            g1, g2 = int(geom[j, 0]), int(geom[j, 1])
+            for ga, gb in ((g1, g2), (g2, g1)):
+                r, o = sm.geom_owner[ga], sm.geom_owner[gb]
+                gr = self.grasp.get(r)
+                if gr is not None and gr["object"] == o and sm.geom_label[gb] != gr["part"]:
+                    self._fail(FailureCause.GRASP_SLIPPED, t,
+                               f"{r}'s grasp on {gr['part']} slid: the hand "
+                               f"({sm.geom_label[ga]}) is on {sm.geom_label[gb]}")
+                    return
         c1, c2 = self.geom_code[geom[deep, 0]], self.geom_code[geom[deep, 1]]
         bad = ~self.allowed[c1, c2]
         if not bad.any():
@@ -519,10 +532,6 @@ class Trial:
             self._check_rest(ph.t0, ph.index)
         elif ph.kind == "forceful":
             self._enter_forceful(ph)
-        elif ph.kind == "return":
-            r = ph.robot
-            self.ret = (d.qpos[sm.arm_qpos[r]].copy(),
-                        np.asarray(self.plan["motions"][ph.index]["q"][0], float))
         elif ph.kind == "motion":
             mo = self.plan["motions"][ph.index]
             r = mo["robot"]
@@ -559,8 +568,6 @@ class Trial:
             if mo.get("carried") and mo["robot"] in self.carry and \
                     mo["phase"] == "approach":
                 pass
-        elif ph.kind == "return":
-            self.q_hold[ph.robot] = self.ret[1].copy()
         elif ph.kind == "forceful":
             self._leave_forceful(ph, t)
 
@@ -636,16 +643,17 @@ class Trial:
                 return
         self._fail(FailureCause.FIXTURE_SLIPPED, t, what)
 
-    def _leave_forceful(self, ph: Phase, t: float):
+    def _judge(self, ph: Phase, t: float):
+        """At the end of the hold: the mechanism has moved its travel (else the task is
+        incomplete) and is done -- freed, the blade welded into its cut."""
         k = ph.index
         sm = self.sm
+        self.force["judged"] = True
         if k in sm.mechanisms:
             mech = sm.mechanisms[k]
+            self._mechanisms(t)
             reached = self.travel.get(k, 0.0)
-            if mech.driven_by == "keyframe" and reached < mech.travel * (1 - 1e-3):
-                self._fail(FailureCause.TASK_INCOMPLETE, t, self._short(mech, reached))
-                return
-            if mech.driven_by == "motion" and reached < mech.travel * (1 - 1e-3):
+            if reached < mech.travel * (1 - 1e-3):
                 self._fail(FailureCause.TASK_INCOMPLETE, t, self._short(mech, reached))
                 return
             self._finish_mechanism(k)
@@ -658,7 +666,12 @@ class Trial:
                             if self.plan["actions"][i]["name"] == follows)
                 if -1 - host in sm.welds:
                     self.d.eq_active[sm.welds[-1 - host]] = 0
-        if k in sm.welds:  # a tool's rigid contact holds while loaded: unloaded, it lets go
+
+    def _leave_forceful(self, ph: Phase, t: float):
+        sm, k = self.sm, ph.index
+        if not self.force.get("judged"):
+            self._judge(ph, t)
+        if k in sm.welds:  # a tool's rigid contact holds while loaded: back, it lets go
             self.d.eq_active[sm.welds[k]] = 0
         for r in self.force["q0"]:
             self.q_hold[r] = self.d.qpos[sm.arm_qpos[r]].copy()
@@ -691,7 +704,8 @@ class Trial:
         task = self.plan["actions"][k].get("task") or {}
         # a continued contact's wrench is already in from the motion that drove it
         s_in = 1.0 if task.get("driven_by") == "motion" else smooth(tau / ramp)
-        s_out = 1.0 - smooth((tau - ramp - drive - hold) / ramp)
+        t_out = ramp + drive + hold  # the hold's end: the wrench goes, the drive comes back
+        s_out = 1.0 - smooth((tau - t_out) / ramp)
         w = self.force["w"][r] * min(s_in, s_out)
         X0 = self.force["X0"][r]
         if r == self.force["robot"] and k in self.sm.mechanisms and drive > 0:
@@ -699,8 +713,8 @@ class Trial:
             kf = self.plan["actions"][k]["keyframe"]
             X_WF = plan_pose(kf["task_frame_W"])
             axis_W = X_WF.rotation @ np.asarray(task["axis_F"], float)
-            amount = float(task["travel"]) * (1 + ph.data["overdrive"]) * \
-                smooth((tau - ramp) / drive)
+            out = smooth((tau - ramp) / drive) - smooth((tau - t_out - ramp) / drive)
+            amount = float(task["travel"]) * (1 + ph.data["overdrive"]) * out
             if task["joint"] == "hinge":
                 R = rotation_about(axis_W, amount)
                 p = X_WF.translation + R @ (X0.translation - X_WF.translation)
@@ -717,6 +731,11 @@ class Trial:
         for r in sm.robots:
             w_pl = self._payload_wrench(r)
             if ph.kind == "forceful" and self.force is not None and r in self.force["w"]:
+                if not self.force.get("judged") and t - ph.t0 >= \
+                        ph.data["ramp"] + ph.data["drive"] + ph.data["hold"]:
+                    self._judge(ph, t)
+                    if self.failure is not None:
+                        return
                 X, w = self._forceful_setpoint(ph, t, r)
                 X2, _ = self._forceful_setpoint(ph, t + 1e-3, r)
                 v_d = np.r_[(X2.translation - X.translation),
@@ -729,10 +748,6 @@ class Trial:
                 if self.slice is not None and self.slice[0] == r:
                     w_s = smooth((t - ph.t0) / self.timing.ramp_s) * self.slice[1]
                     w_pl = w_s if w_pl is None else w_pl + w_s
-            elif ph.kind == "return" and ph.robot == r:
-                a, b = self.ret
-                s = smooth((t - ph.t0) / (ph.t1 - ph.t0))
-                q_d, qd_d = a + s * (b - a), np.zeros(7)
             else:
                 q_d, qd_d = self.q_hold[r], np.zeros(7)
             taus[r] = self._joint(r, q_d, qd_d, w_pl)
