@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -170,16 +170,6 @@ def _point_sd(p: np.ndarray, shape: str, dims) -> float:
 
 # ---------------------------------------------------------------------- the result
 @dataclass
-class Patch:
-    """A patch grid's spheres (geom ids) and the material pairs of their contact pairs."""
-
-    name: str
-    owner: str  # robot, object or world body it belongs to
-    material: str
-    geoms: list[int] = field(default_factory=list)
-
-
-@dataclass
 class Mechanism:
     """A task part's joints in the compiled model (``TaskMechanism``): per forceful action
     index, the joint that moves (its dof), its axis sign, travel and resistance; a gated
@@ -211,14 +201,8 @@ class SimModel:
     finger_qpos: dict[str, np.ndarray]
     finger_dof: dict[str, np.ndarray]
     tcp_site: dict[str, int]
-    robot_bodies: dict[str, set[int]]
-    hand_bodies: dict[str, set[int]]
-    pedestal: dict[str, str | None]
     object_body: dict[str, int]  # object -> its root body
     part_body: dict[str, int]  # plan body name -> the MuJoCo body carrying it
-    body_owner: dict[int, str]  # MuJoCo body -> robot, object or world body name
-    world_bodies: set[str]
-    object_qpos: dict[str, int]  # free joint qpos address
     #: vise -> its jaws: (name, qpos, dof, closing axis in W, travel to closed [m])
     vise_jaws: dict[str, list[tuple[str, int, int, np.ndarray, float]]]
     mechanisms: dict[int, Mechanism]
@@ -227,7 +211,6 @@ class SimModel:
     geom_owner: list[str]  # per geom: robot / object / world name
     geom_label: list[str]  # per geom: a readable name (robot/link, object part, patch)
     patch_geom: np.ndarray  # per geom: True for patch spheres
-    initial_qpos: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def set_friction(self, friction: dict[str, float], default: float) -> None:
         """Every explicit pair's sliding friction from ``friction`` (key ``"a.b"`` in either
@@ -289,9 +272,7 @@ class _Builder:
         self.gripper = scene.get("gripper", {})
         self.bodies0 = {b["name"]: b for b in plan["initial"]["bodies"]}
         self.frames = [plan["initial"]] + [a["keyframe"] for a in plan["actions"]]
-        self.pair_materials: list[tuple[str, str]] = []
-        self.pair_specs: list[tuple[str, str, tuple[str, str]]] = []
-        self.patches: list[Patch] = []
+        self.pair_specs: list[tuple[str, str]] = []  # (patch sphere, target body)
         self.patch_geom_names: set[str] = set()
         self.geom_meta: dict[str, tuple[str, str]] = {}  # geom name -> (owner, label)
         self.mech_specs: dict[int, dict] = {}
@@ -684,7 +665,6 @@ class _Builder:
 
     # ---------------------------------------------------------------- patches
     def _patch(self, body, name: str, owner: str, material: str, centres, *, targets):
-        patch = Patch(name, owner, material)
         for i in range(len(centres)):
             self.geom_material[f"{name}#{i}"] = material
         for i, c in enumerate(centres):
@@ -695,18 +675,16 @@ class _Builder:
             self.patch_geom_names.add(g.name)
             self.geom_meta[g.name] = (owner, name)
             for t in targets:
-                self.pair_specs.append((g.name, t, (material, self._material(t))))
-        self.patches.append(patch)
+                self.pair_specs.append((g.name, t))
 
     def pairs(self):
-        for gname, target, mats in self.pair_specs:
+        for gname, target in self.pair_specs:
             tg = self._target_geom(target)
             if tg is None:
                 continue
             self.spec.add_pair(geomname1=gname, geomname2=tg, condim=3,
                                friction=[1.0, 1.0, 0.0, 0.0, 0.0], solref=list(self.params.solref),
                                solimp=list(self.params.solimp))
-            self.pair_materials.append(mats)
         for tool, name, mat, centres, part in self.tool_patches:
             body = self.spec.body(self.object_body_name[tool])
             self._patch(body, name, tool, mat, centres, targets=[])
@@ -715,13 +693,11 @@ class _Builder:
                                    condim=3, friction=[1.0, 1.0, 0, 0, 0],
                                    solref=list(self.params.solref),
                                    solimp=list(self.params.solimp))
-                self.pair_materials.append((mat, self._material(part)))
-        for blade, ai, mat in self.blade_pairs:
+        for blade, ai, _mat in self.blade_pairs:
             self.spec.add_pair(geomname1=f"part:{blade}", geomname2=self.cut_geoms[ai],
                                condim=3, friction=[1.0, 1.0, 0, 0, 0],
                                solref=list(self.params.solref), solimp=list(self.params.solimp))
             host = self.mech_specs[ai]["object"]
-            self.pair_materials.append((mat, self.objects[host]["material"]))
             self.blade_excludes.append((self.part_body_name[blade], self.object_body_name[host]))
 
     def _target_geom(self, body_name: str) -> str | None:
@@ -781,8 +757,6 @@ class _Builder:
         fv = {r: np.array([jq(f"{r}/{j}")[1] for j in FINGER_JOINTS]) for r in robots}
         rb = {r: {i for i in range(m.nbody) if m.body(i).name.startswith(f"{r}/")}
               for r in robots}
-        hb = {r: {m.body(f"{r}/{n}").id for n in ("panda_link8", "panda_hand",
-                                                   "panda_hand_tcp", *FINGERS)} for r in robots}
         owner: dict[int, str] = {0: "world"}
         for r in robots:
             for i in rb[r]:
@@ -831,14 +805,9 @@ class _Builder:
             names = [m.geom(int(g)).name for g in (m.pair_geom1[i], m.pair_geom2[i])]
             pair_mats.append(tuple(self.geom_material.get(n) or self._material(
                 n.split(":", 1)[1] if ":" in n else n) for n in names))
-        world = {b["name"] for b in self.plan["initial"]["bodies"] if b["object"] is None}
-        sm = SimModel(m, self.params, robots, arm_q, arm_v, fq, fv,
-                      {r: m.site(f"{r}/tcp").id for r in robots}, rb, hb,
-                      {r["name"]: r.get("pedestal") for r in self.plan["scene"]["robots"]},
-                      obj_body, part_body, owner, world,
-                      {o: m.joint(f"obj:{o}").qposadr[0] for o in obj_body}, jaws, mechs,
-                      welds, pair_mats, geom_owner, geom_label, patch)
-        return sm
+        return SimModel(m, self.params, robots, arm_q, arm_v, fq, fv,
+                        {r: m.site(f"{r}/tcp").id for r in robots}, obj_body, part_body,
+                        jaws, mechs, welds, pair_mats, geom_owner, geom_label, patch)
 
 
 def _exertion_patch(kf: dict) -> dict | None:
