@@ -503,7 +503,8 @@ class _Builder:
                            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                            stiffness=k, springref=-F / k, damping=5.0,
                            armature=self.params.mechanism_armature[1],
-                           solref_limit=list(self.params.solref))
+                           solref_limit=list(self.params.solref),
+                           solimp_limit=list(self.params.solimp))
         body.add_joint(name=f"hinge:{part}", type=mujoco.mjtJoint.mjJNT_HINGE,
                        axis=axis_P.tolist(), pos=X_PF.translation.tolist(),
                        frictionloss=float(m["resist"]), damping=0.01,
@@ -528,8 +529,10 @@ class _Builder:
         X_OF = m["X_OF"]
         body = parent.add_body(name=f"cut:{ai}", pos=X_OF.translation.tolist(),
                                quat=mj_quat(X_OF.rotation))
+        # the sink's range: up to twice the cut's depth into the object, and freely back
+        # out of it (a blade drawn up out of its cut does not lift the vegetable)
         body.add_joint(name=f"cut:{ai}:sink", type=mujoco.mjtJoint.mjJNT_SLIDE,
-                       axis=list(m["axis_F"]), range=[0.0, 2.0 * float(m["travel"])],
+                       axis=list(m["axis_F"]), range=[-0.05, 2.0 * float(m["travel"])],
                        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                        frictionloss=float(m["resist"]),
                        armature=self.params.mechanism_armature[1],
@@ -736,9 +739,12 @@ class _Builder:
                                    name2=self.part_body_name[part],
                                    objtype=mujoco.mjtObj.mjOBJ_BODY, active=0,
                                    solref=list(self.params.solref))
-        for ai in self.cut_geoms:  # the blade in its cut: welded once the press is done
+        for ai in self.cut_geoms:
+            # the blade in its cut once the press is done: connected at the sliver's centre,
+            # which it drags along the cut -- a point, not a weld: a blade a few mm into a
+            # soft vegetable does not hold the vegetable's orientation
             blade = next(b for b, i, _ in self.blade_pairs if i == ai)
-            self.spec.add_equality(name=f"weld:cut:{ai}", type=mujoco.mjtEq.mjEQ_WELD,
+            self.spec.add_equality(name=f"weld:cut:{ai}", type=mujoco.mjtEq.mjEQ_CONNECT,
                                    name1=self.part_body_name[blade], name2=f"cut:{ai}",
                                    objtype=mujoco.mjtObj.mjOBJ_BODY, active=0,
                                    solref=list(self.params.solref))

@@ -2,10 +2,13 @@
 
 Control (every time step, torques within the Panda's limits ``TAU_MAX``):
 
-* **Joint impedance** (franka_ros' joint_impedance_example gains): ``tau = K (q_d - q) +
-  D (qd_d - qd) + b(q, qd) + J^T w_payload``, b MuJoCo's gravity and Coriolis torques of
-  the arm, w_payload the wrench that holds a carried object's weight (the plan's payload:
-  mass, centre of mass in the TCP frame), as a Franka's configured end-effector load.
+* **Joint impedance** (franka_ros' joint_impedance_example gains): ``tau = M(q) qdd_d +
+  K (q_d - q) + D (qd_d - qd) + b(q, qd) + J^T w_payload``, M qdd_d the inertial
+  feed-forward of the reference's acceleration (without it the hand lagged a fast approach
+  and overshot its end by more than a millimetre, closing its fingers onto a bottle's
+  shoulder 2 mm below a cap grasp), b MuJoCo's gravity and Coriolis torques of the arm,
+  w_payload the wrench that holds a carried object's weight (the plan's payload: mass,
+  centre of mass in the TCP frame), as a Franka's configured end-effector load.
 * **Cartesian impedance with feed-forward** in a forceful action, for the acting robot
   (its hand wrench ``ee_wrench_W``; an arm that holds the object as its fixture keeps its
   joint impedance at its configuration, and the reaction goes where the contacts'
@@ -13,15 +16,19 @@ Control (every time step, torques within the Panda's limits ``TAU_MAX``):
   plan's statics gave the hold): ``tau = J^T (w_ff + sat(K_x e - D_x v)) +
   N (K_n (q_0 - q) - D_n qd) + b``, e the TCP's pose error (position; the rotation's
   axis-angle) against a set point that the effector's mechanism drive moves (turned about
-  the task axis through the task frame, or moved along it, by the travel plus the
-  overdrive, from the plan's keyframe pose), w_ff the planned wrench ramped in and out, N
-  the null-space projector. Along the planned force (when it exceeds ``force_axis_min``)
-  the translational stiffness is zero: the hand pushes with the planned force wherever
-  the contact puts it (hybrid force / impedance control; a spring there would take the
-  push back as the hand sinks in). The stiffness term is saturated at
-  ``ControlGains.boost`` of the planned wrench (at least ``boost_floor``; its damping is
-  not): the hand pushes at most that much harder than planned before the mechanism
-  yields, as a force-limited Franka controller would.
+  the part's joint axis through its anchor, or moved along it, by the travel plus the
+  overdrive, from the TCP's pose when the action begins: its grasp made where the part
+  actually stands), w_ff the planned wrench ramped in and out, N the null-space
+  projector. Along the planned force (when it exceeds ``force_axis_min``) the
+  translational stiffness is zero while the wrench acts: the hand pushes with the planned
+  force wherever the contact puts it (hybrid force / impedance control; a spring there
+  would take the push back as the hand sinks in). From the hold's end the hand holds the
+  height it pushed to (a spring on every axis again, the set point along the force where
+  the hand is then) while the wrench ramps out and the drive comes back -- a hand left
+  free there would be lifted by a gated cap's spring and carry the bottle. The stiffness
+  term is saturated at ``ControlGains.boost`` of the planned wrench (at least
+  ``boost_floor``; its damping is not): the hand pushes at most that much harder than
+  planned before the mechanism yields, as a force-limited Franka controller would.
 * **Gripper**: each finger force-limited, ``f = clip(k (x_d - x) - d xd, -F, F)``:
   closing, x_d is shut and on the part the clip binds, so each pad presses with the
   plan's grip force F; opening, it moves to the motion's opening (at most 100 N).
@@ -44,7 +51,8 @@ Monitors, the first failure is the trial's cause (``FailureCause``):
 * *task incomplete*: a forceful action ends with its mechanism short of its travel;
 * *collision*: a contact the plan does not declare (an arm's shapes against anything but
   what that arm grasps, carries or is declared to touch in the current phase, another arm,
-  or a carried object against anything in a transfer), deeper than ``CONTACT_DEPTH``;
+  or a carried object against anything in a transfer), deeper than ``CONTACT_DEPTH`` or
+  pressing harder than ``CONTACT_FORCE``;
 * *object displaced*: at a keyframe, an object at rest more than 5 mm or 5 degrees from
   its planned pose; *unstable*: the simulation diverged.
 """
@@ -74,8 +82,9 @@ from lgp_force.sim.schedule import (
 FIXTURE_POS, FIXTURE_ROT = 0.005, math.radians(2.0)
 GRASP_POS, GRASP_ROT = 0.005, math.radians(5.0)
 REST_POS, REST_ROT = 0.005, math.radians(5.0)
-#: a contact counts when its shapes overlap by more than this [m]
-CONTACT_DEPTH = 2e-4
+#: a contact counts when its shapes overlap by more than this [m] or press with more than
+#: this [N] (a stiff contact can carry tens of newtons at a tenth of a millimetre)
+CONTACT_DEPTH, CONTACT_FORCE = 2e-4, 1.0
 #: monitors run every this many steps (10 ms)
 MONITOR_EVERY = 5
 
@@ -162,6 +171,7 @@ class Trial:
         v_max, a_max = joint_limits()
         self.paths = [JointPath(mo, v_max, a_max) for mo in plan["motions"]]
         self.K, self.D = np.array(gains.K), np.array(gains.D)
+        self.acc, self.Macc = np.zeros(self.m.nv), np.zeros(self.m.nv)
         self.jac_p = np.zeros((3, self.m.nv))
         self.jac_r = np.zeros((3, self.m.nv))
         self.frames_kf = [plan["initial"]] + [a["keyframe"] for a in plan["actions"]]
@@ -212,10 +222,15 @@ class Trial:
         self.frames: list = []
 
     # ------------------------------------------------------------------ control
-    def _joint(self, r: str, q_d, qd_d, w_ee=None) -> np.ndarray:
+    def _joint(self, r: str, q_d, qd_d, w_ee=None, qdd_d=None) -> np.ndarray:
         d, sm = self.d, self.sm
         qi, vi = sm.arm_qpos[r], sm.arm_dof[r]
         tau = self.K * (q_d - d.qpos[qi]) + self.D * (qd_d - d.qvel[vi]) + d.qfrc_bias[vi]
+        if qdd_d is not None:  # M(q) qdd_d: the arm's rows of the joint-space inertia
+            self.acc[:] = 0.0
+            self.acc[vi] = qdd_d
+            mujoco.mj_mulM(self.m, d, self.Macc, self.acc)
+            tau = tau + self.Macc[vi]
         if w_ee is not None:
             J = self._jac(r)
             tau = tau + J.T @ w_ee
@@ -241,7 +256,8 @@ class Trial:
         return pin.SE3(self.d.site_xmat[sid].reshape(3, 3).copy(), self.d.site_xpos[sid].copy())
 
     def _cartesian(self, r: str, X_d: pin.SE3, v_d: np.ndarray, w_ff: np.ndarray,
-                   w_ref: np.ndarray, q_null: np.ndarray) -> np.ndarray:
+                   w_ref: np.ndarray, q_null: np.ndarray, *, free_axis: bool = True
+                   ) -> np.ndarray:
         d, sm, g = self.d, self.sm, self.g
         vi = sm.arm_dof[r]
         J = self._jac(r)
@@ -252,7 +268,7 @@ class Trial:
         # damping 2 sqrt(K) (franka_ros' cartesian_impedance_example)
         f, m = g.K_trans * e_p, g.K_rot * e_r
         f_ref = float(np.linalg.norm(w_ref[:3]))
-        if f_ref > g.force_axis_min:  # along the planned force: force-controlled, no spring
+        if free_axis and f_ref > g.force_axis_min:  # along the planned force: no spring
             n = w_ref[:3] / f_ref
             f = f - n * float(n @ f)
         f_cap = max(g.boost * float(np.linalg.norm(w_ref[:3])), g.boost_floor[0])
@@ -404,8 +420,6 @@ class Trial:
         dist = d.contact.dist[:n]
         geom = d.contact.geom[:n]
         deep = (dist < -CONTACT_DEPTH) & ~self.patch[geom[:, 0]] & ~self.patch[geom[:, 1]]
-        if not deep.any():
-            return
         for j in np.flatnonzero(deep):  # a hand on another part of what it grasps
             g1, g2 = int(geom[j, 0]), int(geom[j, 1])
             for ga, gb in ((g1, g2), (g2, g1)):
@@ -416,11 +430,15 @@ class Trial:
                                f"{r}'s grasp on {gr['part']} slid: the hand "
                                f"({sm.geom_label[ga]}) is on {sm.geom_label[gb]}")
                     return
-        c1, c2 = self.geom_code[geom[deep, 0]], self.geom_code[geom[deep, 1]]
-        bad = ~self.allowed[c1, c2]
-        if not bad.any():
+        touch = (dist < 0.0) & ~self.patch[geom[:, 0]] & ~self.patch[geom[:, 1]]
+        touch &= ~self.allowed[self.geom_code[geom[:, 0]], self.geom_code[geom[:, 1]]]
+        f = np.zeros(6)
+        for j in np.flatnonzero(touch & ~deep):  # shallow: does it press?
+            mujoco.mj_contactForce(self.m, d, int(j), f)
+            touch[j] = f[0] > CONTACT_FORCE
+        if not touch.any():
             return
-        j = int(np.flatnonzero(deep)[np.flatnonzero(bad)[0]])
+        j = int(np.flatnonzero(touch)[0])
         g1, g2 = int(geom[j, 0]), int(geom[j, 1])
         o1, o2 = sm.geom_owner[g1], sm.geom_owner[g2]
         what = "two arms touch" if o1 in sm.robots and o2 in sm.robots else \
@@ -598,16 +616,21 @@ class Trial:
         a = self.plan["actions"][k]
         kf = a["keyframe"]
         self._check_rest(ph.t0, k)
-        self.force = {"k": k, "robot": a["robot"], "X0": {}, "w": {}, "q0": {}}
+        self.force = {"k": k, "robot": a["robot"], "X0": {}, "w": {}, "q0": {}, "lift": {}}
         r = a["robot"]  # the effector: its planned wrench; a holding arm holds still
-        self.force["X0"][r] = self._planned_tcp(r, kf["q"][r])
+        # the set point: where the effector is, its grasp made (a part placed a few mm
+        # off its planned pose is held where it stands, not dragged to the plan's pose)
+        self.force["X0"][r] = self._tcp(r)
         self.force["w"][r] = np.asarray(kf["ee_wrench_W"][r], float)
         self.force["q0"][r] = d.qpos[sm.arm_qpos[r]].copy()
         for r, gf in ph.data["grips"].items():
             if self.grip.get(r) is not None:
                 self.grip[r] = gf
         obj = self._task_object(k)
-        self.force["obj_plan"] = self._planned(kf, obj)
+        self.force["obj_start"] = self._object_pose(obj)
+        if k in sm.mechanisms:  # the drive turns (slides) about the part's own joint
+            j = int(sm.model.dof_jntid[sm.mechanisms[k].dof])
+            self.force["axis"] = (d.xanchor[j].copy(), d.xaxis[j].copy())
         self.force["holds"] = {rr: self._tcp(rr).inverse() * self._object_pose(obj)
                                for rr, gr in self.grasp.items()
                                if gr["object"] == obj and rr != a["robot"]}
@@ -625,16 +648,18 @@ class Trial:
         return next((c["object"] for c in mine if c["kind"] != "grasp"), mine[0]["object"])
 
     def _check_fixture(self, t: float, ph: Phase):
-        """The task's object within 5 mm / 2 degrees of its planned pose. When an arm
-        holds it (its fixture is that grasp) and it moved in that hand -- by at least half
-        of how far it moved -- the cause is the hold's grasp slipping."""
+        """The task's object within 5 mm / 2 degrees of where its fixture held it when the
+        action began (its placement was judged at rest against the keyframe's pose by
+        ``_check_rest``: 5 mm / 5 degrees). When an arm holds it (its fixture is that
+        grasp) and it moved in that hand -- by at least half of how far it moved -- the
+        cause is the hold's grasp slipping."""
         obj = self._task_object(ph.index)
         X = self._object_pose(obj)
-        dp, da = _err(self.force["obj_plan"], X)
-        if dp <= FIXTURE_POS + self.sm.params.protrude and da <= FIXTURE_ROT:
+        dp, da = _err(self.force["obj_start"], X)
+        if dp <= FIXTURE_POS and da <= FIXTURE_ROT:
             return
-        what = f"{obj} moved {dp * 1e3:.1f} mm / {math.degrees(da):.1f} deg from its planned " \
-               f"pose in {self.plan['actions'][ph.index]['name']}"
+        what = f"{obj} moved {dp * 1e3:.1f} mm / {math.degrees(da):.1f} deg in its fixture " \
+               f"in {self.plan['actions'][ph.index]['name']}"
         for r, X_TO in self.force["holds"].items():
             gp, ga = _err(X_TO, self._tcp(r).inverse() * X)
             if gp >= 0.5 * dp and ga >= 0.5 * da:
@@ -666,6 +691,10 @@ class Trial:
                             if self.plan["actions"][i]["name"] == follows)
                 if -1 - host in sm.welds:
                     self.d.eq_active[sm.welds[-1 - host]] = 0
+                for ai in (host, k):  # the sliver, cut off, stays where it is
+                    dof = sm.mechanisms[ai].dof
+                    self.m.dof_frictionloss[dof] = self.sm.params.lock_friction
+                    self.d.qvel[dof] = 0.0
 
     def _leave_forceful(self, ph: Phase, t: float):
         sm, k = self.sm, ph.index
@@ -684,11 +713,17 @@ class Trial:
         return f"{mech.label} moved {reached * 1e3:.1f} of {mech.travel * 1e3:.1f} mm"
 
     def _weld(self, eq: int):
-        """Activate a weld at the two bodies' current relative pose."""
+        """Activate a weld at the two bodies' current relative pose (a connect: at the
+        second body's origin)."""
         m, d = self.m, self.d
         b1, b2 = int(m.eq_obj1id[eq]), int(m.eq_obj2id[eq])
         X1, X2 = _pose(d, b1), _pose(d, b2)
         X12 = X1.inverse() * X2
+        if m.eq_type[eq] == mujoco.mjtEq.mjEQ_CONNECT:
+            m.eq_data[eq, 0:3] = X12.translation
+            m.eq_data[eq, 3:6] = 0.0
+            d.eq_active[eq] = 1
+            return
         q = pin.Quaternion(X12.rotation)
         m.eq_data[eq, 0:3] = 0.0
         m.eq_data[eq, 3:6] = X12.translation
@@ -710,14 +745,12 @@ class Trial:
         X0 = self.force["X0"][r]
         if r == self.force["robot"] and k in self.sm.mechanisms and drive > 0:
             task = self.plan["actions"][k]["task"]
-            kf = self.plan["actions"][k]["keyframe"]
-            X_WF = plan_pose(kf["task_frame_W"])
-            axis_W = X_WF.rotation @ np.asarray(task["axis_F"], float)
+            p_WA, axis_W = self.force["axis"]
             out = smooth((tau - ramp) / drive) - smooth((tau - t_out - ramp) / drive)
             amount = float(task["travel"]) * (1 + ph.data["overdrive"]) * out
             if task["joint"] == "hinge":
                 R = rotation_about(axis_W, amount)
-                p = X_WF.translation + R @ (X0.translation - X_WF.translation)
+                p = p_WA + R @ (X0.translation - p_WA)
                 X = pin.SE3(R @ X0.rotation, p)
             else:
                 X = pin.SE3(X0.rotation, X0.translation + amount * axis_W)
@@ -740,17 +773,29 @@ class Trial:
                 X2, _ = self._forceful_setpoint(ph, t + 1e-3, r)
                 v_d = np.r_[(X2.translation - X.translation),
                             pin.log3(X2.rotation @ X.rotation.T)] / 1e-3
-                taus[r] = self._cartesian(r, X, v_d, w, self.force["w"][r],
-                                          self.force["q0"][r])
+                w_ref, held = self.force["w"][r], bool(self.force.get("judged"))
+                if held:  # the hold is over: the hand holds the height it pushed to
+                    if r not in self.force["lift"]:
+                        f = w_ref[:3]
+                        n = f / max(float(np.linalg.norm(f)), 1e-12)
+                        e = self._tcp(r).translation - X.translation
+                        self.force["lift"][r] = n * float(n @ e) * \
+                            (float(np.linalg.norm(f)) > self.g.force_axis_min)
+                    X = pin.SE3(X.rotation, X.translation + self.force["lift"][r])
+                taus[r] = self._cartesian(r, X, v_d, w, w_ref, self.force["q0"][r],
+                                          free_axis=not held)
                 continue
             if ph.kind == "motion" and ph.robot == r:
-                q_d, qd_d = self.paths[ph.index].at(t - ph.t0)
+                path, tm = self.paths[ph.index], t - ph.t0
+                q_d, qd_d = path.at(tm)
+                h = 0.5 * self.m.opt.timestep
+                qdd_d = (path.at(tm + h)[1] - path.at(tm - h)[1]) / (2.0 * h)
                 if self.slice is not None and self.slice[0] == r:
                     w_s = smooth((t - ph.t0) / self.timing.ramp_s) * self.slice[1]
                     w_pl = w_s if w_pl is None else w_pl + w_s
             else:
-                q_d, qd_d = self.q_hold[r], np.zeros(7)
-            taus[r] = self._joint(r, q_d, qd_d, w_pl)
+                q_d, qd_d, qdd_d = self.q_hold[r], np.zeros(7), None
+            taus[r] = self._joint(r, q_d, qd_d, w_pl, qdd_d)
         d.qfrc_applied[:] = 0.0
         for r, tau in taus.items():
             d.qfrc_applied[sm.arm_dof[r]] = np.minimum(np.maximum(tau, -TAU_MAX), TAU_MAX)
