@@ -98,6 +98,49 @@ def test_the_one_arm_nut_with_the_heaviest_weight(tmp_path):
     assert rep["results"][0]["travel"][str(plan["actions"].index(act))] >= math.radians(30)
 
 
+def test_a_twisted_base_slips_at_the_uniform_pads_torsion(bottle_two_arms):
+    """The contact model itself: the bottle's base (a disc of r = 0.04 m, its 15 points on
+    springs) standing on the table at mu = 0.25, twisted by a slowly rising torque about
+    its axis, slips at mu m g (2/3) r -- the uniform-pressure disc's torsion (the points'
+    mean radius) --, not at the rim's mu m g r, where MuJoCo's solver put rigid points'
+    load (measured 0.98)."""
+    import mujoco
+    import pinocchio as pin
+
+    from lgp_force.montecarlo import friction_map
+    from lgp_force.sim.model import build_model
+
+    _, plan = bottle_two_arms
+    sm = build_model(plan)
+    fm = friction_map(plan)
+    fr = {k: (0.5 * (p[0] + p[1]) if d == "uniform" else p[0]) for k, (d, p) in fm.items()}
+    sm.set_friction({**fr, "bottle.table": 0.25}, sm.params.incidental_friction)
+    m, d = sm.model, mujoco.MjData(sm.model)
+    arms = {r: np.asarray(plan["initial"]["q"][r], float) for r in sm.robots}
+    for r, q in arms.items():
+        d.qpos[sm.arm_qpos[r]] = q
+    mujoco.mj_forward(m, d)
+    b = sm.object_body["bottle"]
+    r_base = next(o for o in plan["scene"]["objects"]
+                  if o["name"] == "bottle")["footprint"]["dims"][0]
+    limit = 0.25 * float(m.body_subtreemass[b]) * 9.81 * r_base  # mu m g r [N m]
+    R0, slip = None, None
+    for step in range(int(7.0 / m.opt.timestep)):
+        t = step * m.opt.timestep
+        tau = max(t - 0.5, 0.0) * 0.15 * limit  # 0.15 of the rim's limit per second
+        d.xfrc_applied[b, 5] = tau
+        for r, q in arms.items():  # the arms hold still, away
+            qi, vi = sm.arm_qpos[r], sm.arm_dof[r]
+            d.qfrc_applied[vi] = d.qfrc_bias[vi] + 200.0 * (q - d.qpos[qi]) - 20.0 * d.qvel[vi]
+        mujoco.mj_step(m, d)
+        R = d.xmat[b].reshape(3, 3).copy()
+        R0 = R if R0 is None else R0
+        if abs(pin.log3(R0.T @ R)[2]) > math.radians(0.5):
+            slip = tau / limit
+            break
+    assert slip is not None and 0.62 <= slip <= 0.76, slip
+
+
 def test_sampled_friction_is_drawn_per_trial_and_seeded(bottle_two_arms, tmp_path):
     path, _ = bottle_two_arms
     a = _simulate(path, tmp_path / "a.json", "--trials", "2", "--seed", "3")

@@ -14,12 +14,14 @@ Contacts (every parameter in ``ContactParams``):
   its support, a vise jaw's face, a hand patch or a tool's tip is a grid of small spheres
   over its area (``patch_points``), each sphere an explicit MuJoCo contact pair with the
   bodies the plan has it touch, with the plan's friction for that material pair (drawn
-  per trial, ``SimModel.set_friction``). Under load the spheres' soft contacts share the
-  normal force like an elastic pad, so the centre of pressure moves toward the loaded
-  edge (up to the outer ring, at the patch radius: the tilt limit), and a twist about the
-  patch normal is resisted by the spheres' sliding friction about its centre: the pad's
-  torsional friction, mu N times the points' mean radius, 2 r / 3 -- the uniform-pressure
-  disc's (the planner uses c r with c = 0.6). The spheres stand ``protrude`` proud of the
+  per trial, ``SimModel.set_friction``), on its own spring along the patch normal
+  (``bristle``). Under load the springs share the normal force like an elastic pad (rigid
+  points leave it to the solver, which put a twisted base's load on its rim), so the
+  centre of pressure moves toward the loaded edge (up to the outer ring, at the patch
+  radius: the tilt limit), and a twist about the patch normal is resisted by the spheres'
+  sliding friction about its centre: the pad's torsional friction, mu N times the points'
+  mean radius, 2 r / 3 -- the uniform-pressure disc's (the planner uses c r with c =
+  0.6). The spheres stand ``protrude`` proud of the
   shape they belong to, so the shape itself does not touch what the patch presses.
 * *Shapes* (the arms' URDF collision shapes, every body of the plan) collide with each
   other with ``incidental_friction``: the contacts the plan does not declare, which the
@@ -80,7 +82,9 @@ class ContactParams:
     ``mechanism_armature`` (hinge [kg m^2], slide [kg]): added to a mechanism's joints, so
     that their dry friction and limits act as stiffly on a 16 g cap as on the arm (MuJoCo's
     soft constraints yield in proportion to the inverse inertia: without it a locked cap
-    crept round under the twist)."""
+    crept round under the twist); ``bristle``: each patch sphere's spring (stiffness
+    [N/m], damping [N s/m], armature [kg]: the armature makes the sphere's contact as stiff
+    as a heavy body's)."""
 
     timestep: float = 0.002
     solref: tuple[float, float] = (0.004, 1.0)
@@ -96,6 +100,7 @@ class ContactParams:
     gate_stiffness: float = 1000.0
     lock_friction: float = 50.0
     mechanism_armature: tuple[float, float] = (1e-3, 0.01)
+    bristle: tuple[float, float, float] = (2.0e4, 300.0, 1.0)
 
 
 # ------------------------------------------------------------------------- geometry
@@ -346,7 +351,10 @@ class _Builder:
             c[others[0]], c[others[1]] = u, w
             c[i] = np.sign(n_B[i]) * (half[i] + self.params.protrude - self.params.sphere)
             centres.append(c)
-        self._patch(body, f"jaw:{name}", name, v["material"], centres, targets=self._clamped(v))
+        n = np.zeros(3)
+        n[i] = np.sign(n_B[i])
+        self._patch(body, f"jaw:{name}", name, v["material"], centres, targets=self._clamped(v),
+                    normal=n)
 
     def _clamped(self, v: dict) -> list[str]:
         """Parts of the objects between the vise's jaws at a keyframe where it is closed."""
@@ -407,7 +415,8 @@ class _Builder:
         pts = self._base_points(o)
         z = -self.params.protrude + self.params.sphere
         self._patch(body, f"base:{name}", name, o["material"],
-                    [np.array([u, v, z]) for u, v in pts], targets=self._supports(name, o))
+                    [np.array([u, v, z]) for u, v in pts], targets=self._supports(name, o),
+                    normal=(0.0, 0.0, -1.0))
         for ai, mech in self.mech_specs.items():
             if mech["object"] == name and mech["part"] is None and mech["host"] == ai:
                 self._cut_body(body, name, ai, mech)
@@ -594,7 +603,8 @@ class _Builder:
             body = self.spec.body(f"{robot}/{finger}")
             y = s * (self.params.sphere - self.params.protrude)
             centres = [np.array([u, y, PAD_Z + v]) for u, v in patch_points("disc", (r,))]
-            self._patch(body, f"pad:{robot}/{finger}", robot, mat, centres, targets=targets)
+            self._patch(body, f"pad:{robot}/{finger}", robot, mat, centres, targets=targets,
+                        normal=(0.0, -s, 0.0))
 
     def _grasped_parts(self, robot: str) -> list[str]:
         out = []
@@ -626,7 +636,8 @@ class _Builder:
                                                   self.params.sphere]))
                            for u, v in patch_points("disc", (r,))]
                 self._patch(self.spec.body(f"{robot}/panda_hand"), f"hand:{robot}:{a['name']}",
-                            robot, mat, centres, targets=[c["part"]])
+                            robot, mat, centres, targets=[c["part"]],
+                            normal=X_hand_H.rotation[:, 2])
 
     def _material(self, body_name: str) -> str:
         b = self.bodies0.get(body_name)
@@ -664,15 +675,32 @@ class _Builder:
                                               self.params.sphere]))
                            for u, v in patch_points("disc", (r,))]
                 self.tool_patches.append((tool, f"tip:{tool}:{a['name']}", mat, centres,
-                                          c["part"]))
+                                          c["part"], X_OC.rotation[:, 2]))
 
     # ---------------------------------------------------------------- patches
-    def _patch(self, body, name: str, owner: str, material: str, centres, *, targets):
+    def _patch(self, body, name: str, owner: str, material: str, centres, *, targets,
+               normal):
+        """A patch's spheres at ``centres`` (in ``body``'s frame), each on its own spring
+        along the patch's outward ``normal`` (``ContactParams.bristle``): the pad's
+        elasticity decides how the normal force is shared, as in a real pad -- with rigid
+        points MuJoCo shares it as friction likes best (a twisted disc put its whole load
+        on its rim: mu N r in torsion, not the uniform pad's 2 mu N r / 3)."""
+        k, damp, arm = self.params.bristle
+        n = np.asarray(normal, float) / np.linalg.norm(normal)
         for i in range(len(centres)):
             self.geom_material[f"{name}#{i}"] = material
         for i, c in enumerate(centres):
-            g = body.add_geom(name=f"{name}#{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                              size=[self.params.sphere, 0, 0], pos=np.asarray(c).tolist(),
+            host = body
+            pos = np.asarray(c, float).tolist()
+            if k > 0:
+                host = body.add_body(name=f"bristle:{name}#{i}", pos=pos)
+                host.add_joint(name=f"bristle:{name}#{i}", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                               axis=n.tolist(), stiffness=k, damping=damp, armature=arm)
+                host.mass, host.ipos, host.inertia = 1e-4, [0, 0, 0], [1e-9] * 3
+                host.explicitinertial = True
+                pos = [0.0, 0.0, 0.0]
+            g = host.add_geom(name=f"{name}#{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                              size=[self.params.sphere, 0, 0], pos=pos,
                               contype=0, conaffinity=0, mass=0.0, rgba=[0.1, 0.1, 0.1, 1],
                               group=3)
             self.patch_geom_names.add(g.name)
@@ -688,9 +716,9 @@ class _Builder:
             self.spec.add_pair(geomname1=gname, geomname2=tg, condim=3,
                                friction=[1.0, 1.0, 0.0, 0.0, 0.0], solref=list(self.params.solref),
                                solimp=list(self.params.solimp))
-        for tool, name, mat, centres, part in self.tool_patches:
+        for tool, name, mat, centres, part, normal in self.tool_patches:
             body = self.spec.body(self.object_body_name[tool])
-            self._patch(body, name, tool, mat, centres, targets=[])
+            self._patch(body, name, tool, mat, centres, targets=[], normal=normal)
             for i in range(len(centres)):
                 self.spec.add_pair(geomname1=f"{name}#{i}", geomname2=self._target_geom(part),
                                    condim=3, friction=[1.0, 1.0, 0, 0, 0],
