@@ -214,11 +214,12 @@ def _table(rows: list[dict]) -> str:
     head = ("| case | strategy | predicted P | source | simulated rate (Wilson 95 %) | "
             "needed mu: plan / simulation | nominal run | simulated in full: succeeded, "
             "agree | sims | s/sim |")
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * 10]  # "<= v": the trial held at the lowest draw tried
     for r in rows:
         lo, hi = r["wilson95"]
-        needs = "; ".join(f"{k} {_f(r['plan_needs'].get(k))} / {_f(r['sim_needs'][k])}"
-                          for k in r["sim_needs"]) or "-"
+        needs = "; ".join(f"{k} {_f(r['plan_needs'].get(k))} / "
+                          f"{'<= ' if r['bracket'][k][0] == 0.0 else ''}"
+                          f"{_f(r['sim_needs'][k])}" for k in r["sim_needs"]) or "-"
         strat = " ; ".join(s.split("(")[0] for s in r["strategy"])
         nom = "ok" if r["nominal_ok"] else r["nominal_failure"].split(" at t")[0]
         lines.append(f"| {r['key']} | {strat} | {r['p_predicted']:.3f} | {r['source']} | "
@@ -267,7 +268,16 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--only", action="append", default=[], help="cases whose key has this")
+    ap.add_argument("--report", action="store_true",
+                    help="only rewrite the table and figure from <out>.json")
     args = ap.parse_args(argv)
+    if args.report:
+        saved = json.load(open(args.out + ".json"))
+        text = (f"{_table(saved['rows'])}\n\n{saved['summary']}" if "summary" in saved
+                else _table(saved["rows"]))
+        print(text)
+        _figure(saved["rows"], args.out + ".png")
+        return 0
     from lgp_force.sweep import run_sweep
 
     cases = [{**c, "seed": args.seed, "trials": args.trials, "validate": args.validate,
@@ -287,8 +297,8 @@ def main(argv=None) -> int:
     with open(args.out + ".md", "w") as f:
         f.write(text + "\n")
     with open(args.out + ".json", "w") as f:
-        json.dump({"rows": rows, "wall_s": wall, "machine": machine}, f, indent=1,
-                  default=float)
+        json.dump({"rows": rows, "wall_s": wall, "machine": machine,
+                   "summary": text.split("\n\n")[-1]}, f, indent=1, default=float)
     _figure(rows, args.out + ".png")
     return 0
 

@@ -131,6 +131,15 @@ def _grip_after(plan: dict, robot: str, k: int) -> float | None:
     return None
 
 
+def _duration(motion: dict) -> float:
+    """A motion's duration [s]: its timed samples' when it has them (``traj``), else its
+    ``duration_s`` (= ``t[-1]``, which the checker verifies)."""
+    traj = motion.get("traj")
+    if traj:
+        return float(traj["dt"]) * (len(traj["q"]) - 1)
+    return float(motion["duration_s"])
+
+
 def timeline(plan: dict, timing: ForcefulTiming = ForcefulTiming()) -> list[Phase]:
     """The plan's phases in order (module docstring)."""
     phases: list[Phase] = []
@@ -198,7 +207,7 @@ def timeline(plan: dict, timing: ForcefulTiming = ForcefulTiming()) -> list[Phas
                     data={**closed.pop(r), "width": float(m["gripper_opening"])})
             if m.get("payload") and r in closed:
                 closed[r]["grip"] = float(m["payload"]["grip_N"])
-            add("motion", float(m["duration_s"]), robot=r, index=i,
+            add("motion", _duration(m), robot=r, index=i,
                 data={"grips": {rr: c["grip"] for rr, c in closed.items()}})
             opening[r] = float(m["gripper_opening"])
     add("settle", SETTLE_S)
