@@ -84,7 +84,7 @@ class Friction:
 # --------------------------------------------------------------------------- models
 #: weight of the cost that moves a grasp's tilt split toward the pads' pressure (its
 #: friction couple toward the least the tilt needs): small beside the stage's centring
-TILT_SPLIT_WEIGHT = 0.01
+TILT_SPLIT_WEIGHT = 0.02
 
 
 @dataclass(frozen=True)

@@ -279,7 +279,7 @@ def test_a_support_names_the_body_that_carries_the_load(vise_plan, panda):
     """Issue 25: in the vise the bottle stands on the table between the jaws, so its
     support link names the table, with its frame on the table's top; the old label
     (``vise``: the jaws, 23-38 mm away) fails the check, naming the distance."""
-    plan = vise_plan.to_json()
+    plan = copy.deepcopy(vise_plan.to_json())  # the session's plan stays as solved
     act = next(a for a in plan["actions"] if a["name"] == "push_twist")
     support = next(ln for ch in act["keyframe"]["chains"] for ln in ch["links"]
                    if ln["model"] == "support")
