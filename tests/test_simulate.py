@@ -152,6 +152,19 @@ def test_sampled_friction_is_drawn_per_trial_and_seeded(bottle_two_arms, tmp_pat
     assert a["simulations"] == 2 and a["successes"] == b["successes"]
 
 
+def test_html_replays_the_trial(bottle_two_arms, tmp_path):
+    """``--html``: one self-contained meshcat page of the first trial (no browser opened
+    here), its overlay naming the trial's outcome."""
+    path, _ = bottle_two_arms
+    page = tmp_path / "replay.html"
+    rep = _simulate(path, tmp_path / "sim.json", "--trials", "1", "--friction", "nominal",
+                    "--html", str(page))
+    text = page.read_text()
+    assert text.startswith("<!DOCTYPE html>") and "lgp-force-info" in text
+    outcome = "succeeded" if rep["successes"] == 1 else rep["results"][0]["cause"]
+    assert f"trial 0: {outcome}" in text
+
+
 def test_bad_input_is_one_line_and_exit_2(bottle_two_arms, tmp_path):
     path, _ = bottle_two_arms
     for args, what in ((["--trials", "0"], "--trials=0"),
