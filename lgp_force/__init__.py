@@ -35,6 +35,7 @@ _EXPORTS = {
     "enumerate_strategies": "lgp_force.planners.lgp",
     "load_domain": "lgp_force.model.domain",
     "make_problem": "lgp_force.model.domain",
+    "simulate": "lgp_force.sim",  # needs the optional extra [sim] (MuJoCo)
     "solve": "lgp_force.planners.lgp",
 }
 

@@ -163,32 +163,46 @@ def test_the_payload_grasp_holds_weight_and_inertia(arm):
     pads use 45 % of their friction; through a fast swing of shoulder, elbow and wrist
     the timed trajectory keeps the utilisation of the wrench ``m (a_c - g)`` (a_c: second
     differences of the centre of mass positions, Pinocchio FK) below 1 at every sample,
-    uses most of it, and is slower than without the weight."""
+    uses most of it when planning with the whole grasp (``grasp_share`` 1), and is slower
+    than without the weight. With the default share s the inertia takes at most s of the
+    headroom above the rest utilisation u_0: max U <= u_0 + s (1 - u_0), and the motion is
+    slower still."""
     W = np.stack([Q_HOME + np.r_[0, 0.3, 0, 0.9, 0, -0.6, 0], Q_HOME + np.r_[0, -0.3, 0,
                                                                                -0.7, 0, 0.5, 0]])
     weight = PayloadModel(2.6, (0.0, 0.0, 0.02), 45.0, 0.42, 0.015, 0.6, "z", 0.03)
-    tr, _ = _timed(arm, W, weight)
+    full, _ = _timed(arm, W, weight, opts=TimingOptions(grasp_share=1.0))
+    shared, _ = _timed(arm, W, weight)
     free, _ = _timed(arm, W)
     data = arm.model.createData()
     fid = arm.frame_id(arm.ee_frame)
-    U = []
-    P, R = [], []
-    for q in tr.q:
-        pin.framesForwardKinematics(arm.model, data, q)
-        X = data.oMf[fid]
-        R.append(X.rotation.copy())
-        P.append(X.translation + X.rotation @ np.array(weight.com_T))
-    P = np.array(P)
-    acc = np.zeros_like(P)
-    acc[1:-1] = (P[2:] - 2 * P[1:-1] + P[:-2]) / tr.dt ** 2
-    for Rk, ak in zip(R, acc, strict=True):
-        f = Rk.T @ (weight.mass * (ak - np.array([0, 0, -9.81])))
-        w = np.r_[f, np.cross(weight.com_T, f)]
-        U.append(mech.grasp_utilisation(w, weight.grip_N, mu=weight.mu, r=weight.pad_radius,
-                                        c=weight.c, round_axis="z", part_radius=0.03).u)
+
+    def utilisation(tr, inertia=True):
+        P, R, U = [], [], []
+        for q in tr.q:
+            pin.framesForwardKinematics(arm.model, data, q)
+            X = data.oMf[fid]
+            R.append(X.rotation.copy())
+            P.append(X.translation + X.rotation @ np.array(weight.com_T))
+        P = np.array(P)
+        acc = np.zeros_like(P)
+        if inertia:
+            acc[1:-1] = (P[2:] - 2 * P[1:-1] + P[:-2]) / tr.dt ** 2
+        for Rk, ak in zip(R, acc, strict=True):
+            f = Rk.T @ (weight.mass * (ak - np.array([0, 0, -9.81])))
+            w = np.r_[f, np.cross(weight.com_T, f)]
+            U.append(mech.grasp_utilisation(w, weight.grip_N, mu=weight.mu,
+                                            r=weight.pad_radius, c=weight.c, round_axis="z",
+                                            part_radius=0.03).u)
+        return np.array(U)
+
+    U, U_shared = utilisation(full), utilisation(shared)
     assert 0.4 < U[0] < 0.5
     assert max(U) <= 1.0 + 1e-9 and max(U) > 0.85
-    assert tr.duration > free.duration
+    assert full.duration > free.duration
+    s = TimingOptions().grasp_share
+    u_rest = max(utilisation(shared, inertia=False))  # its weight alone along the path
+    assert max(U_shared) <= u_rest + s * (1.0 - u_rest) + 0.01
+    assert shared.duration > full.duration
 
 
 def test_payload_weights_are_the_mechanics_grasp_model():

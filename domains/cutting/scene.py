@@ -49,9 +49,13 @@ Hand calculations (``tests/test_cutting.py`` re-derives them through the CLI; N,
   the grasp's offset (the relaxation's certified bound, the grasp offset's product with
   the press lifted to its McCormick envelope, is 6.87 N);
 * side grasp (pads on the handle's top and bottom, from the side): the press is along the
-  pad normal and its lever turns the knife about the approach axis, both resisted by the
-  fingers' geometry; only the slice's 3 N along the handle meets the force limit (48 N):
-  every press up to the controller's bound holds (the arm's torques permitting);
+  pad normal (the fingers' geometry) and its lever tilts the knife about the approach
+  axis (DESIGN 3(a) revised, issue 25): the pads' pressure holds 2 N r = 2 x 40 x 0.02 =
+  1.6 N m, their friction couple across the 0.022 m handle up to mu N w = 0.6 x 40 x
+  0.022 = 0.53 N m more: 2.13 N m, which the 12 N press holds at every lever up to
+  0.177 m (the handle's offsets give 0.09-0.15 m) and the 20 N bound up to 0.106 m (the
+  plans grasp near the blade: a verified band of 12-20 N); the slice's 3 N along the
+  handle meets the force limit (48 N);
 * board friction (vegetable on the board, mu = 0.4): the press is vertical (the board
   carries it); the slice's along-edge force must be carried by friction, at most
   mu (m g + F_down): cucumber 0.4 (2.94 + 1.5) = 1.78 N < 3 N -> infeasible (and the
@@ -82,6 +86,8 @@ from lgp_force.model.tasks import (
     GraspKind,
     GraspSpec,
     GripperSpec,
+    MechanismJoint,
+    TaskMechanism,
     ToolSpec,
     WrenchStage,
 )
@@ -98,6 +104,7 @@ EDGE_X = 0.06  # the edge frame (where the blade presses) from the heel [m]
 #: straight line) to 0.07 m: the edge point in the cut moves to 0.11-0.13 m (tip: 0.14)
 STROKE = (-0.07, -0.05)
 CUT_RANGE = (-0.07, 0.03)  # the cut's position along the vegetable x_O [m]
+CUT_DEPTH = 0.003  # [m] how far the press sinks the blade into the cut (its mechanism)
 GRIP_Z = 0.027  # a hand grasping a vegetable: TCP height above its base [m]
 BLOCKER = (0.05, 0.04, 0.08)  # length (along x_O = world y in the vise), width, height [m]
 #: the cutting board on its stand (top 0.12 m: a hand gripping the knife from the side
@@ -307,10 +314,17 @@ def cut_tasks(P: ParamTable, kind: str) -> dict[str, ForcefulTask]:
     common = dict(obj=kind, frame="top", face_radius=W / 2, face_material="vegetable",
                   grasp=None, face_part=f"{kind}/body", offset_range=CUT_RANGE,
                   offset_axis=offset, aligned=True)
+    # the cut yields to a press of at least task.press (the blade sinks CUT_DEPTH into it)
+    # and then to the slice's force along the edge, drawn across the vegetable's width W
+    # (the least stroke, 0.05 m, exceeds it)
+    sink = TaskMechanism(MechanismJoint.SLIDE, (0.0, 0.0, -1.0), CUT_DEPTH, lo)
+    draw = TaskMechanism(MechanismJoint.SLIDE, (-1.0, 0.0, 0.0), W,
+                         P[f"task.slice.{kind}"], driven_by="motion")
     return {
         "press": ForcefulTask(stage=press, what="press force", required_unit="N",
-                              tool_contact=ContactModel.PATCH, retreat=False, **common),
+                              tool_contact=ContactModel.PATCH, retreat=False, mechanism=sink,
+                              **common),
         "slice": ForcefulTask(stage=slice_, what="slice force", required_unit="N",
                               tool_contact=ContactModel.RIGID, follows="press", stroke=STROKE,
-                              **common),
+                              mechanism=draw, **common),
     }

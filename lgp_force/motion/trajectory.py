@@ -88,6 +88,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.interpolate import BSpline
 
+from lgp_force.physics import mechanics as mech
+
 #: Joint jerk limits [rad/s^3] of the Franka Emika Panda (Franka Control Interface
 #: datasheet, "Robot and interface specifications", limits for Panda:
 #: https://frankaemika.github.io/docs/control_parameters.html#limits-for-panda), with
@@ -151,7 +153,11 @@ class TimingOptions:
         dt: sample step of the executed trajectory [s] (the plan JSON's ``traj.dt``).
         plan_share: share of the velocity, acceleration and torque limits TOPP-RA plans
             with (the verification holds the full limits).
-        grasp_share: largest payload grasp utilisation TOPP-RA plans with (<= 1).
+        grasp_share: share of the payload grasp's headroom above its utilisation at rest
+            (the largest along the path) that the inertia may take in TOPP-RA's plan
+            (<= 1; the verification holds the full limit). 0.5 from the simulation
+            (docs/simulation.md: the 4.4 kg weight, at rest 0.69 of its grasp, held at a
+            planning limit of 0.85, slipped at 0.9).
         jerk_window_s: width w of the time law's moving average [s].
         grid_step: TOPP-RA gridpoint spacing along the path (joint-space arc length)
             [rad]; at least ``min_grid`` stages per piece.
@@ -160,7 +166,7 @@ class TimingOptions:
 
     dt: float = 0.01
     plan_share: float = 0.998
-    grasp_share: float = 0.999
+    grasp_share: float = 0.5
     jerk_window_s: float = 0.005
     grid_step: float = 0.025
     min_grid: int = 8
@@ -218,6 +224,20 @@ class PayloadModel:
         """Grasp utilisation of wrenches ``W_T`` (..., 6): ``mechanics.grasp_utilisation``
         vectorised (a test holds them equal)."""
         return np.sum((np.asarray(W_T) * self.weights()) ** 2, axis=-1)
+
+    def tilt_weights(self) -> np.ndarray:
+        """Diagonal D_t (6,) with ``||D_t w||^2 = |tau_t|^2 / (2 N r)^2``: the tilting torque
+        (about the in-plane axes x, z but the round one, ``mechanics.tilt_axes``) as a share
+        of what the pads' pressure holds. Along a motion the pressure alone holds it (the
+        motion NLP's ``payload_tilt``: no friction couple credited)."""
+        d = np.zeros(6)
+        d[list(mech.tilt_axes(self.round_axis))] = 1.0 / (2.0 * self.grip_N * self.pad_radius)
+        return d
+
+    def limit(self, W_T: np.ndarray) -> np.ndarray:
+        """The largest of the ellipsoid's utilisation and the tilt's share (<= 1 holds)."""
+        W = np.asarray(W_T)
+        return np.maximum(self.utilisation(W), np.sum((W * self.tilt_weights()) ** 2, axis=-1))
 
 
 @dataclass(frozen=True)
@@ -531,35 +551,49 @@ def _stage_rows(path: BSplinePath, grid: np.ndarray, limits: ArmLimits, dyn: Arm
             np.concatenate([box, box]), xmax)]
     if dyn.payload is not None and "grasp" in dynamic:
         pl = dyn.payload
-        L = np.vstack([np.eye(3), _skew(np.asarray(pl.com_T, float))])
-        DL = pl.weights()[:, None] * L
-        U_, S_, _ = np.linalg.svd(DL, full_matrices=False)
-        r = int(np.sum(S_ > 1e-9 * max(S_[0], 1e-300)))
-        G = U_[:, :r].T @ DL  # (r, 3)
-        rho = math.sqrt(opts.grasp_share)
-        N_dirs, cos_phi = cap_directions(r)
-        za, zb, zc = np.empty((n, r)), np.empty((n, r)), np.empty((n, r))
-        F = np.empty((n, len(N_dirs), r))
-        for i in range(n):
-            pin.forwardKinematics(model, data, q[i], qu[i], quu[i])
-            pin.updateFramePlacement(model, data, dyn.com_frame)
-            R = pin.updateFramePlacement(model, data, dyn.tcp_frame).rotation
-            vel = pin.getFrameVelocity(model, data, dyn.com_frame,
-                                       pin.LOCAL_WORLD_ALIGNED).linear
-            acc = pin.getFrameClassicalAcceleration(model, data, dyn.com_frame,
-                                                    pin.LOCAL_WORLD_ALIGNED).linear
-            K = (pl.mass / rho) * G @ R.T
-            za[i], zb[i], zc[i] = K @ vel, K @ acc, K @ (-GRAVITY_W)
-            u0 = np.linalg.norm(zc[i])
-            F[i] = N_dirs @ _rotation_to(zc[i] / u0 if u0 > 1e-12 else np.eye(r)[-1]).T
-        u0 = np.linalg.norm(zc, axis=1)
-        full = u0 >= cos_phi[np.argmax(N_dirs[:, -1])]  # the pole's own row at rest
-        if np.any(full):
-            i = int(np.argmax(u0))
-            raise _StaticLimitError(grid[i], f"the payload grasp at {(u0[i] * rho) ** 2:.4f} of "
-                                f"its limit at rest (planning with {opts.grasp_share:g})")
-        out.append((za, zb, zc, F, np.repeat(cos_phi[None], n, axis=0), None))
+        for D in (pl.weights(), pl.tilt_weights()):  # the ellipsoid, the pressure's tilt
+            out.append(_grasp_rows(D, grid, path, dyn, data, opts))
     return out
+
+
+def _grasp_rows(D: np.ndarray, grid: np.ndarray, path: BSplinePath, dyn: ArmDynamics, data,
+                opts: TimingOptions) -> tuple:
+    """The rows that hold ``||D w||^2 <= u_0 + s (1 - u_0)`` for the payload's wrench ``w``
+    (:func:`_constraint_rows`), as TOPP-RA's canonical linear ``F (a u + b x + c) <= g``:
+    ``u_0`` the largest utilisation at rest along the path (its weight alone), ``s`` the
+    ``grasp_share`` of the headroom above it that the inertia may take."""
+    q, qu, quu = path(grid, 0), path(grid, 1), path(grid, 2)
+    n, model, pl = len(grid), dyn.model, dyn.payload
+    L = np.vstack([np.eye(3), _skew(np.asarray(pl.com_T, float))])
+    DL = D[:, None] * L
+    U_, S_, _ = np.linalg.svd(DL, full_matrices=False)
+    r = int(np.sum(S_ > 1e-9 * max(S_[0], 1e-300)))
+    G = U_[:, :r].T @ DL  # (r, 3)
+    N_dirs, cos_phi = cap_directions(r)
+    za, zb, zc = np.empty((n, r)), np.empty((n, r)), np.empty((n, r))
+    F = np.empty((n, len(N_dirs), r))
+    for i in range(n):
+        pin.forwardKinematics(model, data, q[i], qu[i], quu[i])
+        pin.updateFramePlacement(model, data, dyn.com_frame)
+        R = pin.updateFramePlacement(model, data, dyn.tcp_frame).rotation
+        vel = pin.getFrameVelocity(model, data, dyn.com_frame,
+                                   pin.LOCAL_WORLD_ALIGNED).linear
+        acc = pin.getFrameClassicalAcceleration(model, data, dyn.com_frame,
+                                                pin.LOCAL_WORLD_ALIGNED).linear
+        K = pl.mass * G @ R.T
+        za[i], zb[i], zc[i] = K @ vel, K @ acc, K @ (-GRAVITY_W)
+        u0 = np.linalg.norm(zc[i])
+        F[i] = N_dirs @ _rotation_to(zc[i] / u0 if u0 > 1e-12 else np.eye(r)[-1]).T
+    u_rest = float(np.max(np.sum(zc ** 2, axis=1)))
+    rho = math.sqrt(u_rest + opts.grasp_share * (1.0 - u_rest)) if u_rest < 1.0 else 1.0
+    za, zb, zc = za / rho, zb / rho, zc / rho
+    u0 = np.linalg.norm(zc, axis=1)
+    full = u0 >= cos_phi[np.argmax(N_dirs[:, -1])]  # the pole's own row at rest
+    if np.any(full):
+        i = int(np.argmax(u0))
+        raise _StaticLimitError(grid[i], f"the payload grasp at {(u0[i] * rho) ** 2:.4f} of "
+                                f"its limit at rest (planning with {rho ** 2:.4f})")
+    return (za, zb, zc, F, np.repeat(cos_phi[None], n, axis=0), None)
 
 
 def time_law(path: BSplinePath, limits: ArmLimits, dyn: ArmDynamics, data,
@@ -697,14 +731,14 @@ def _stretch_needed(path, law, limits: ArmLimits, dyn: ArmDynamics, data, dt: fl
             A[1:-1] = (P[2:] - 2.0 * P[1:-1] + P[:-2]) / dt ** 2
             A[0], A[-1] = A[1], A[-2]
         W = dyn.grasp_wrenches(R, A)
-        rg = float(np.max(dyn.payload.utilisation(W)))
+        rg = float(np.max(dyn.payload.limit(W)))
         if rg > 1.0:  # the inertial part scales with 1/kappa^2: bisect the stretch
             W0 = dyn.grasp_wrenches(R, 0 * A)
 
             def worst(kappa):
-                return float(np.max(dyn.payload.utilisation(W0 + (W - W0) / kappa ** 2)))
+                return float(np.max(dyn.payload.limit(W0 + (W - W0) / kappa ** 2)))
 
-            U0 = dyn.payload.utilisation(W0)
+            U0 = dyn.payload.limit(W0)
             if np.max(U0) > 1.0 + 1e-6:  # the checker's tolerance (check.SURFACE_TOL)
                 s = int(np.argmax(U0))
                 raise _StaticLimitError(law.at(ts[s:s + 1])[0][0], (

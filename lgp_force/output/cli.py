@@ -9,6 +9,8 @@
     lgp-force params bottle
     lgp-force replay PLAN.json [--html PATH] [--open]
     lgp-force check PLAN.json [--step RAD] [--quiet] [--mc [N]] [--seed S]
+    lgp-force simulate PLAN.json [--trials N] [--seed S] [--friction sampled|nominal]
+              [--set friction.A.B=V ...] [--json OUT] [--html OUT]
 
 Exit codes: 0 solved, 1 no feasible plan (infeasible / timeout), 2 bad input (one line
 naming the offending value), 141 when stdout is a closed pipe (``| head -1``: the files
@@ -322,8 +324,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="serve a live meshcat viewer (Ctrl-C or SIGTERM ends its server)")
     r.set_defaults(fn=cmd_replay)
     from lgp_force.check import command as check_command
+    from lgp_force.output import simulate_command
 
     check_command.add_parser(sub)
+    simulate_command.add_parser(sub)  # lgp-force simulate (MuJoCo, the optional extra [sim])
     return ap
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from lgp_force.model.params import friction_table_json
-from lgp_force.model.plan import PLAN_FORMAT, pose7
+from lgp_force.model.plan import PLAN_FORMAT, execution_json, mechanism_json, pose7
 from lgp_force.model.robot import MAX_OPENING_M
 from lgp_force.motion.paths import (
     MOTION_OPTIONS,
@@ -205,6 +205,8 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
             entry["band"] = {"param": rec.band[0], "unit": rec.band[1],
                              "verified": full_band.get(rec.index),
                              "statics": band.get(rec.index)}
+        if rec.task_wrench_W is not None:  # the task as a mechanism (lgp_force.sim)
+            entry["task"] = mechanism_json(problem.data.task_for(a.schema_name))
         actions.append(entry)
     scene = problem.scene
     initial = {
@@ -215,7 +217,7 @@ def extract_plan_data(ctx: Context, skeleton, kf: KeyframeSolution, motions, ban
     return {
         "scene": {"robots": [{"name": r.name, "model": "panda", "X_W_base": pose7(r.X_W_base),
                               "ee_frame": ctx.robots[r.name].ee_frame, "pedestal": r.pedestal}
-                             for r in scene.robots]},
+                             for r in scene.robots], **execution_json(problem)},
         "initial": initial,
         "actions": actions,
         "motions": motions,
