@@ -165,8 +165,8 @@ def test_the_payload_grasp_holds_weight_and_inertia(arm):
     differences of the centre of mass positions, Pinocchio FK) below 1 at every sample,
     uses most of it when planning with the whole grasp (``grasp_share`` 1), and is slower
     than without the weight. With the default share s the inertia takes at most s of the
-    headroom above the rest utilisation u_0: max U <= u_0 + s (1 - u_0), and the motion is
-    slower still."""
+    force headroom above the weight's share r_0 = sqrt(U_0) at rest: max sqrt(U) <= r_0 +
+    s (1 - r_0), and the motion is slower still."""
     W = np.stack([Q_HOME + np.r_[0, 0.3, 0, 0.9, 0, -0.6, 0], Q_HOME + np.r_[0, -0.3, 0,
                                                                                -0.7, 0, 0.5, 0]])
     weight = PayloadModel(2.6, (0.0, 0.0, 0.02), 45.0, 0.42, 0.015, 0.6, "z", 0.03)
@@ -200,8 +200,8 @@ def test_the_payload_grasp_holds_weight_and_inertia(arm):
     assert max(U) <= 1.0 + 1e-9 and max(U) > 0.85
     assert full.duration > free.duration
     s = TimingOptions().grasp_share
-    u_rest = max(utilisation(shared, inertia=False))  # its weight alone along the path
-    assert max(U_shared) <= u_rest + s * (1.0 - u_rest) + 0.01
+    r_rest = math.sqrt(max(utilisation(shared, inertia=False)))  # its weight alone
+    assert math.sqrt(max(U_shared)) <= r_rest + s * (1.0 - r_rest) + 0.01
     assert shared.duration > full.duration
 
 

@@ -153,11 +153,12 @@ class TimingOptions:
         dt: sample step of the executed trajectory [s] (the plan JSON's ``traj.dt``).
         plan_share: share of the velocity, acceleration and torque limits TOPP-RA plans
             with (the verification holds the full limits).
-        grasp_share: share of the payload grasp's headroom above its utilisation at rest
-            (the largest along the path) that the inertia may take in TOPP-RA's plan
-            (<= 1; the verification holds the full limit). 0.5 from the simulation
-            (docs/simulation.md: the 4.4 kg weight, at rest 0.69 of its grasp, held at a
-            planning limit of 0.85, slipped at 0.9).
+        grasp_share: share s of the payload grasp's headroom that the inertia may take
+            in TOPP-RA's plan: ``||D w|| <= r_0 + s (1 - r_0)``, r_0 the weight's share
+            of the grasp's capacity at rest (the largest along the path; ``||D w||^2`` is
+            the utilisation). <= 1; the verification holds the full limit. 0.4 from the
+            simulation (docs/simulation.md): the 4.4 kg weight (r_0 0.83) held at s 0.54
+            and slipped at 0.70, the 2.6 kg one (r_0 0.44) held at 0.45, slipped at 0.59.
         jerk_window_s: width w of the time law's moving average [s].
         grid_step: TOPP-RA gridpoint spacing along the path (joint-space arc length)
             [rad]; at least ``min_grid`` stages per piece.
@@ -166,7 +167,7 @@ class TimingOptions:
 
     dt: float = 0.01
     plan_share: float = 0.998
-    grasp_share: float = 0.5
+    grasp_share: float = 0.4
     jerk_window_s: float = 0.005
     grid_step: float = 0.025
     min_grid: int = 8
@@ -558,9 +559,10 @@ def _stage_rows(path: BSplinePath, grid: np.ndarray, limits: ArmLimits, dyn: Arm
 
 def _grasp_rows(D: np.ndarray, grid: np.ndarray, path: BSplinePath, dyn: ArmDynamics, data,
                 opts: TimingOptions) -> tuple:
-    """The rows that hold ``||D w||^2 <= u_0 + s (1 - u_0)`` for the payload's wrench ``w``
+    """The rows that hold ``||D w|| <= r_0 + s (1 - r_0)`` for the payload's wrench ``w``
     (:func:`_constraint_rows`), as TOPP-RA's canonical linear ``F (a u + b x + c) <= g``:
-    ``u_0`` the largest utilisation at rest along the path (its weight alone), ``s`` the
+    ``r_0 = max ||D w_0||`` along the path for the weight alone (the square root of the
+    utilisation at rest: a share of the grasp's force capacity), ``s`` the
     ``grasp_share`` of the headroom above it that the inertia may take."""
     q, qu, quu = path(grid, 0), path(grid, 1), path(grid, 2)
     n, model, pl = len(grid), dyn.model, dyn.payload
@@ -584,8 +586,8 @@ def _grasp_rows(D: np.ndarray, grid: np.ndarray, path: BSplinePath, dyn: ArmDyna
         za[i], zb[i], zc[i] = K @ vel, K @ acc, K @ (-GRAVITY_W)
         u0 = np.linalg.norm(zc[i])
         F[i] = N_dirs @ _rotation_to(zc[i] / u0 if u0 > 1e-12 else np.eye(r)[-1]).T
-    u_rest = float(np.max(np.sum(zc ** 2, axis=1)))
-    rho = math.sqrt(u_rest + opts.grasp_share * (1.0 - u_rest)) if u_rest < 1.0 else 1.0
+    r_rest = math.sqrt(float(np.max(np.sum(zc ** 2, axis=1))))
+    rho = r_rest + opts.grasp_share * (1.0 - r_rest) if r_rest < 1.0 else 1.0
     za, zb, zc = za / rho, zb / rho, zc / rho
     u0 = np.linalg.norm(zc, axis=1)
     full = u0 >= cos_phi[np.argmax(N_dirs[:, -1])]  # the pole's own row at rest
