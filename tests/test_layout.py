@@ -220,6 +220,13 @@ def test_skeletons_and_domains_stay_below_the_solver():
             assert unit_of(target) in {"model", "errors", "inputs"}, f"{path}:{line} {target}"
 
 
+def test_long_functions_say_why_they_are_one_unit():
+    """No function over about 80 lines without a reason in its docstring."""
+    long = [f"{mod}.{name} ({n} lines)" for n, mod, name, reason in functions()
+            if n > LONG and not reason]
+    assert not long, "functions over 80 lines with no reason stated: " + ", ".join(long)
+
+
 if __name__ == "__main__":
     print(report())
     bad = violations()

@@ -654,9 +654,28 @@ def cone_hull_utilisation(w_P: np.ndarray, *, mu: float, corners, normal_forces,
                  "R_L": math.nan, "model_normal_forces": np.full(len(N), math.nan),
                  "load_error": math.nan, "tip": math.nan, "hull": math.nan,
                  "scale": math.nan, "failures": {}}
-    fail = out["failures"]
     m = int(generators) if float(generators) == int(generators) else -1
     L, W, mu = float(length), float(width), float(mu)
+    bad = _hull_bad_params(w, P, N, corners, generators, m, L, W, mu, load_model)
+    if bad:
+        out["failures"]["params"] = "cone hull: " + "; ".join(bad)
+        return out
+    fz = float(w[2])
+    tol = 1e-6 * (1.0 + abs(fz))
+    _hull_normal_forces(out, N, fz, tol)  # checks 1 and 2
+    _hull_beam_load(out, P, N, L, W, fz, float(w[4]), tol)  # check 3
+    _hull_tip(out, W, fz, float(w[3]))  # check 4
+    _hull_in_plane(out, np.array([w[0], w[1], w[5]]), P, N, mu, m)  # check 5
+    return out
+
+
+def _hull_bad_params(w, P, N, corners, generators, m: int, L: float, W: float, mu: float,
+                     load_model: str) -> list[str]:
+    """What is malformed in :func:`cone_hull_utilisation`'s numbers (one phrase each;
+    empty: all well formed): the wrench's size, the corners' shape (k x 2, k >= 1) and
+    their count against the normal forces', ``m`` (the integer generator count, -1 when
+    ``generators`` is not an integer) >= 3, L, W > 0 [m], mu >= 0, a known load model,
+    finite numbers."""
     bad = []
     if w.size != 6:
         bad.append(f"w has {w.size} entries, not 6")
@@ -674,24 +693,34 @@ def cone_hull_utilisation(w_P: np.ndarray, *, mu: float, corners, normal_forces,
     if not np.all(np.isfinite(w)) or not np.all(np.isfinite(P)) or \
             not np.all(np.isfinite(N)):
         bad.append("non-finite numbers")
-    if bad:
-        fail["params"] = "cone hull: " + "; ".join(bad)
-        return out
-    fz, tau_x, tau_y = float(w[2]), float(w[3]), float(w[4])
-    tol = 1e-6 * (1.0 + abs(fz))
+    return bad
 
-    # 1. no corner pulls
+
+def _hull_normal_forces(out: dict, N: np.ndarray, fz: float, tol: float) -> None:
+    """Checks 1 and 2 of :func:`cone_hull_utilisation` into ``out``: no corner pulls
+    (``normal_min = min_i N_i >= -tol`` [N]) and the corner forces carry the wrench's
+    normal force (``sum_error = sum_i N_i - f_z``, ``|sum_error| <= tol`` [N])."""
+    fail = out["failures"]
     i = int(np.argmin(N))
     out["normal_min"] = float(N[i])
     if N[i] < -tol:
         fail["normal"] = (f"cone hull: corner {i} pulls (N_{i} = {N[i]:.6g} N < 0; corner "
                           f"normal forces {_fmt_v(N)} N)")
-    # 2. the corner forces carry the normal force
     out["sum_error"] = float(N.sum()) - fz
     if abs(out["sum_error"]) > tol:
         fail["sum"] = (f"cone hull: corner normal forces {_fmt_v(N)} N sum to "
                        f"{N.sum():.6g} N, the wrench's f_z is {fz:.6g} N")
-    # 3. the load model reproduces them from the wrench alone
+
+
+def _hull_beam_load(out: dict, P: np.ndarray, N: np.ndarray, L: float, W: float, fz: float,
+                    tau_y: float, tol: float) -> None:
+    """Check 3 of :func:`cone_hull_utilisation` into ``out``: the corners lie on the
+    simply supported beam's supports (``|x_i| = L/2`` within ``CORNER_TOL``, ``|y_i| <=
+    W/2`` [m], frame P), and the load model reproduces the listed corner forces from the
+    wrench alone: the corners with x < 0 share ``R_0 = f_z/2 + tau_y/L`` equally, those
+    with x > 0 share ``R_L = f_z/2 - tau_y/L`` [N] (a corner at x = 0 is on no support);
+    ``load_error`` = the largest |listed - model| [N], within ``tol``."""
+    fail = out["failures"]
     x, y = P[:, 0], P[:, 1]
     off_x = float(np.max(np.abs(np.abs(x) - L / 2)))
     off_y = float(np.max(np.abs(y))) - W / 2
@@ -715,29 +744,42 @@ def cone_hull_utilisation(w_P: np.ndarray, *, mu: float, corners, normal_forces,
         out["load_error"] = math.inf
         fail["load"] = (f"cone hull: corners {P.tolist()} m: the simply supported beam needs "
                         f"corners at both ends (x < 0 and x > 0)")
-    # 4. no tipping about the long edges
+
+
+def _hull_tip(out: dict, W: float, fz: float, tau_x: float) -> None:
+    """Check 4 of :func:`cone_hull_utilisation` into ``out``: no tipping about the long
+    edges, ``tip = |tau_x| / ((W/2) f_z) <= 1 + SURFACE_TOL`` (W [m], f_z [N], tau_x
+    [N m]; with no normal force, 0 for a zero tau_x and inf otherwise)."""
     cap = 0.5 * W * fz
     out["tip"] = abs(tau_x) / cap if cap > 0 else (0.0 if abs(tau_x) <= 1e-12 else math.inf)
     if out["tip"] > 1.0 + SURFACE_TOL:
-        fail["tip"] = (f"cone hull: tips about a long edge: |tau_x| = {abs(tau_x):.6g} N m > "
-                       f"(W/2) f_z = {cap:.6g} N m (utilisation {out['tip']:.4f})")
-    # 5. the in-plane wrench lies in the friction-cone hull
-    target = np.array([w[0], w[1], w[5]])
+        out["failures"]["tip"] = (
+            f"cone hull: tips about a long edge: |tau_x| = {abs(tau_x):.6g} N m > "
+            f"(W/2) f_z = {cap:.6g} N m (utilisation {out['tip']:.4f})")
+
+
+def _hull_in_plane(out: dict, target: np.ndarray, P: np.ndarray, N: np.ndarray, mu: float,
+                   m: int) -> None:
+    """Check 5 of :func:`cone_hull_utilisation` into ``out``: the in-plane wrench
+    ``target = (f_x, f_y, tau_z)`` [N, N, N m] lies in the friction-cone hull of the
+    corners (negative N_i count as 0): ``scale`` = the LP's s (:func:`_hull_scale`; inf
+    for a zero target), ``hull = 1/s`` (0 for a zero target, NaN when the LP failed);
+    holds when ``s >= 1 - 1e-6``."""
     if not np.any(target):
         out["scale"], out["hull"] = math.inf, 0.0
-    else:
-        s, why = _hull_scale(P, np.clip(N, 0.0, None), mu, m, target)
-        out["scale"] = s
-        if why:
-            fail["hull"] = f"cone hull: the LP failed ({why})"
-        else:
-            out["hull"] = 1.0 / s if s > 0 else math.inf
-            if s < 1.0 - 1e-6:
-                fail["hull"] = (f"cone hull: (f_x, f_y, tau_z) = {_fmt_v(target)} N, N m is "
-                                f"outside the friction-cone hull (mu {mu:g}, {m} generators, "
-                                f"corner forces {_fmt_v(N)} N): utilisation "
-                                f"{out['hull']:.4f} (scale {s:.4f} < 1)")
-    return out
+        return
+    s, why = _hull_scale(P, np.clip(N, 0.0, None), mu, m, target)
+    out["scale"] = s
+    if why:
+        out["failures"]["hull"] = f"cone hull: the LP failed ({why})"
+        return
+    out["hull"] = 1.0 / s if s > 0 else math.inf
+    if s < 1.0 - 1e-6:
+        out["failures"]["hull"] = (
+            f"cone hull: (f_x, f_y, tau_z) = {_fmt_v(target)} N, N m is "
+            f"outside the friction-cone hull (mu {mu:g}, {m} generators, "
+            f"corner forces {_fmt_v(N)} N): utilisation "
+            f"{out['hull']:.4f} (scale {s:.4f} < 1)")
 
 
 @dataclass(frozen=True)

@@ -87,87 +87,129 @@ class Plan:
             json.dump(self.to_json(), f, indent=1, default=json_default)
 
     def summary(self) -> str:
-        """Human-readable report (the CLI's default output)."""
+        """Human-readable report (the CLI's default output): the status and reason; for a
+        solved plan its actions (``_action_lines``); the motions, the success probability,
+        the independent check, the skeletons tried and the timing (one helper each)."""
         lines = [f"status: {self.status.value}"]
         if self.reason:
             lines.append(f"reason: {self.reason}")
+        data = self.data
         if self.solved:
             lines.append("strategy:")
-            for i, a in enumerate(self.data.get("actions", [])):
-                extra = []
-                if a.get("contact"):
-                    extra.append(f"contact={a['contact']}")
-                if a.get("fixture"):
-                    extra.append(f"fixture={a['fixture']}")
-                f = a.get("forces", {})
-                band = a.get("band")
-                if band and band["param"] in f:
-                    extra.append(f"{band['param']}={f[band['param']]:.1f} {band['unit']}")
-                if band and band.get("verified"):
-                    lo, hi = band["verified"]
-                    extra.append(f"feasible {band['param']} {lo:.1f}-{hi:.1f} {band['unit']}")
-                elif band and band.get("statics"):
-                    lo, hi = band["statics"]
-                    extra.append(f"statics band {lo:.1f}-{hi:.1f} {band['unit']} "
-                                 "(ends not verified)")
-                lines.append(f"  {i + 1}. {a['name']}({', '.join(a['args'])})"
-                             + (f"  [{'; '.join(extra)}]" if extra else ""))
-                terms = a["keyframe"]["terms"]
-                phys = sorted((t for t in terms if t["kind"] == "ineq" and
-                               any(w in t["name"] for w in PHYSICAL_TERMS)),
-                              key=lambda t: t["margin"])[:3]
-                for t in phys:
-                    lines.append(f"       margin {_fmt(t['margin'])}  {t['name']}")
-                dist = [t for t in terms if t["kind"] == "distance"]
-                if dist:
-                    t = min(dist, key=lambda t: t["margin"])
-                    lines.append(f"       clearance {_fmt(t['margin'] * 1000, 1)} mm beyond "
-                                 f"the margin  {t['name'].split('/', 2)[-1]}")
-        motions = self.data.get("motions") or []
-        if motions:
-            phases: dict[str, int] = {}
-            for m in motions:
-                phases[m.get("phase", "?")] = phases.get(m.get("phase", "?"), 0) + 1
-            lines.append(
-                f"motions: {len(motions)} ({', '.join(f'{n} {p}' for p, n in phases.items())}),"
-                f" {sum(len(m['q']) for m in motions)} waypoints, execution "
-                f"{self.data.get('execution_time_s', 0.0):.1f} s")
-        rob = self.data.get("robust")
-        if rob:
-            goal = (f" (required >= {rob['min_success']:g})" if rob.get("min_success")
-                    else " (maximised)")
-            lines.append(f"success probability: {rob['p_success']:.4f}{goal}")
-            for q in rob["pairs"]:
-                d = q["dist"]
-                lines.append(f"  friction {q['pair']} ~ {d['dist']}("
-                             f"{', '.join(f'{v:g}' for v in d['params'])}): needs "
-                             f"{q['needed_mu']:.3f}, P = {q['p']:.4f}")
-        chk = self.data.get("check")
-        if chk:
-            mc = chk.get("motion_clearance")
-            lines.append(f"independent check: {'passed' if chk['ok'] else 'FAILED'} "
-                         f"({chk['samples']} motion samples"
-                         + (f"; closest {mc['distance_m'] * 1000:.1f} mm: {mc['pair']}"
-                            if mc else "") + ")")
+            for i, a in enumerate(data.get("actions", [])):
+                lines += _action_lines(i, a)
+        lines += _motion_lines(data)
+        lines += _robust_lines(data.get("robust"))
+        lines += _check_lines(data.get("check"))
         if self.tried:
             lines.append(f"skeletons tried: {len(self.tried)}")
             for t in self.tried:
                 lines.append(f"  [{t.status.value}] {' ; '.join(t.strategy)}"
                              + (f" -- {t.reason}" if t.reason else ""))
-        if self.timing and self.timing.get("planner") == "sampling":
-            tm = self.timing
-            parts = ", ".join(f"{k[:-2]} {v:.2f}" for k, v in tm.items()
-                              if k.endswith("_s") and k not in ("total_s", "search_s") and v)
-            lines.append(f"time: {tm.get('total_s', 0):.2f} s, sampling planner ({parts}; "
-                         f"{tm.get('samples', 0)} keyframe samples, {tm.get('binds', 0)} "
-                         f"binding attempts)")
-        elif self.timing:
-            tm = self.timing
-            lines.append(
-                f"time: {tm.get('total_s', 0):.2f} s (search {tm.get('search_s', 0):.2f}, "
-                f"NLP build {tm.get('nlp_build_s', 0):.2f}, solve {tm.get('nlp_solve_s', 0):.2f};"
-                f" {tm.get('nlps_solved', 0)} NLPs)")
+        if self.timing:
+            lines.append(_timing_line(self.timing))
         return "\n".join(lines)
+
+
+def _action_lines(i: int, a: dict) -> list[str]:
+    """Action ``i`` of a plan's JSON: its name and arguments with its contact, fixture and
+    band (``_band_notes``), then its three tightest wrench-stability margins
+    (``PHYSICAL_TERMS``, normalised) and its smallest clearance beyond the collision
+    margin [mm]."""
+    extra = []
+    if a.get("contact"):
+        extra.append(f"contact={a['contact']}")
+    if a.get("fixture"):
+        extra.append(f"fixture={a['fixture']}")
+    extra += _band_notes(a)
+    lines = [f"  {i + 1}. {a['name']}({', '.join(a['args'])})"
+             + (f"  [{'; '.join(extra)}]" if extra else "")]
+    terms = a["keyframe"]["terms"]
+    phys = sorted((t for t in terms if t["kind"] == "ineq" and
+                   any(w in t["name"] for w in PHYSICAL_TERMS)),
+                  key=lambda t: t["margin"])[:3]
+    for t in phys:
+        lines.append(f"       margin {_fmt(t['margin'])}  {t['name']}")
+    dist = [t for t in terms if t["kind"] == "distance"]
+    if dist:
+        t = min(dist, key=lambda t: t["margin"])
+        lines.append(f"       clearance {_fmt(t['margin'] * 1000, 1)} mm beyond "
+                     f"the margin  {t['name'].split('/', 2)[-1]}")
+    return lines
+
+
+def _band_notes(a: dict) -> list[str]:
+    """A forceful action's band: the band parameter's value at the keyframe, and its
+    verified feasible range (or, unverified, the statics relaxation's band), in the
+    band's unit."""
+    f = a.get("forces", {})
+    band = a.get("band")
+    out = []
+    if band and band["param"] in f:
+        out.append(f"{band['param']}={f[band['param']]:.1f} {band['unit']}")
+    if band and band.get("verified"):
+        lo, hi = band["verified"]
+        out.append(f"feasible {band['param']} {lo:.1f}-{hi:.1f} {band['unit']}")
+    elif band and band.get("statics"):
+        lo, hi = band["statics"]
+        out.append(f"statics band {lo:.1f}-{hi:.1f} {band['unit']} "
+                   "(ends not verified)")
+    return out
+
+
+def _motion_lines(data: dict) -> list[str]:
+    """The motions per phase, their waypoints and the execution time [s]."""
+    motions = data.get("motions") or []
+    if not motions:
+        return []
+    phases: dict[str, int] = {}
+    for m in motions:
+        phases[m.get("phase", "?")] = phases.get(m.get("phase", "?"), 0) + 1
+    return [f"motions: {len(motions)} ({', '.join(f'{n} {p}' for p, n in phases.items())}),"
+            f" {sum(len(m['q']) for m in motions)} waypoints, execution "
+            f"{data.get('execution_time_s', 0.0):.1f} s"]
+
+
+def _robust_lines(rob: dict | None) -> list[str]:
+    """A robust plan's success probability (required or maximised) and, per friction
+    pair, its distribution, the friction the plan needs and ``P(mu >= needed)``."""
+    if not rob:
+        return []
+    goal = (f" (required >= {rob['min_success']:g})" if rob.get("min_success")
+            else " (maximised)")
+    lines = [f"success probability: {rob['p_success']:.4f}{goal}"]
+    for q in rob["pairs"]:
+        d = q["dist"]
+        lines.append(f"  friction {q['pair']} ~ {d['dist']}("
+                     f"{', '.join(f'{v:g}' for v in d['params'])}): needs "
+                     f"{q['needed_mu']:.3f}, P = {q['p']:.4f}")
+    return lines
+
+
+def _check_lines(chk: dict | None) -> list[str]:
+    """The independent check's verdict, its motion samples and the closest pair along
+    the motions [mm]."""
+    if not chk:
+        return []
+    mc = chk.get("motion_clearance")
+    return [f"independent check: {'passed' if chk['ok'] else 'FAILED'} "
+            f"({chk['samples']} motion samples"
+            + (f"; closest {mc['distance_m'] * 1000:.1f} mm: {mc['pair']}"
+               if mc else "") + ")"]
+
+
+def _timing_line(tm: dict) -> str:
+    """Where the time went [s]: the sampling planner's parts and counts, or the LGP
+    planner's search, NLP build and solve."""
+    if tm.get("planner") == "sampling":
+        parts = ", ".join(f"{k[:-2]} {v:.2f}" for k, v in tm.items()
+                          if k.endswith("_s") and k not in ("total_s", "search_s") and v)
+        return (f"time: {tm.get('total_s', 0):.2f} s, sampling planner ({parts}; "
+                f"{tm.get('samples', 0)} keyframe samples, {tm.get('binds', 0)} "
+                f"binding attempts)")
+    return (f"time: {tm.get('total_s', 0):.2f} s (search {tm.get('search_s', 0):.2f}, "
+            f"NLP build {tm.get('nlp_build_s', 0):.2f}, solve {tm.get('nlp_solve_s', 0):.2f};"
+            f" {tm.get('nlps_solved', 0)} NLPs)")
 
 
 def _fmt(v: float, digits: int = 3) -> str:

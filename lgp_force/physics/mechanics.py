@@ -493,16 +493,32 @@ def cone_hull_residuals(
     _check_len("f_t", ft, 2)
     tn = _scalar(tau_n, cm)
     mu_ = _scalar(mu, cm)
-    lam_ij = _lam_getter(lam, k, m)
-    if cm:  # whole-matrix operations (one casadi call each): L k x m, corner-major
-        lam_ = lam if _is_ca(lam) else ca.DM(np.asarray(lam, dtype=float))
-        L = lam_ if lam_.shape == (k, m) else ca.reshape(ca.vec(lam_), m, k).T
-        S = ca.mtimes(L, ca.DM(d))  # (sum_j lambda_ij d_j) per corner, k x 2
-        fx, fy = mu_ * Nv * S[:, 0], mu_ * Nv * S[:, 1]
-        eq = ca.vertcat(ca.sum1(fx) - ft[0], ca.sum1(fy) - ft[1],
-                        ca.sum1(P[:, 0] * fy - P[:, 1] * fx) - tn)
-        return eq, {"lambda": ca.vec(L.T), "lambda_sum": 1.0 - ca.sum2(L), "normal": Nv}
+    lam_ij = _lam_getter(lam, k, m)  # also checks lam's shape
+    if cm:
+        return _hull_residuals_casadi(P, Nv, mu_, lam, ft, tn, d)
+    return _hull_residuals_numpy(P, Nv, mu_, lam_ij, ft, tn, d)
 
+
+def _hull_residuals_casadi(P, Nv, mu_, lam, ft, tn, d: np.ndarray) -> tuple[Expr, dict]:
+    """:func:`cone_hull_residuals` with casadi operands, by whole-matrix operations (one
+    casadi call each): ``L`` = lambda as k x m (``lam`` k x m or flattened corner-major),
+    ``S = L d`` (``sum_j lambda_ij d_j`` per corner, k x 2), ``f_i = mu N_i S_i``; the
+    torque ``(p_i x f_i)_z = x_i f_iy - y_i f_ix`` [N m]."""
+    k, m = int(P.shape[0]), d.shape[0]
+    lam_ = lam if _is_ca(lam) else ca.DM(np.asarray(lam, dtype=float))
+    L = lam_ if lam_.shape == (k, m) else ca.reshape(ca.vec(lam_), m, k).T
+    S = ca.mtimes(L, ca.DM(d))  # (sum_j lambda_ij d_j) per corner, k x 2
+    fx, fy = mu_ * Nv * S[:, 0], mu_ * Nv * S[:, 1]
+    eq = ca.vertcat(ca.sum1(fx) - ft[0], ca.sum1(fy) - ft[1],
+                    ca.sum1(P[:, 0] * fy - P[:, 1] * fx) - tn)
+    return eq, {"lambda": ca.vec(L.T), "lambda_sum": 1.0 - ca.sum2(L), "normal": Nv}
+
+
+def _hull_residuals_numpy(P, Nv, mu_, lam_ij, ft, tn, d: np.ndarray) -> tuple[Expr, dict]:
+    """:func:`cone_hull_residuals` with numeric operands, corner by corner: ``f_i = mu N_i
+    sum_j lambda_ij d_j`` (``lam_ij(i, j)``, :func:`_lam_getter`), summed into the force
+    [N] and the torque ``sum_i x_i f_iy - y_i f_ix`` [N m] about P's z axis."""
+    k, m = int(P.shape[0]), d.shape[0]
     fx_sum: Expr = 0.0
     fy_sum: Expr = 0.0
     tz_sum: Expr = 0.0
@@ -524,11 +540,11 @@ def cone_hull_residuals(
         fy_sum = fy_sum + fy_i
         tz_sum = tz_sum + P[i, 0] * fy_i - P[i, 1] * fx_i
         lam_sum.append(1.0 - s)
-    eq = _vcat(fx_sum - ft[0], fy_sum - ft[1], tz_sum - tn, casadi_mode=cm)
+    eq = _vcat(fx_sum - ft[0], fy_sum - ft[1], tz_sum - tn, casadi_mode=False)
     margins = {
-        "lambda": _vcat(*lam_flat, casadi_mode=cm),
-        "lambda_sum": _vcat(*lam_sum, casadi_mode=cm),
-        "normal": _vcat(*(Nv[i] for i in range(k)), casadi_mode=cm),
+        "lambda": _vcat(*lam_flat, casadi_mode=False),
+        "lambda_sum": _vcat(*lam_sum, casadi_mode=False),
+        "normal": _vcat(*(Nv[i] for i in range(k)), casadi_mode=False),
     }
     return eq, margins
 
@@ -560,10 +576,7 @@ def cone_hull_contains(
 
     Raises ``RuntimeError`` if ProxQP does not converge.
     """
-    from proxsuite import proxqp
-
     d = cone_generators(generators)
-    m = d.shape[0]
     P = np.atleast_2d(np.asarray(corners, dtype=float))
     k = P.shape[0]
     if P.shape[1] != 2:
@@ -583,6 +596,20 @@ def cone_hull_contains(
     F = float(mu) * float(Nv.sum())
     if F <= 0.0:  # no friction capacity at all: only the zero wrench is transmissible
         return False, -1.0
+    A, C = _hull_lp_rows(P, Nv, float(mu), d, target, F)
+    s = _proxqp_max_scale(A, C, s_cap)
+    return bool(s >= 1.0), s - 1.0
+
+
+def _hull_lp_rows(P: np.ndarray, Nv: np.ndarray, mu: float, d: np.ndarray,
+                  target: np.ndarray, F: float) -> tuple[np.ndarray, np.ndarray]:
+    """The constraint rows of :func:`cone_hull_contains`'s LP over ``(lambda (k m,
+    corner-major), s)``: ``A`` (3 x (k m + 1)), the columns ``mu N_i (d_j, p_i x d_j)``
+    and ``-target``, each row scaled by ``1 / F`` (force rows, ``F = mu sum N`` [N]) or
+    ``1 / (F ell)`` (the torque row, ``ell`` = the farthest corner's distance [m], 1 if
+    all sit at the origin); ``C`` (k x (k m + 1)), the per-corner sums ``sum_j
+    lambda_ij``."""
+    k, m = P.shape[0], d.shape[0]
     ell = float(np.max(np.linalg.norm(P, axis=1)))
     ell = ell if ell > 0.0 else 1.0
     row_scale = np.array([1.0 / F, 1.0 / F, 1.0 / (F * ell)])
@@ -591,16 +618,26 @@ def cone_hull_contains(
     A = np.zeros((3, n))
     for i in range(k):
         for j in range(m):
-            fx, fy = float(mu) * Nv[i] * d[j]
+            fx, fy = mu * Nv[i] * d[j]
             A[:, i * m + j] = (fx, fy, P[i, 0] * fy - P[i, 1] * fx)
     A[:, -1] = -target
     A *= row_scale[:, None]
     C = np.zeros((k, n))
     for i in range(k):
         C[i, i * m:(i + 1) * m] = 1.0
+    return A, C
+
+
+def _proxqp_max_scale(A: np.ndarray, C: np.ndarray, s_cap: float) -> float:
+    """``max s`` over ``x = (lambda, s)`` s.t. ``A x = 0``, ``0 <= C x <= 1``, ``0 <=
+    lambda <= 1``, ``0 <= s <= s_cap``: ProxQP (``proxsuite.proxqp.dense``, zero
+    Hessian, eps_abs 1e-10); s clipped to [0, s_cap]. ``RuntimeError`` if it does not
+    converge."""
+    from proxsuite import proxqp
+
+    k, n = C.shape
     g = np.zeros(n)
     g[-1] = -1.0
-
     qp = proxqp.dense.QP(n, 3, k, True)
     qp.settings.eps_abs = 1e-10
     qp.settings.eps_rel = 0.0
@@ -608,13 +645,12 @@ def cone_hull_contains(
     qp.settings.verbose = False
     qp.init(
         np.zeros((n, n)), g, A, np.zeros(3), C, np.zeros(k), np.ones(k),
-        np.zeros(n), np.concatenate([np.ones(k * m), [s_cap]]),
+        np.zeros(n), np.concatenate([np.ones(n - 1), [s_cap]]),
     )
     qp.solve()
     if qp.results.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
         raise RuntimeError(f"cone_hull_contains: ProxQP failed ({qp.results.info.status})")
-    s = float(np.clip(qp.results.x[-1], 0.0, s_cap))
-    return bool(s >= 1.0), s - 1.0
+    return float(np.clip(qp.results.x[-1], 0.0, s_cap))
 
 
 # ------------------------------------------------------------- (c) beam load model

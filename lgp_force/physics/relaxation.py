@@ -390,8 +390,8 @@ class _NoPlaceError(Exception):
 
 def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_grasp=None,
            lifter=None, notes: list | None = None, places: dict | None = None,
-           axis: _Axis | None = None) -> tuple[dict, dict]:
-    """The chains on nominal frames into ``ws``; returns (stage parameters, descriptions).
+           axis: _Axis | None = None) -> tuple[dict, chain.ChainRecord, _Turn | None]:
+    """The chains on nominal frames into ``ws`` (``_ChainBuild``, one step each).
     With a tool contact, each load's place shrinks to the outer box of its placements
     clear of the tool (``placement.clear_place``, memoised in ``places``; a note for each
     in ``notes``; raises ``_NoPlaceError`` when there is none).
@@ -401,106 +401,194 @@ def _build(ws, problem, contact: str, state: FixtureState, scale, task, tool_gra
     joints' bilinear monomials (``_Lifter``). ``axis``: the exerter's free angle to cover
     (``_Turn``: the exertion chain gets the task wrench turned). Returns (stage parameters,
     the chains' record, the ``_Turn`` or None)."""
-    data, scene = problem.data, problem.scene
-    notes = [] if notes is None else notes
-    places = {} if places is None else places
-    gr = data.gripper
-    fr = Friction(ws, scene.params)
-    obj = scene.movable(task.obj)
-    rec = chain.ChainRecord()
-    X_WF = _clean(obj.frame(task.frame))
-    d_task = ca.DM.zeros(3)  # the task frame's shift along the part
-    if task.offset_range is not None:
+    build = _ChainBuild(ws, problem, contact, task, lifter)
+    forces, w_task, pF, turn = build.exertion(scale, tool_grasp, axis)
+    build.fixturing(state, w_task, pF, [] if notes is None else notes,
+                    {} if places is None else places)
+    return forces, build.rec, turn
+
+
+#: the contact frame facing a frame: turned by pi about its x axis
+_FLIP = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0), np.zeros(3))
+
+
+class _ChainBuild:
+    """The two chains of one forceful action on nominal frames, step by step (``_build``).
+
+    The object sits at the origin (world frame W = its support's nominal frame); its task
+    frame F is ``obj.frame(task.frame)``, shifted along the part by ``d_task`` [m, W axes]
+    (``u * offset_axis`` with a variable u within ``offset_range``; zero without one). The
+    steps add their variables to ``ws`` in the order of the methods: the task shift, the
+    exerter's contact frames and grip, the stage's wrench, the exertion chain; then the
+    fixture's holder and support force, each load's place, the fixturing chain."""
+
+    def __init__(self, ws, problem, contact: str, task, lifter):
+        self.ws, self.problem, self.contact, self.task, self.lifter = \
+            ws, problem, contact, task, lifter
+        self.data, self.scene = problem.data, problem.scene
+        self.gr = self.data.gripper
+        self.fr = Friction(ws, self.scene.params)
+        self.obj = self.scene.movable(task.obj)
+        self.rec = chain.ChainRecord()
+        self.X_WF = _clean(self.obj.frame(task.frame))
+        self.d_task = self._task_shift()
+
+    def _task_shift(self):
+        """The task frame's shift along the part [m, W axes]: ``R_WF offset_axis u``, u a
+        variable ``offset`` within ``offset_range`` (zero without one)."""
+        task = self.task
+        if task.offset_range is None:
+            return ca.DM.zeros(3)
         lo, hi = task.offset_range
-        u = ws.var("offset", 1, lo, hi, 0.5 * (lo + hi))
-        d_task = ca.DM(X_WF.rotation @ np.asarray(task.offset_axis, float)) * u
-    flip = pin.SE3(pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0), np.zeros(3))
-    frames: dict[str, Pose] = {}
-    grip = tool_body = tool_grasp_joint = None
-    if contact == "grasp":
-        frames["T"] = _pose_offset(ws, "h_exert", obj.frame(task.grasp.frame), task.grasp)
-        grip = ws.var("grip_exert", 1, gr.grip_min, gr.grip_max, gr.grip_max)
-    elif contact in data.patches:
-        X_H = _clean(X_WF * flip)
-        frames["H"] = const(X_H)
-        frames["T"] = const(_clean(X_H * data.patches[contact].X_TH.inverse()))
-    else:
-        tool = data.tool
+        u = self.ws.var("offset", 1, lo, hi, 0.5 * (lo + hi))
+        return ca.DM(self.X_WF.rotation @ np.asarray(task.offset_axis, float)) * u
+
+    # ------------------------------------------------------------- the exertion chain
+    def exertion(self, scale, tool_grasp, axis: _Axis | None):
+        """The exertion chain: the exerter's contact (``_exerter_contact``), the stage's
+        wrench ``w_F`` at ``scale`` (in F's axes, rotated into W: ``w_task``, applied at
+        ``pF`` = F's origin + the shift), turned back by the exerter's free angle when
+        ``axis`` is given (``_Turn``). Returns (stage parameters, w_task, pF, the turn or
+        None)."""
+        ws, task = self.ws, self.task
+        frames, grip, tool_body, tool_grasp_joint = self._exerter_contact(tool_grasp)
+        w_F, forces = chain.stage_wrench(ws, 0, task.stage, scale=scale)
+        R_F = ca.DM(self.X_WF.rotation)
+        w_task = ca.vertcat(R_F @ w_F[0:3], R_F @ w_F[3:6])
+        pF = ca.DM(self.X_WF.translation) + self.d_task
+        effector = _lifted(chain.exertion_joint(self.fr, self.problem, self.contact,
+                                                "exerter", self.obj.name, frames, grip,
+                                                "relax", task=task), self.lifter)
+        w_ex, p_ex, turn = w_task, pF, None
+        if axis is not None:  # the exerter turned by theta: it sees the task wrench turned back
+            turn = _Turn(ws, axis, self.rec)
+            w_ex, p_ex = turn.rotate(w_task, pF)
+        chain.exertion_chain(ws, 0, w_task_W=w_ex, p_task=p_ex, contact=effector,
+                             X_WT=frames["T"], tool=tool_body, tool_grasp=tool_grasp_joint,
+                             rec=self.rec)
+        return forces, w_task, pF, turn
+
+    def _exerter_contact(self, tool_grasp):
+        """The exerter's frames (``"T"``: its TCP; a patch's ``"H"``, a tool's joint
+        ``"J"``), its grip variable (None for a hand patch) and, with a tool, the tool's
+        body and the grasp joint it is carried with. A grasp on the task part: the grasp
+        at the middle of its family, a variable offset ``h_exert`` along the part; a hand
+        patch: its frame H facing F (``_FLIP``), ``T = H X_TH^-1``."""
+        ws, data, gr = self.ws, self.data, self.gr
+        frames: dict[str, Pose] = {}
+        if self.contact == "grasp":
+            task = self.task
+            frames["T"] = _pose_offset(ws, "h_exert", self.obj.frame(task.grasp.frame),
+                                       task.grasp)
+            grip = ws.var("grip_exert", 1, gr.grip_min, gr.grip_max, gr.grip_max)
+            return frames, grip, None, None
+        if self.contact in data.patches:
+            X_H = _clean(self.X_WF * _FLIP)
+            frames["H"] = const(X_H)
+            frames["T"] = const(_clean(X_H * data.patches[self.contact].X_TH.inverse()))
+            return frames, None, None, None
+        return self._tool_contact(frames, tool_grasp)
+
+    def _tool_contact(self, frames: dict, tool_grasp):
+        """A tool's contact: its joint frame J facing F (``_FLIP``) at the shifted task
+        frame, the tool's object frame ``O_t = J X_OJ^-1``, moved a variable ``stroke``
+        along J's x by a continued contact; the hand's TCP on the tool's grasp
+        (``tool_grasp`` or ``ToolSpec.grasp``, a variable offset ``h_tool``), its grip,
+        the tool's body (mass, centre of mass in W) and the grasp joint."""
+        ws, task, gr = self.ws, self.task, self.gr
+        tool = self.data.tool
         spec = tool_grasp or tool.grasp
-        tobj = scene.movable(tool.name)
-        X_J = _clean(X_WF * flip)
+        tobj = self.scene.movable(tool.name)
+        X_J = _clean(self.X_WF * _FLIP)
         X_Ot = _clean(X_J * tool.X_OJ.inverse())
-        d_tool = d_task
+        d_tool = self.d_task
         if task.stroke is not None:
             lo, hi = task.stroke
-            d_tool = d_task + ca.DM(X_J.rotation[:, 0]) * ws.var("stroke", 1, lo, hi, lo)
-        frames["J"] = (ca.DM(X_J.translation) + d_task, ca.DM(X_J.rotation))
+            d_tool = self.d_task + ca.DM(X_J.rotation[:, 0]) * ws.var("stroke", 1, lo, hi, lo)
+        frames["J"] = (ca.DM(X_J.translation) + self.d_task, ca.DM(X_J.rotation))
         frames["T"] = _pose_offset(ws, "h_tool", X_Ot * tobj.frame(spec.frame), spec,
                                    shift=d_tool)
         grip = ws.var("grip_exert", 1, gr.grip_min, gr.grip_max, gr.grip_max)
         tool_body = Body(tool.name, tobj.mass,
                          ca.DM(X_Ot.act(np.asarray(tobj.com_O))) + d_tool)
         tool_grasp_joint = _lifted(chain.grasp_joint(
-            fr, gr, spec, "exerter", tool.name, frames["T"], grip, "relax/tool_grasp",
-            what=f"the grasp on the {tool.name}"), lifter)
-    w_F, forces = chain.stage_wrench(ws, 0, task.stage, scale=scale)
-    R_F = ca.DM(X_WF.rotation)
-    w_task = ca.vertcat(R_F @ w_F[0:3], R_F @ w_F[3:6])
-    pF = ca.DM(X_WF.translation) + d_task
-    effector = _lifted(chain.exertion_joint(fr, problem, contact, "exerter", obj.name, frames,
-                                            grip, "relax", task=task), lifter)
-    w_ex, p_ex, turn = w_task, pF, None
-    if axis is not None:  # the exerter turned by theta: it sees the task wrench turned back
-        turn = _Turn(ws, axis, rec)
-        w_ex, p_ex = turn.rotate(w_task, pF)
-    chain.exertion_chain(ws, 0, w_task_W=w_ex, p_task=p_ex, contact=effector,
-                         X_WT=frames["T"], tool=tool_body, tool_grasp=tool_grasp_joint,
-                         rec=rec)
-    # -- the fixture
-    X_WO = const(pin.SE3.Identity())
-    X_T2, grip2, N_s = None, None, 0.0
-    n_max = SCALE_MAX * (obj.mass + sum(scene.movable(b).mass for b in state.loads)) * \
-        float(np.linalg.norm(GRAVITY_W)) + task.stage.force_max
-    if state.held_by is not None:
-        spec = data.grasps[obj.name]
-        X_T2 = _pose_offset(ws, "h_hold", obj.frame(spec.frame), spec)
-        grip2 = ws.var("grip_fixture", 1, gr.grip_min, gr.grip_max, gr.grip_max)
-    elif state.vise is not None:
-        vise = scene.vise(state.vise)
-        X_T2 = const(_clean(pin.SE3(vise.X_WG.rotation, np.array(
-            [0.0, 0.0, vise.X_WG.translation[2] - vise.bed.top_z]))))
-    if state.held_by is not None or state.vise is not None:
-        N_s = ws.var("normal", 1, 0.0, n_max, 1.0)
-    supports, closing = chain.fixture_joints(
-        fr, problem, state, obj, X_WO=X_WO, X_WT_holder=X_T2, grip_holder=grip2,
-        N_support=N_s, name="relax", scale=max(n_max / SCALE_MAX, 1.0))
-    closing = _lifted(closing, lifter)
-    loads = []
-    for b in state.loads:
-        region = next(r for r in scene.regions if r.obj == obj.name)
-        bobj = scene.movable(b)
+            self.fr, gr, spec, "exerter", tool.name, frames["T"], grip, "relax/tool_grasp",
+            what=f"the grasp on the {tool.name}"), self.lifter)
+        return frames, grip, tool_body, tool_grasp_joint
+
+    # ----------------------------------------------------------- the fixturing chain
+    def fixturing(self, state: FixtureState, w_task, pF, notes: list, places: dict) -> None:
+        """The fixturing chain: the object on its support at the origin, held by the
+        fixture of ``state`` (``_holder``; a support normal force variable ``normal`` in
+        [0, n_max] with a holder, ``n_max = SCALE_MAX (m_obj + sum m_loads) |g| +
+        force_max`` [N]), its loads (``_load``) and the task wrench ``w_task`` at ``pF``."""
+        ws, scene, obj = self.ws, self.scene, self.obj
+        X_WO = const(pin.SE3.Identity())
+        N_s = 0.0
+        n_max = SCALE_MAX * (obj.mass + sum(scene.movable(b).mass for b in state.loads)) * \
+            float(np.linalg.norm(GRAVITY_W)) + self.task.stage.force_max
+        X_T2, grip2 = self._holder(state)
+        if state.held_by is not None or state.vise is not None:
+            N_s = ws.var("normal", 1, 0.0, n_max, 1.0)
+        supports, closing = chain.fixture_joints(
+            self.fr, self.problem, state, obj, X_WO=X_WO, X_WT_holder=X_T2, grip_holder=grip2,
+            N_support=N_s, name="relax", scale=max(n_max / SCALE_MAX, 1.0))
+        closing = _lifted(closing, self.lifter)
+        loads = [self._load(b, notes, places) for b in state.loads]
+        chain.fixturing_chain(ws, 0, obj=Body(obj.name, obj.mass, ca.DM(obj.com_O)),
+                              w_task_W=w_task, p_task=pF, loads=loads, supports=supports,
+                              closing=closing, rec=self.rec)
+
+    def _holder(self, state: FixtureState):
+        """The holder's TCP frame and grip: a holding arm's grasp (its family's middle,
+        a variable offset ``h_hold``, a grip ``grip_fixture``); the vise's grasp frame G
+        at the jaws' height above the bed, no grip; (None, None) without a holder."""
+        ws, gr = self.ws, self.gr
+        if state.held_by is not None:
+            spec = self.data.grasps[self.obj.name]
+            X_T2 = _pose_offset(ws, "h_hold", self.obj.frame(spec.frame), spec)
+            return X_T2, ws.var("grip_fixture", 1, gr.grip_min, gr.grip_max, gr.grip_max)
+        if state.vise is not None:
+            vise = self.scene.vise(state.vise)
+            return const(_clean(pin.SE3(vise.X_WG.rotation, np.array(
+                [0.0, 0.0, vise.X_WG.translation[2] - vise.bed.top_z])))), None
+        return None, None
+
+    def _load(self, b: str, notes: list, places: dict):
+        """Load ``b`` resting on the object anywhere in its place: position variables
+        ``place_<b>`` (u, v) [m] in the region's frame R within its box (``_load_box``), the
+        load's body (its centre of mass above the point) and its support joint (frame
+        facing down, ``_FLIP``)."""
+        obj = self.obj
+        region = next(r for r in self.scene.regions if r.obj == obj.name)
+        bobj = self.scene.movable(b)
+        lo, hi = self._load_box(b, region, notes, places)
+        uv = self.ws.var(f"place_{b}", 2, lo, hi, 0.5 * (lo + hi))
+        X_R = const(_clean(obj.frame(region.frame)))
+        p_base = X_R[0] + X_R[1] @ ca.vertcat(uv, 0)
+        X_down = (p_base, X_R[1] @ ca.DM(_clean(_FLIP).rotation))
+        return (Body(b, bobj.mass, p_base + X_R[1] @ ca.DM(bobj.com_O)),
+                chain.Joint(chain.SupportModel(), (b, obj.name), X_down,
+                            f"relax/{b}_load", f"the {b}"))
+
+    def _load_box(self, b: str, region, notes: list, places: dict):
+        """The box [m] of the load's place in the region's frame: the region's, or with a
+        tool contact the outer box of the placements clear of the tool
+        (``placement.clear_place``, memoised in ``places``, its note in ``notes``;
+        ``_NoPlaceError`` when there is none)."""
         lo, hi = np.array(region.lo), np.array(region.hi)
-        if contact == "tool":  # where the load stands clear of the tool at its contact
-            key = (task, obj.name, b, region)
+        if self.contact == "tool":  # where the load stands clear of the tool at its contact
+            task = self.task
+            key = (task, self.obj.name, b, region)
             if key not in places:
-                places[key] = clear_place(problem, task, obj.name, b, region)
+                places[key] = clear_place(self.problem, task, self.obj.name, b, region)
             place = places[key]
             if place.empty:
                 raise _NoPlaceError(place.note)
             lo, hi = np.array(place.lo), np.array(place.hi)
             if place.note:
                 notes.append(place.note)
-        uv = ws.var(f"place_{b}", 2, lo, hi, 0.5 * (lo + hi))
-        X_R = const(_clean(obj.frame(region.frame)))
-        p_base = X_R[0] + X_R[1] @ ca.vertcat(uv, 0)
-        X_down = (p_base, X_R[1] @ ca.DM(_clean(flip).rotation))
-        loads.append((Body(b, bobj.mass, p_base + X_R[1] @ ca.DM(bobj.com_O)),
-                      chain.Joint(chain.SupportModel(), (b, obj.name), X_down,
-                                  f"relax/{b}_load", f"the {b}")))
-    chain.fixturing_chain(ws, 0, obj=Body(obj.name, obj.mass, ca.DM(obj.com_O)),
-                          w_task_W=w_task, p_task=pF, loads=loads, supports=supports,
-                          closing=closing, rec=rec)
-    return forces, rec, turn
+        return lo, hi
 
 
 class _Chains:

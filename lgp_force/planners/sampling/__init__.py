@@ -177,60 +177,20 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     tried: list[Tried] = []
     skels = _skeletons(problem, max_depth, ctx, tried, options, stats)
     stats.timed("search", t_start)
-    progs: dict[int, SkeletonProgram] = {}
-    last_reason: dict[int, str] = {}
-    failed: dict[int, Counter] = {}  # per skeleton: failed tests
-    attempts: dict[int, int] = {}
-    rng = np.random.default_rng([seed, 104729])
-    found = None
-    status = Status.INFEASIBLE
-    for r in range(MAX_ROUNDS):
-        for i, skel in enumerate(skels):
-            n = 2 ** (r + 1 - len(skel)) if len(skel) <= r + 1 else 0
-            strat = tuple(action_str(a) for a in skel)
-            for _ in range(n):
-                if time.perf_counter() > deadline:
-                    status = Status.TIMEOUT
-                    break
-                if i not in progs:
-                    t0 = time.perf_counter()
-                    progs[i] = SkeletonProgram(ctx, skel)
-                    stats.timed("build", t0)
-                a = attempts.get(i, 0)
-                attempts[i] = a + 1
-                before = Counter(stats.failures)
-                data, why = _attempt(ctx, progs[i], rng, options, stats, seed=seed, attempt=a,
-                                     deadline=deadline)
-                failed.setdefault(i, Counter()).update(stats.failures - before)
-                say(progress, f"[{time.perf_counter() - t_start:6.2f} s] round {r} "
-                               f"{' ; '.join(strat)}: " + ("solved" if data else why))
-                if data is not None:
-                    found = (skel, data)
-                    break
-                last_reason[i] = why
-            if found or status is Status.TIMEOUT:
-                break
-        if found or status is Status.TIMEOUT:
-            break
-    for i, skel in enumerate(skels):
-        if i in attempts:
-            strat = tuple(action_str(a) for a in skel)
-            ok = found is not None and found[0] is skel
-            tests = ", ".join(f"{k} {v}" for k, v in failed.get(i, Counter()).most_common(3))
-            tried.append(Tried(strat, Status.SOLVED if ok else Status.INFEASIBLE,
-                               "" if ok else f"no plan in {attempts[i]} binding attempts (not "
-                               f"a proof); failed tests: {tests or '-'}; last: "
-                               f"{last_reason[i]}"))
-    total = time.perf_counter() - t_start
-    timing = {"planner": "sampling", "total_s": total,
+    rounds = _Rounds(ctx, skels, options, stats, seed=seed, deadline=deadline,
+                     progress=progress, t_start=t_start)
+    rounds.run()
+    tried += rounds.tried()
+    timing = {"planner": "sampling", "total_s": time.perf_counter() - t_start,
               **{f"{k}_s": v for k, v in sorted(stats.seconds.items())},
               **dict(stats.counts), "failures": dict(stats.failures),
-              "skeletons_tried": len(attempts)}
-    if found is not None:
-        skel, data = found
+              "skeletons_tried": len(rounds.attempts)}
+    if rounds.found is not None:
+        skel, data = rounds.found
         strat = tuple(action_str(a) for a in skel)
         return Plan(Status.SOLVED, "", problem.domain, problem.setting, seed, strat, data,
                     tuple(tried), timing)
+    status = rounds.status
     if status is not Status.TIMEOUT and time.perf_counter() > deadline:
         status = Status.TIMEOUT
     reason = ("time limit reached" if status is Status.TIMEOUT else
@@ -238,3 +198,86 @@ def solve(problem, *, seed: int = 0, time_limit_s: float = 120.0, max_depth: int
     top = ", ".join(f"{k} {v}" for k, v in stats.failures.most_common(4))
     return Plan(status, reason + (f" (failed tests: {top})" if top else ""), problem.domain,
                 problem.setting, seed, (), {}, tuple(tried), timing)
+
+
+class _Rounds:
+    """The adaptive rounds of binding attempts over the skeletons (module docstring): in
+    round r, skeleton i of L actions gets ``2^(r + 1 - L)`` attempts (none while L > r + 1),
+    until a plan passes, the deadline passes or ``MAX_ROUNDS`` end. One generator
+    (``default_rng([seed, 104729])``) serves every attempt in this order; a skeleton's
+    program is built at its first attempt."""
+
+    def __init__(self, ctx, skels: list, options: SamplingOptions, stats: Stats, *,
+                 seed: int, deadline: float, progress: bool, t_start: float):
+        self.ctx, self.skels, self.options, self.stats = ctx, skels, options, stats
+        self.seed, self.deadline, self.progress, self.t_start = seed, deadline, progress, t_start
+        self.progs: dict[int, SkeletonProgram] = {}
+        self.last_reason: dict[int, str] = {}
+        self.failed: dict[int, Counter] = {}  # per skeleton: failed tests
+        self.attempts: dict[int, int] = {}
+        self.rng = np.random.default_rng([seed, 104729])
+        #: (skeleton, plan data) of the plan found, or None
+        self.found = None
+        self.status = Status.INFEASIBLE
+
+    def run(self) -> None:
+        """Every round in turn until a plan is found or the time is up."""
+        for r in range(MAX_ROUNDS):
+            for i, skel in enumerate(self.skels):
+                n = 2 ** (r + 1 - len(skel)) if len(skel) <= r + 1 else 0
+                self._skeleton_round(r, i, skel, n)
+                if self.found or self.status is Status.TIMEOUT:
+                    return
+
+    def _skeleton_round(self, r: int, i: int, skel, n: int) -> None:
+        """Up to ``n`` attempts at skeleton ``i`` in round ``r`` (fewer when one passes or
+        the deadline passes: then ``status`` is TIMEOUT)."""
+        from lgp_force.planners.stage import action_str
+
+        strat = tuple(action_str(a) for a in skel)
+        for _ in range(n):
+            if time.perf_counter() > self.deadline:
+                self.status = Status.TIMEOUT
+                return
+            data, why = self._attempt(i, skel)
+            say(self.progress, f"[{time.perf_counter() - self.t_start:6.2f} s] round {r} "
+                               f"{' ; '.join(strat)}: " + ("solved" if data else why))
+            if data is not None:
+                self.found = (skel, data)
+                return
+            self.last_reason[i] = why
+
+    def _attempt(self, i: int, skel):
+        """One binding attempt at skeleton ``i`` (``_attempt``), its failed tests counted
+        for the skeleton: (plan data, None) or (None, reason)."""
+        stats = self.stats
+        if i not in self.progs:
+            t0 = time.perf_counter()
+            self.progs[i] = SkeletonProgram(self.ctx, skel)
+            stats.timed("build", t0)
+        a = self.attempts.get(i, 0)
+        self.attempts[i] = a + 1
+        before = Counter(stats.failures)
+        data, why = _attempt(self.ctx, self.progs[i], self.rng, self.options, stats,
+                             seed=self.seed, attempt=a, deadline=self.deadline)
+        self.failed.setdefault(i, Counter()).update(stats.failures - before)
+        return data, why
+
+    def tried(self) -> list[Tried]:
+        """One ``Tried`` per skeleton attempted: SOLVED for the plan's, otherwise
+        INFEASIBLE (not a proof) with its attempts, its three most failed tests and the
+        last reason."""
+        from lgp_force.planners.stage import action_str
+
+        out = []
+        for i, skel in enumerate(self.skels):
+            if i in self.attempts:
+                strat = tuple(action_str(a) for a in skel)
+                ok = self.found is not None and self.found[0] is skel
+                tests = ", ".join(f"{k} {v}" for k, v in
+                                  self.failed.get(i, Counter()).most_common(3))
+                out.append(Tried(strat, Status.SOLVED if ok else Status.INFEASIBLE,
+                                 "" if ok else f"no plan in {self.attempts[i]} binding "
+                                 f"attempts (not a proof); failed tests: {tests or '-'}; "
+                                 f"last: {self.last_reason[i]}"))
+        return out

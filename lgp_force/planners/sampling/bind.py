@@ -131,6 +131,14 @@ class BindState:
                          dict(self.X_TO))
 
 
+class _RejectedError(Exception):
+    """A sample of a keyframe fails the test ``test`` (``SkeletonProgram.sample_keyframe``)."""
+
+    def __init__(self, test: str):
+        super().__init__(test)
+        self.test = test
+
+
 @dataclass(frozen=True)
 class NumericNLP:
     """What plan extraction (``planner.record_values``) needs of an NLP: its workspace."""
@@ -259,88 +267,141 @@ class SkeletonProgram:
     def sample_keyframe(self, k: int, x: np.ndarray, st: BindState, rng, opts: SamplingOptions,
                         stats: Stats):
         """One sample of keyframe ``k`` from ``x`` / ``st`` (not modified). Returns
-        ``(x, state)`` or ``(None, failed test)``."""
-        ctx, P = self.ctx, self.problem
-        scene = P.scene
+        ``(x, state)`` or ``(None, failed test)``.
+
+        The steps (module docstring), cheap first; each raises ``_RejectedError`` naming the
+        failed test: the idle arms, the contact's stream and the keyframe's IK, the
+        objects following the keyframe, the forces, the keyframe's own tests, the approach
+        / retreat poses and their tests, the bounds, the collisions."""
         rec = self.records[k]
-        action = rec.action
-        robot = action.robot
+        robot = rec.action.robot
         x = x.copy()
         st = st.copy()
-        t0 = time.perf_counter()
-        # -- idle arms keep their configuration (or step back home, now and then)
-        for other, rm in ctx.robots.items():
+        try:
+            t0 = time.perf_counter()
+            self._idle_arms(k, robot, x, st, rng)
+            target, after = self._stream(k, rec.action, x, st, rng)
+            stats.timed("streams", t0)
+            self._keyframe_ik(k, robot, target, x, st, rng, opts, stats)
+            self._objects_follow(robot, after, st)
+            x = self._forces(k, x, rng, stats)
+            self._test(x, k, False, stats)
+            self._aux_poses(k, rec, x, st, rng, opts, stats)
+            self._test(x, k, True, stats)
+            if np.any(x < self.lbx - 1e-9) or np.any(x > self.ubx + 1e-9):
+                raise _RejectedError("bounds")
+            self._collisions(k, x, stats)
+        except _RejectedError as exc:
+            return None, exc.test
+        return x, st
+
+    def _idle_arms(self, k: int, robot: str | None, x: np.ndarray, st: BindState,
+                   rng) -> None:
+        """Every other arm with a configuration at keyframe k keeps its configuration
+        (probability 0.7) or steps back home, into ``x`` and ``st``."""
+        for other, rm in self.ctx.robots.items():
             key = f"q_{other}_k{k}"
             if other != robot and key in self.slices:
                 q = st.q[other] if rng.uniform() < 0.7 else rm.q_home
                 self.set_var(x, key, q)
                 st.q[other] = np.asarray(q, float).copy()
-        # -- the stream of the action's contact: a TCP target (+ its offset variable)
+
+    def _stream(self, k: int, action, x: np.ndarray, st: BindState, rng):
+        """The stream of the action's contact: its TCP target in W (``pin.SE3`` or None:
+        the arm keeps its configuration) and what happens to an object after the keyframe
+        (``("grasp", obj)``, ``("place", obj, X_WO)`` or None); a sampled grasp's offset
+        along the part goes into its ``h_`` variable of ``x``. The modes are sampled in
+        order, a later one's target replacing an earlier one's."""
         target, h_value, after = None, None, None
         for mode in action.modes:
-            kind = mode.kind
-            if kind in (ModeKind.GRASP, ModeKind.HOLD):
-                obj = mode.arg("obj")
-                spec = P.data.grasps[obj]
-                gs = sample_grasp(spec, st.poses[obj], scene.movable(obj).frame(spec.frame),
-                                  ctx.robots[robot].X_W_base.translation, rng)
-                target, h_value = gs.X_WT, (f"h_{obj}_k{k}", gs.h)
-                if kind is ModeKind.GRASP:
-                    after = ("grasp", obj)
-            elif kind in (ModeKind.PLACE_ON, ModeKind.PLACE_IN_VISE):
-                obj = mode.arg("obj")
-                X_WO = sample_placement(
-                    scene, mode.arg("surface") if kind is ModeKind.PLACE_ON else None,
-                    mode.arg("vise") if kind is ModeKind.PLACE_IN_VISE else None,
-                    scene.movable(obj), st.poses[obj], st.poses, rng)
-                if X_WO is None:
-                    return None, "placement"
-                target = X_WO * st.X_TO[obj].inverse()
-                after = ("place", obj, X_WO)
-            elif kind is ModeKind.EXERT_WRENCH:
-                task = P.data.task
-                obj = mode.arg("obj")
-                contact = mode.arg("contact")
-                X_WF = st.poses[obj] * scene.movable(obj).frame(task.frame)
-                if contact == "grasp":
-                    spec = task.grasp
-                    gs = sample_grasp(spec, st.poses[obj], scene.movable(obj).frame(spec.frame),
-                                      ctx.robots[robot].X_W_base.translation, rng)
-                    target = gs.X_WT
-                    h_value = (f"h_{spec.part.replace('/', '_')}_k{k}", gs.h)
-                else:
-                    target = sample_face_contact(X_WF, P.data.patches[contact].X_TH.inverse(),
-                                                 rng)
-            elif kind is ModeKind.TOOL_WRENCH:
-                task, tool = P.data.task, P.data.tool
-                obj = mode.arg("obj")
-                X_WF = st.poses[obj] * scene.movable(obj).frame(task.frame)
-                X_CT = (st.X_TO[tool.name] * tool.X_OJ).inverse()
-                target = sample_face_contact(X_WF, X_CT, rng)
+            t, h, a = self._mode_sample(k, mode, action.robot, st, rng)
+            target = t if t is not None else target
+            h_value = h if h is not None else h_value
+            after = a if a is not None else after
         if h_value is not None:
             self.set_var(x, *h_value)
-        t0 = stats.timed("streams", t0)
-        # -- IK of the keyframe
+        return target, after
+
+    def _mode_sample(self, k: int, mode, robot: str | None, st: BindState, rng):
+        """One mode's stream: ``(target, (h variable, value), after)``, each None when the
+        mode sets none (``_stream``). A grasp or hold: a grasp of its family
+        (``streams.sample_grasp``); a placement: a stable pose of the object on the surface
+        or in the vise (``streams.sample_placement``; ``_RejectedError("placement")`` when there
+        is none), the TCP target ``X_WO X_TO^-1`` carrying it; a push or a tool contact:
+        a pose of the hand's patch or the tool's joint frame on the task frame
+        (``streams.sample_face_contact``), or a grasp on the task part."""
+        P, scene, kind = self.problem, self.problem.scene, mode.kind
+        if kind in (ModeKind.GRASP, ModeKind.HOLD):
+            obj = mode.arg("obj")
+            spec = P.data.grasps[obj]
+            gs = sample_grasp(spec, st.poses[obj], scene.movable(obj).frame(spec.frame),
+                              self.ctx.robots[robot].X_W_base.translation, rng)
+            return gs.X_WT, (f"h_{obj}_k{k}", gs.h), \
+                ("grasp", obj) if kind is ModeKind.GRASP else None
+        if kind in (ModeKind.PLACE_ON, ModeKind.PLACE_IN_VISE):
+            obj = mode.arg("obj")
+            X_WO = sample_placement(
+                scene, mode.arg("surface") if kind is ModeKind.PLACE_ON else None,
+                mode.arg("vise") if kind is ModeKind.PLACE_IN_VISE else None,
+                scene.movable(obj), st.poses[obj], st.poses, rng)
+            if X_WO is None:
+                raise _RejectedError("placement")
+            return X_WO * st.X_TO[obj].inverse(), None, ("place", obj, X_WO)
+        if kind is ModeKind.EXERT_WRENCH:
+            task = P.data.task
+            obj = mode.arg("obj")
+            contact = mode.arg("contact")
+            X_WF = st.poses[obj] * scene.movable(obj).frame(task.frame)
+            if contact == "grasp":
+                spec = task.grasp
+                gs = sample_grasp(spec, st.poses[obj], scene.movable(obj).frame(spec.frame),
+                                  self.ctx.robots[robot].X_W_base.translation, rng)
+                return gs.X_WT, (f"h_{spec.part.replace('/', '_')}_k{k}", gs.h), None
+            return sample_face_contact(X_WF, P.data.patches[contact].X_TH.inverse(),
+                                       rng), None, None
+        if kind is ModeKind.TOOL_WRENCH:
+            task, tool = P.data.task, P.data.tool
+            obj = mode.arg("obj")
+            X_WF = st.poses[obj] * scene.movable(obj).frame(task.frame)
+            X_CT = (st.X_TO[tool.name] * tool.X_OJ).inverse()
+            return sample_face_contact(X_WF, X_CT, rng), None, None
+        return None, None, None
+
+    def _keyframe_ik(self, k: int, robot: str | None, target, x: np.ndarray, st: BindState,
+                     rng, opts: SamplingOptions, stats: Stats) -> None:
+        """The acting arm's configuration at keyframe k: its previous one without a
+        target, else the IK of the target (starts: the previous configuration, then
+        ``opts.ik_starts`` uniform in the joint limits); ``_RejectedError("ik")`` when it fails
+        or leaves the variable's bounds."""
         key = f"q_{robot}_k{k}" if robot is not None else None
-        if key is not None and key in self.slices:
-            rm = ctx.robots[robot]
-            if target is None:
-                q = st.q[robot]
-            else:
-                q = self._ik(rm, target, [st.q[robot]] + [
-                    rng.uniform(rm.q_lower, rm.q_upper) for _ in range(opts.ik_starts)], stats)
-                t0 = stats.timed("ik", t0)
-                if q is None or not self._inside(key, q):
-                    return None, "ik"
-            self.set_var(x, key, q)
-            st.q[robot] = q
-        # -- objects follow the keyframe
+        if key is None or key not in self.slices:
+            return
+        rm = self.ctx.robots[robot]
+        if target is None:
+            q = st.q[robot]
+        else:
+            t0 = time.perf_counter()
+            q = self._ik(rm, target, [st.q[robot]] + [
+                rng.uniform(rm.q_lower, rm.q_upper) for _ in range(opts.ik_starts)], stats)
+            stats.timed("ik", t0)
+            if q is None or not self._inside(key, q):
+                raise _RejectedError("ik")
+        self.set_var(x, key, q)
+        st.q[robot] = q
+
+    def _objects_follow(self, robot: str | None, after, st: BindState) -> None:
+        """A grasped object's pose in the TCP frame, ``X_TO = X_WT^-1 X_WO``; a placed
+        object's new pose in W (no longer carried)."""
         if after is not None and after[0] == "grasp":
             st.X_TO[after[1]] = self._tcp(robot, st.q[robot]).actInv(st.poses[after[1]])
         elif after is not None and after[0] == "place":
             st.poses[after[1]] = after[2]
             st.X_TO.pop(after[1], None)
-        # -- forces: grips and stage parameters sampled, the rest by the QP
+
+    def _forces(self, k: int, x: np.ndarray, rng, stats: Stats) -> np.ndarray:
+        """Grips and stage parameters of keyframe k uniform in their bounds (in place), the
+        remaining force variables by the QP (``_complete``; with none, the tilt splits'
+        closed form, ``_splits``)."""
         t0 = time.perf_counter()
         for name in self.ws.x_names:
             if self.ws.x_roles.get(name) in ("grip", "stage") and name.endswith(f"_k{k}"):
@@ -348,36 +409,43 @@ class SkeletonProgram:
                 x[sl] = rng.uniform(self.lbx[sl], self.ubx[sl])
         t0 = stats.timed("streams", t0)
         x = self._complete(k, x) if len(self.comp_of[k]) else self._splits(x)
-        t0 = stats.timed("force_qp", t0)
-        # -- tests at the keyframe: geometry, both chains, payload, torques
-        failed = self._failed(x, k, aux=False)
-        t0 = stats.timed("tests", t0)
+        stats.timed("force_qp", t0)
+        return x
+
+    def _test(self, x: np.ndarray, k: int, aux: bool, stats: Stats) -> None:
+        """The terms of keyframe k that do (``aux``) / do not use its approach / retreat
+        poses (``_failed``): ``_RejectedError`` naming the worst failing term's family."""
+        t0 = time.perf_counter()
+        failed = self._failed(x, k, aux=aux)
+        stats.timed("tests", t0)
         if failed:
-            return None, failed
-        # -- approach / retreat poses along their straight lines, and their terms
+            raise _RejectedError(failed)
+
+    def _aux_poses(self, k: int, rec, x: np.ndarray, st: BindState, rng,
+                   opts: SamplingOptions, stats: Stats) -> None:
+        """Every approach / retreat pose of keyframe k by IK along its straight line from
+        the keyframe's configuration (``_line_pose``; ``_RejectedError("line_ik")``); a retreat
+        pose is the arm's configuration afterwards, and the carried objects move with
+        their carriers' TCPs (``X_WO = X_WT X_TO``)."""
         q_key = {r: st.q[r].copy() for r in st.q}
         for aux in rec.aux:
             q_a = self._line_pose(k, aux, x, q_key[aux.robot], rng, opts, stats)
             if q_a is None:
-                return None, "line_ik"
+                raise _RejectedError("line_ik")
             if aux.role == "post":
                 st.q[aux.robot] = q_a
         for o, r in rec.carried.items():
             if o in st.X_TO:
                 st.poses[o] = self._tcp(r, st.q[r]) * st.X_TO[o]
+
+    def _collisions(self, k: int, x: np.ndarray, stats: Stats) -> None:
+        """The distance pairs of keyframe k and its approach / retreat poses
+        (``screen(k)``): ``_RejectedError("collision")`` when one is violated."""
         t0 = time.perf_counter()
-        failed = self._failed(x, k, aux=True)
-        t0 = stats.timed("tests", t0)
-        if failed:
-            return None, failed
-        if np.any(x < self.lbx - 1e-9) or np.any(x > self.ubx + 1e-9):
-            return None, "bounds"
-        # -- collisions of the keyframe and its approach / retreat poses
         bad = self.screen(k).violated_indices(x)
         stats.timed("collision", t0)
         if len(bad):
-            return None, "collision"
-        return x, st
+            raise _RejectedError("collision")
 
     # ---------------------------------------------------------------- helpers
     def _failed(self, x: np.ndarray, k: int, *, aux: bool) -> str:
