@@ -13,7 +13,9 @@ it may import; ``tests/test_layout.py`` enforces the rules): ``model`` (what a p
 and what a solve returns) -> ``check`` (the independent check) -> ``nlp`` (workspace,
 solver, collision model) -> ``physics`` (contacts, chains, relaxation) -> ``translate``
 (skeleton -> terms) -> ``motion`` (motions and timing) -> ``planners`` (the LGP planner,
-the sampling baseline) -> ``output`` (CLI, replay, sweeps); the discrete search is the
+the sampling baseline) -> ``output`` (CLI, replay, sweeps); ``sim`` (a plan executed in
+MuJoCo from the plan JSON alone, like the check; the optional extra ``[sim]``) runs after
+the planner, for ``output`` and ``lgp_force.simulate``; the discrete search is the
 top-level ``skeletons`` package.
 
 The names below are imported on first use (PEP 562): ``import lgp_force`` (and a command

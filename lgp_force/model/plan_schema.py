@@ -13,7 +13,7 @@ checker and the replay need) the plan must also be a solved plan with its parts:
 ``solved`` (plan@1 files have none), ``scene.robots``, ``initial`` and every keyframe with
 ``q`` (7 numbers) for every robot and a ``bodies`` list, and ``motions`` each with
 waypoints ``q`` of a robot of the scene (the checker requires more of a plan@3, e.g. every
-motion's executed trajectory ``traj``: ``check._validate``).
+motion's executed trajectory ``traj``: ``check.plan_check._validate``).
 
 Numbers are finite reals (``bool`` is not a number), integers are whole numbers, poses are
 7 numbers ``[x, y, z, qx, qy, qz, qw]`` [m], wrenches 6 ``(f [N], tau [N m])``.

@@ -180,7 +180,7 @@ def family_key(problem: Problem) -> str:
     the ``pose.*`` parameters): problems with equal keys differ only in those poses, so
     a keyframe NLP built with them as parameters (``translate.KeyframeTranslator(
     parametric=True)``) and every relaxation result hold for all of them
-    (``planner.Planner``). Exact: floats by ``repr``, poses and arrays by their bytes;
+    (``planners.lgp.Planner``). Exact: floats by ``repr``, poses and arrays by their bytes;
     a SHA-256 hex digest."""
     scene = problem.scene
     movables = tuple(replace(m, X_W_init=pin.SE3.Identity()) for m in scene.movables)

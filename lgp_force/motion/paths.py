@@ -14,12 +14,15 @@ with the end's orientation; only there may the hand shapes touch the contact's o
 carried object its support. Carrying: the payload's grasp limit surface and the joint
 torques at every waypoint. Steps: each segment moves every joint by at most ``MAX_STEP``.
 
-Continuity between waypoints (why this is enough): the plan is executed as straight
-joint-space segments; the NLP keeps ``MOTION_MARGIN`` at the waypoints and at each
-segment's midpoint, so the shapes are checked every half step (<= 0.1 rad). The
-planner then runs the independent checker (``lgp_force.check.plan_check``) densely along every
-segment (<= 0.02 rad) and, where a sample is in collision, halves that motion's segments and solves
-again (``solve_motions(..., split=...)``): a dense check with repair. Cost: the sum of
+Continuity between waypoints (why this is enough): the NLP keeps ``MOTION_MARGIN`` at the
+waypoints and at each segment's midpoint, so the polyline's shapes are checked every half
+step (<= 0.1 rad). The plan is executed as timed B-spline trajectories whose control
+polygons are these polylines (``motion.trajectory``, scheduled by ``motion.schedule``);
+the planner runs the independent checker (``lgp_force.check.plan_check``) densely along
+those executed trajectories (<= 0.02 rad); where a sample is in collision, the trajectory
+is repaired first (``motion.schedule.execute_and_check``: the corners next to it hug the
+polyline closer), and a motion that repair cannot fix gets its segments halved and is
+solved again (``solve_motions(..., split=...)``): a dense check with repair. Cost: the sum of
 squared joint steps (smoothness, path length). All motions of a plan are ONE NLP with ONE
 batched distance Callback; pairs farther than ``ACTIVE_DISTANCE`` at the warm start join
 only if the solution brings them close (``PairScreen``). A motion whose warm start (the

@@ -1,11 +1,11 @@
 """Which motions run at once: the plan's execution on one clock, both arms together.
 
-A plan lists its motions in a sequence (``planner.motion_specs``): after keyframe k the
+A plan lists its motions in a sequence (``planners.assembly.motion_specs``): after keyframe k the
 retreats of the contacts it broke, the idle arms stepping aside, the acting arm's transit
-and approach, then action k + 1. Each motion was planned (``motion.py``, the sampling
+and approach, then action k + 1. Each motion was planned (``motion.paths``, the sampling
 planner) with the other arms standing where that sequence leaves them. Executed one after
 another the arms take turns; this module lets the arms move together wherever the
-sequence does not need the order, and times every motion (``trajectory.py``).
+sequence does not need the order, and times every motion (``motion.trajectory``).
 
 **Dependencies.** The items of the sequence are the motions and the actions (events,
 instantaneous: a keyframe). An item waits for an earlier item of the sequence when they

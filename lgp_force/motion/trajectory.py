@@ -1,6 +1,6 @@
 """Executed trajectories: one motion's path made smooth and timed as fast as the Panda allows.
 
-A motion of a plan is a polyline of joint waypoints (``motion.py``, the sampling planner's
+A motion of a plan is a polyline of joint waypoints (``motion.paths``, the sampling planner's
 RRT-Connect). Stopping at every corner of it (``timing.py``) is what a polyline needs and
 what no robot should do. This module turns the waypoints into the trajectory the robot
 runs:

@@ -100,7 +100,8 @@ class NLPWorkspace:
 
     def param(self, name: str, n: int = 1) -> ca.SX:
         """The parameter ``name`` (``n`` entries), created on first use: a number the NLP
-        is built for symbolically and solved for at a value (``planner.param_values``)."""
+        is built for symbolically and solved for at a value
+        (``physics.relaxation.param_values``)."""
         if name in self.p_names:
             return self.p[self.p_names.index(name)]
         s = ca.SX.sym(name, n)

@@ -3,7 +3,7 @@
     lgp-force solve bottle --setting fixturing [--without second_arm,mats,vise,tool]
               [--set KEY=VALUE ...] [--seed N] [--distractors N] [--time-limit S]
               [--max-depth N] [--json PATH] [--html PATH] [--open] [--quiet]
-              [--planner lgp|sampling] [--min-success P]
+              [--planner lgp|sampling] [--min-success P | --robust]
     lgp-force strategies bottle --setting push-twist [--max-depth N] [--limit N]
               [--distractors N] [--json PATH]
     lgp-force params bottle

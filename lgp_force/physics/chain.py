@@ -101,7 +101,7 @@ class GraspModel:
     ``tilt_scale`` [N m]: the largest tilt the pressure holds, 2 r at the largest grip (the
     variables' bound and scale).
     ``couple=False``: the pressure alone holds the tilt (p = tau_t, no variables; a
-    sufficient condition): a carried payload's grasp, as along its motions (``motion.py``),
+    sufficient condition): a carried payload's grasp, as along its motions (``motion.paths``),
     so that a carry that holds at its keyframes holds at its waypoints' first steps too."""
 
     mu: object

@@ -245,7 +245,7 @@ def _payload(ctx, robot: str, obj: str, X_TO: pin.SE3, grip: float, needed: dict
 
 
 def motion_specs(ctx: Context, skeleton, kf: KeyframeSolution, values) -> list[MotionSpec]:
-    """Split the plan into one-arm motions, in execution order (``motion.py``): after
+    """Split the plan into one-arm motions, in execution order (``motion.paths``): after
     keyframe k-1 first the retreats of the contacts it broke, then the idle arms stepping
     aside, then the acting arm's transit / transfer to its approach pose and the approach."""
     walk = _MotionWalk(ctx, kf)
@@ -469,7 +469,7 @@ def motions_checked(ctx, skel, kf, specs, values, band, timing, deadline=np.inf)
             continue
         motions = motions_json(ctx, specs, mres.paths)
         data = extract_plan_data(ctx, skel, kf, motions, band, {}, values)
-        try:  # the executed trajectories, timed, scheduled and checked (schedule.py)
+        try:  # the executed trajectories, timed, scheduled and checked (``motion.schedule``)
             run = execute_and_check(data, motions, ctx.robots, check=check_plan,
                                     plan_format=PLAN_FORMAT, deadline=deadline)
         except TimingError as exc:  # the motion's waypoints are at fault: more segments

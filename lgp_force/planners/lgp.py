@@ -1,14 +1,28 @@
-"""Planner driver: skeleton tree search + one keyframe NLP per skeleton + motions.
+"""The LGP planner: skeleton tree search, one keyframe NLP per skeleton, motions, a checked plan.
 
-``solve`` walks skeletons breadth-first (``skeletons.SkeletonTree``). For each skeleton:
+``solve`` (``Planner().solve``; a ``Planner`` keeps per problem family what a later solve
+can reuse) walks skeletons breadth-first (``skeletons.SkeletonTree``, ``_Search``). For
+each skeleton:
 
-1. every forceful action is checked by the statics relaxation (``relaxation.py``, cached
-   per (contact, fixture)); an infeasible one labels the prefix ending in that action
-   infeasible, which prunes its whole subtree (sound: the relaxation's constraints are a
-   subset of those of every extension);
-2. the keyframe NLP is built and solved with up to ``restarts`` seeded restarts from
-   numeric IK seeds; the first solution whose every term holds wins;
-3. the motion NLP is warm-started from the keyframes and solved; the plan is extracted.
+1. screen: every forceful action is checked by the statics relaxation
+   (``physics.relaxation``, cached per (contact, fixture) and family); an infeasible one
+   labels the prefix ending in that action infeasible, which prunes its whole subtree
+   (sound: the relaxation's constraints are a subset of those of every extension);
+2. keyframes (``planners.keyframes.solve_keyframes``): the keyframe NLP from its family's
+   template (``KeyframeTemplate``: built once, the movables' start poses parameters),
+   seeded restarts from IK starts, each in two phases (the keyframes alone, then with
+   every approach and retreat pose); the first solution whose every term holds wins;
+3. motions (``planners.assembly.motions_checked``): the motion NLP warm-started from the
+   keyframes, executed as timed B-spline trajectories on one clock (``motion.schedule``)
+   and checked densely by the independent checker (``check.plan_check``); what it finds
+   is repaired and solved again;
+4. the plan (``Plan``); its forceful actions' feasible bands are verified when the plan is
+   first read (``planners.bands.band_verification``).
+
+When the first pass finds nothing, the skeletons whose keyframe NLP failed every restart
+(a local failure, not a certificate) get a second pass with more restarts. The most
+robust plan (``--robust``) takes every candidate first and solves them by decreasing
+success-probability bound (``planners.chance``).
 
 Same problem + same seed -> same plan (all randomness flows from ``seed``).
 """

@@ -3,8 +3,10 @@
 One keyframe per action (DESIGN section 5). Walking the skeleton keeps, per object, its
 pose as an SX expression of the decision variables (constant until an arm picks it;
 ``X_WO = X_WT(q_place) X_TO`` after a place, ``X_TO = X_WT(q_pick)^-1 X_WO`` fixed while it
-is carried) and, per arm, its configuration (a new variable at each keyframe where the arm
-acts, else the previous one: idle arms do not move).
+is carried) and, per arm, its configuration: a new variable at each keyframe where the arm
+acts; at another arm's keyframe, an empty-handed idle arm gets one too (role ``idle``, a
+small displacement cost: it may step out of the way, ``_begin``), while an arm that holds
+or carries something keeps its previous one.
 
 Modes -> terms (names ``k<i>/<action>/<term>``):
 
@@ -18,8 +20,8 @@ Modes -> terms (names ``k<i>/<action>/<term>``):
 * CLOSE_VISE / OPEN_VISE: the jaws' state (open jaws stand ``vise.open_width`` apart).
 * EXERT_WRENCH / TOOL_WRENCH: contact geometry (a grasp on the task's part / a hand patch
   on the task face / the tool's contact frame on it), the stage's parameters within their
-  bounds, and both forceful chains of DESIGN section 3 through ``chain.py`` -- the same
-  walker the statics relaxation (``relaxation.py``) runs on nominal frames. The fixture is
+  bounds, and both forceful chains of DESIGN section 3 through ``physics.chain`` -- the
+  same walker the statics relaxation (``physics.relaxation``) runs on nominal frames. The fixture is
   resolved from the object's state (``chain.FixtureState``).
 * approach / retreat (``build(..., approach=True)``): for every contact made or broken, a
   configuration with the TCP ``s in [STANDOFF, STANDOFF_MAX]`` back along the contact's
@@ -115,7 +117,7 @@ class KeyframeTranslator:
     ``parametric``: every movable's start pose is a parameter ``X_W_<name>``
     (``NLPWorkspace.param_pose``) instead of a constant, so the NLP built for one problem
     holds for every problem that differs from it only in those poses (a template:
-    ``planner.KeyframeTemplate``); its seeds come from ``reseed`` with that problem's
+    ``planners.keyframes.KeyframeTemplate``); its seeds come from ``reseed`` with that problem's
     poses."""
 
     def __init__(self, problem, robots: dict[str, RobotModel],

@@ -14,10 +14,13 @@ problems, skeletons, physics, plan format and checker as the LGP planner.
   mode the keyframes' Monte-Carlo success probability (``montecarlo.monte_carlo`` on the
   plan JSON, the friction distributions of ``params``) must reach ``min_success`` (the
   cost bound ``-log p <= -log min_success``); then every motion (``sampling.motions``:
-  OMPL RRT-Connect, straight approach / retreat lines); then the independent checker
-  (``check.check_plan``): a plan that fails it is never returned;
-* the first plan that passes is returned (``Plan``, ``lgp-force/plan@2``, with
-  ``"planner": "sampling"``), with ``timing`` saying where the time went.
+  OMPL RRT-Connect, straight approach / retreat lines); then the motions executed as the
+  LGP planner's are (``motion.schedule.execute_and_check``: timed B-spline trajectories,
+  scheduled on one clock) and checked densely by the independent checker
+  (``check.plan_check.check_plan``): a plan that fails it is never returned;
+* the first plan that passes is returned (``Plan`` in ``PLAN_FORMAT``,
+  ``lgp-force/plan@3``, with ``"planner": "sampling"``), with ``timing`` saying where the
+  time went.
 
 Same problem + same seed -> same plan (numpy generators and OMPL's RNG seeded from it).
 """
@@ -134,7 +137,7 @@ def _attempt(ctx, prog: SkeletonProgram, rng, opts: SamplingOptions, stats: Stat
     t0 = time.perf_counter()
     motions = motions_json(ctx, specs, paths)
     t0 = stats.timed("extract", t0)
-    try:  # the same executed trajectories as the LGP planner's (schedule.py), checked
+    try:  # the same executed trajectories as the LGP planner's (``motion.schedule``), checked
         run = execute_and_check(data, motions, ctx.robots, check=check_plan,
                                 plan_format=PLAN_FORMAT, deadline=deadline)
     except TimingError as exc:

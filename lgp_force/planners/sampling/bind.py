@@ -141,7 +141,7 @@ class _RejectedError(Exception):
 
 @dataclass(frozen=True)
 class NumericNLP:
-    """What plan extraction (``planner.record_values``) needs of an NLP: its workspace."""
+    """What plan extraction (``planners.assembly.record_values``) needs of an NLP: its workspace."""
 
     ws: NLPWorkspace
 

@@ -1,6 +1,6 @@
 """Collision-free motions of the sampling planner: OMPL RRT-Connect and straight lines.
 
-Each motion of the plan (``planner.motion_specs``: retreat, transit / transfer, approach
+Each motion of the plan (``planners.assembly.motion_specs``: retreat, transit / transfer, approach
 of one arm, the others standing still) is planned in the moving arm's 7-D joint space:
 
 * transit / transfer: OMPL's RRT-Connect (``ompl.geometric.RRTConnect``) between the two
@@ -12,9 +12,9 @@ of one arm, the others standing still) is planned in the moving arm's 7-D joint 
 
 The state-validity checker applies the motion NLP's rules exactly: ``MotionValidity``
 builds, for one symbolic configuration of the moving arm, the distance pairs of
-``clearance.add_clearance`` with the rules ``motion.solve_motions`` uses (margin
-``motion.MOTION_MARGIN``; touching allowed on approach / retreat), and while carrying the
-payload's grasp limit surface and joint torques (``motion.payload_terms``); it evaluates
+``clearance.add_clearance`` with the rules ``motion.paths.solve_motions`` uses (margin
+``motion.paths.MOTION_MARGIN``; touching allowed on approach / retreat), and while carrying the
+payload's grasp limit surface and joint torques (``motion.paths.payload_terms``); it evaluates
 them with ``nlp.PairScreen`` (coal) and one CasADi Function. Units: radians, metres.
 
 OMPL's random stream is seeded from the planner's seed (``ompl.util.RNG.setSeed``), so a
@@ -186,7 +186,7 @@ def rrt_path(valid: MotionValidity, spec: MotionSpec, opts: SamplingOptions, see
     path = pdef.getSolutionPath()
     # OMPL's shortcutting (deterministic for the seed, unlike the time-bounded
     # simplify()); no B-spline smoothing here: the executed trajectory is timed and
-    # smoothed from these waypoints like the LGP planner's (lgp_force/trajectory.py)
+    # smoothed from these waypoints like the LGP planner's (lgp_force/motion/trajectory.py)
     simplifier = og.PathSimplifier(si)
     for _ in range(opts.simplify_rounds):
         if not simplifier.reduceVertices(path) or time.perf_counter() > deadline:
