@@ -230,18 +230,13 @@ class DistanceModel:
         (column-major) order, -1 if a is world-fixed.
         """
         npairs, ncol = self.npairs, self.npose
-        rows, cols, tags = [], [], []
-        for k in range(npairs):
-            for side, s in ((0, self._pair_sa[k]), (1, self._pair_sb[k])):
-                if s >= 0:
-                    rows.append(np.full(POSE_SIZE, k))
-                    cols.append(POSE_SIZE * s + np.arange(POSE_SIZE))
-                    tags.append((k, side))
-        if rows:
-            r = np.concatenate(rows)
-            c = np.concatenate(cols)
-        else:
-            r = c = np.zeros(0, dtype=int)
+        # one block of 12 entries per (pair, moving side), pair by pair, side a first
+        src = np.column_stack([self._pair_sa, self._pair_sb]).reshape(-1).astype(int)
+        tag_k = np.repeat(np.arange(npairs), 2)[src >= 0]
+        tag_side = np.tile([0, 1], npairs)[src >= 0]
+        src = src[src >= 0]
+        r = np.repeat(tag_k, POSE_SIZE)
+        c = (POSE_SIZE * src[:, None] + np.arange(POSE_SIZE)).reshape(-1)
         order = np.lexsort((r, c))  # column-major: sort by column, then row
         pos = np.empty_like(order)
         pos[order] = np.arange(order.size)
@@ -249,9 +244,9 @@ class DistanceModel:
         self._jac_sparsity = ca.Sparsity(npairs, ncol, colind.tolist(), r[order].tolist())
         self._pos_a = -np.ones((npairs, POSE_SIZE), dtype=int)
         self._pos_b = -np.ones((npairs, POSE_SIZE), dtype=int)
-        for t, (k, side) in enumerate(tags):
-            block = pos[POSE_SIZE * t: POSE_SIZE * (t + 1)]
-            (self._pos_a if side == 0 else self._pos_b)[k] = block
+        blocks = pos.reshape(-1, POSE_SIZE)
+        self._pos_a[tag_k[tag_side == 0]] = blocks[tag_side == 0]
+        self._pos_b[tag_k[tag_side == 1]] = blocks[tag_side == 1]
         self._mask_a = self._pair_sa >= 0
         self._mask_b = self._pair_sb >= 0
         self._pos_a_flat = self._pos_a[self._mask_a].ravel()
@@ -372,8 +367,8 @@ class DistanceWorkspace:
         used[m._pair_ga[self._by_coal]] = used[m._pair_gb[self._by_coal]] = True
         self._moving = np.flatnonzero(m._geom_src >= 0)
         self._coal_moving = np.flatnonzero((m._geom_src >= 0) & used)
-        self._R_WG = np.array([g.X_SG.rotation for g in m.geometries]).reshape(-1, 3, 3)
-        self._p_WG = np.array([g.X_SG.translation for g in m.geometries]).reshape(-1, 3)
+        self._R_WG = m._R_SG.copy()  # a world-fixed geometry's X_SG is its pose in W
+        self._p_WG = m._p_SG.copy()
         n = m.npairs
         self._last_poses: np.ndarray | None = None
         self._w = Witnesses(np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
@@ -675,7 +670,10 @@ class DecisionDistanceCallback(ca.Callback):
                  jac_pose_fn: ca.Function | None = None):
         ca.Callback.__init__(self)
         self.model = model
-        self.ws = model.workspace()
+        # the model's own workspace: its NLP's numeric distances (``compile_nlp``'s
+        # ``eval_d``) evaluate there too, so a solver built adds no coal objects (measured:
+        # 1-3 % of a warm plan); every caller reads the results before the next evaluation
+        self.ws = model._ws()
         self.nx = nx
         self.n_args = pose_fn.n_in()
         self.n_p = pose_fn.numel_in(1) if self.n_args > 1 else 0
@@ -761,22 +759,29 @@ def _product_plan(sp_a: ca.Sparsity, sp_b: ca.Sparsity, sp_ab: ca.Sparsity):
     """The sparse product ``A B`` as index arrays: nonzero ``k`` of ``A B`` (CCS order of
     ``sp_ab``) is ``sum(A_nz[a] * B_nz[b])`` over the entries with ``out == k``, so one
     multiply and one ``np.bincount`` evaluate it (the distance Jacobian ``dd/dx = dd/dposes
-    dposes/dx`` at every iterate, no dense intermediate)."""
+    dposes/dx`` at every iterate, no dense intermediate).
+
+    The entries run over A's nonzeros in CCS order, each with B's nonzeros of row = its
+    column in CCS order (the order ``np.bincount`` sums them in), vectorised: measured
+    30-60 ms of Python loops per keyframe solver built (the two-arm nut)."""
     ra, ca_ = triplets(sp_a)
     rb, cb = triplets(sp_b)
-    by_row: dict[int, list[int]] = {}
-    for j, r in enumerate(rb.tolist()):
-        by_row.setdefault(r, []).append(j)
     rab, cab = triplets(sp_ab)
-    index = {(int(r), int(c)): k for k, (r, c) in enumerate(zip(rab, cab, strict=True))}
-    a_idx, b_idx, out = [], [], []
-    for i, (r, c) in enumerate(zip(ra.tolist(), ca_.tolist(), strict=True)):
-        for j in by_row.get(c, ()):
-            a_idx.append(i)
-            b_idx.append(j)
-            out.append(index[(r, int(cb[j]))])
-    return (np.array(a_idx, dtype=int), np.array(b_idx, dtype=int),
-            np.array(out, dtype=int))
+    by_row = np.argsort(rb, kind="stable")  # B's nonzeros grouped by row, CCS order within
+    count = np.bincount(rb, minlength=sp_b.size1())
+    first = np.cumsum(count) - count  # where each row's group starts in ``by_row``
+    n_i = count[ca_]  # B entries per A nonzero
+    a_idx = np.repeat(np.arange(ra.size), n_i)
+    within = np.arange(a_idx.size) - np.repeat(np.cumsum(n_i) - n_i, n_i)
+    b_idx = by_row[np.repeat(first[ca_], n_i) + within]
+    # AB's nonzeros in CCS order: (column, row) keys increasing
+    nrow = max(sp_ab.size1(), 1)
+    keys = cab * nrow + rab
+    want = cb[b_idx] * nrow + ra[a_idx]
+    out = np.searchsorted(keys, want)
+    if out.size and (out.max() >= keys.size or np.any(keys[out] != want)):
+        raise ValueError("the product's sparsity misses an entry of A B")
+    return (a_idx.astype(int), b_idx.astype(int), out.astype(int))
 
 
 class DistanceJacobianX(_ZeroJacobian, ca.Callback):

@@ -737,15 +737,27 @@ def _build_solver(ws: NLPWorkspace, x_sx: ca.SX, p_sx: ca.SX, f_sx: ca.SX, g_sx:
     return _Solver(ca.nlpsol("keyframes", "ipopt", nlp, opts), callbacks, nlp, opts)
 
 
+def _stacked(ws: NLPWorkspace) -> tuple:
+    """The workspace's variables, parameters, term rows, their scales and the objective as
+    SX columns, stacked once per workspace and size (a template's NLPs per pair set share
+    them; measured 1-3 ms of every compile, the objective's sum of squares most)."""
+    key = (len(ws.x), len(ws.p), len(ws.g), len(ws.g_scale), len(ws.cost),
+           len(ws.objective))
+    if ws.cache.get("stacked_key") != key:
+        x_sx = ca.vertcat(*ws.x)
+        p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
+        s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
+        f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
+            (w * e for _, e, w in ws.objective), ca.SX(0))
+        ws.cache.update(stacked_key=key, stacked=(x_sx, p_sx, g_sx, s_sx, f_sx))
+    return ws.cache["stacked"]
+
+
 def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
     """Fixed section order: variables, objective, constraints, (initial guess), solver.
     The NLP's distance pairs are ``ws.pairs`` now (the solver, built later, keeps them)."""
-    x_sx = ca.vertcat(*ws.x)
-    p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
-    g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
-    s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
-    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
-        (w * e for _, e, w in ws.objective), ca.SX(0))
+    x_sx, p_sx, g_sx, s_sx, f_sx = _stacked(ws)
     key = ("terms", g_sx.numel(), x_sx.numel(), p_sx.numel())
     if ws.cache.get("terms_key") != key:  # once per workspace (its NLPs per pair set share it)
         ws.cache.update(terms_key=key, terms=ca.Function(
@@ -763,7 +775,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
                                sources)
         pose_fn, pose_sx = source_poses(ws)
-        d_ws = dmodel.workspace()
+        d_ws = dmodel._ws()  # shared with the solver's distance callback
         poses = BufferedFunction(pose_fn, dense=True)
 
         def eval_d(x, p, poses=poses, d_ws=d_ws):

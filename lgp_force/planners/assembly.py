@@ -425,6 +425,21 @@ def check_json(report) -> dict:
 
 TIME_LIMIT = "time limit reached while planning motions"
 
+_PANDA: list = []  # the checker's Panda description, read once per process
+
+
+def plan_checker():
+    """``check_plan`` with the checker's own Panda description read once per process
+    (``PandaDescription.load``: the URDF and SRDF, measured 3-7 ms of every check, 1-1.5 %
+    of a warm plan; the description is frozen, each check copies its model)."""
+    import functools
+
+    from lgp_force.check.plan_check import PandaDescription, check_plan
+
+    if not _PANDA:
+        _PANDA.append(PandaDescription.load())
+    return functools.partial(check_plan, panda=_PANDA[0])
+
 #: repair rounds of the dense motion check (each splits the failing motions' segments)
 REPAIR_ROUNDS = 2
 
@@ -435,7 +450,6 @@ def motions_checked(ctx, skel, kf, specs, values, band, timing, deadline=np.inf)
     order repaired by ``schedule.execute_and_check``), and split the segments of every
     motion whose waypoints it still finds in collision; at most ``REPAIR_ROUNDS`` times.
     Returns (result, ``schedule.Execution``, report) or (None, None, reason)."""
-    from lgp_force.check.plan_check import check_plan
     from lgp_force.motion.schedule import execute_and_check
     from lgp_force.motion.trajectory import TimingError
 
@@ -470,7 +484,7 @@ def motions_checked(ctx, skel, kf, specs, values, band, timing, deadline=np.inf)
         motions = motions_json(ctx, specs, mres.paths)
         data = extract_plan_data(ctx, skel, kf, motions, band, {}, values)
         try:  # the executed trajectories, timed, scheduled and checked (schedule.py)
-            run = execute_and_check(data, motions, ctx.robots, check=check_plan,
+            run = execute_and_check(data, motions, ctx.robots, check=plan_checker(),
                                     plan_format=PLAN_FORMAT, deadline=deadline)
         except TimingError as exc:  # the motion's waypoints are at fault: more segments
             if exc.motion is None or _attempt == REPAIR_ROUNDS:
