@@ -268,6 +268,12 @@ class DistanceModel:
             self._default_ws = DistanceWorkspace(self)
         return self._default_ws
 
+    def shared_workspace(self) -> DistanceWorkspace:
+        """The model's own workspace (the one ``distances`` uses), made on first use: for
+        callers that read each evaluation before the next one (an NLP's distance callback
+        and its numeric distances share it)."""
+        return self._ws()
+
     def distances(self, poses: np.ndarray) -> np.ndarray:
         """Signed distances [m] (npairs,) at the stacked source poses (layout: module doc)."""
         return self._ws().evaluate(poses).d.copy()
@@ -673,7 +679,7 @@ class DecisionDistanceCallback(ca.Callback):
         # the model's own workspace: its NLP's numeric distances (``compile_nlp``'s
         # ``eval_d``) evaluate there too, so a solver built adds no coal objects (measured:
         # 1-3 % of a warm plan); every caller reads the results before the next evaluation
-        self.ws = model._ws()
+        self.ws = model.shared_workspace()
         self.nx = nx
         self.n_args = pose_fn.n_in()
         self.n_p = pose_fn.numel_in(1) if self.n_args > 1 else 0

@@ -775,7 +775,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
                                sources)
         pose_fn, pose_sx = source_poses(ws)
-        d_ws = dmodel._ws()  # shared with the solver's distance callback
+        d_ws = dmodel.shared_workspace()  # the solver's distance callback's too
         poses = BufferedFunction(pose_fn, dense=True)
 
         def eval_d(x, p, poses=poses, d_ws=d_ws):
