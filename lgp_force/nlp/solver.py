@@ -398,6 +398,7 @@ class CompiledNLP:
     _build: object = field(default=None, repr=False)  # () -> _Solver
     _built: list = field(default_factory=list, repr=False)
     _warm: list = field(default_factory=list, repr=False)
+    _distance_terms: list = field(default_factory=list, repr=False)  # ``term_margins``'s
     _near: list = field(default_factory=list, repr=False)
     _rewarm: list = field(default_factory=list, repr=False)
     solver_build_s: float = 0.0  # how long building the solver took (0 until it is built)
@@ -585,9 +586,12 @@ class CompiledNLP:
         out = smooth_margins(self.ws.terms, g, scale)
         if self.eval_d is not None:
             d = np.array(self.eval_d(x, p)).ravel()
-            for k, (a, b, margin, kf) in enumerate(self.pairs):
-                out.append((TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf),
-                            np.array([d[k] - margin])))
+            if not self._distance_terms:  # the pairs' terms, named once per NLP
+                self._distance_terms.extend(
+                    TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf)
+                    for a, b, _, kf in self.pairs)
+            dm = d[:len(self.pairs)] - np.array([m for _, _, m, _ in self.pairs], float)
+            out.extend((t, dm[k:k + 1]) for k, t in enumerate(self._distance_terms))
         return out
 
     def bound_violation(self, x: np.ndarray) -> float:
@@ -598,14 +602,24 @@ def smooth_margins(terms: list[TermInfo], g: np.ndarray, scale: np.ndarray
                    ) -> list[tuple[TermInfo, np.ndarray]]:
     """Per term, its rows of ``g`` as normalised signed margins (>= 0 holds): an inequality
     ``g / |scale|``, an equality ``-|g|`` (in its own units)."""
-    out = []
-    i = 0
-    for t in terms:
-        r = g[i:i + t.size]
-        s = np.abs(scale[i:i + t.size]) + 1e-12
-        out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
-        i += t.size
-    return out
+    sizes = [t.size for t in terms]
+    n = sum(sizes)
+    if g.size < n or scale.size < n:  # fewer rows than terms: each term its own slice
+        out = []
+        i = 0
+        for t in terms:
+            r = g[i:i + t.size]
+            s = np.abs(scale[i:i + t.size]) + 1e-12
+            out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
+            i += t.size
+        return out
+    # every row at once, then each term's slice (the same numbers as term by term: the
+    # per-term numpy calls were most of a keyframe NLP's margins, ~3 us a term)
+    m = g[:n] / (np.abs(scale[:n]) + 1e-12)
+    eq = np.repeat(np.array([t.kind is TermKind.EQ for t in terms], bool), sizes)
+    m[eq] = -np.abs(g[:n][eq])
+    ends = np.cumsum(sizes).tolist()
+    return [(t, m[e - t.size:e]) for t, e in zip(terms, ends, strict=True)]
 
 
 def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
