@@ -399,6 +399,7 @@ class CompiledNLP:
     _build: object = field(default=None, repr=False)  # () -> _Solver
     _built: list = field(default_factory=list, repr=False)
     _warm: list = field(default_factory=list, repr=False)
+    _distance_terms: list = field(default_factory=list, repr=False)  # ``term_margins``'s
     _near: list = field(default_factory=list, repr=False)
     _rewarm: list = field(default_factory=list, repr=False)
     solver_build_s: float = 0.0  # how long building the solver took (0 until it is built)
@@ -586,9 +587,12 @@ class CompiledNLP:
         out = smooth_margins(self.ws.terms, g, scale)
         if self.eval_d is not None:
             d = np.array(self.eval_d(x, p)).ravel()
-            for k, (a, b, margin, kf) in enumerate(self.pairs):
-                out.append((TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf),
-                            np.array([d[k] - margin])))
+            if not self._distance_terms:  # the pairs' terms, named once per NLP
+                self._distance_terms.extend(
+                    TermInfo(f"k{kf}/collision/{a}|{b}", TermKind.DISTANCE, 1, kf)
+                    for a, b, _, kf in self.pairs)
+            dm = d[:len(self.pairs)] - np.array([m for _, _, m, _ in self.pairs], float)
+            out.extend((t, dm[k:k + 1]) for k, t in enumerate(self._distance_terms))
         return out
 
     def bound_violation(self, x: np.ndarray) -> float:
@@ -599,14 +603,24 @@ def smooth_margins(terms: list[TermInfo], g: np.ndarray, scale: np.ndarray
                    ) -> list[tuple[TermInfo, np.ndarray]]:
     """Per term, its rows of ``g`` as normalised signed margins (>= 0 holds): an inequality
     ``g / |scale|``, an equality ``-|g|`` (in its own units)."""
-    out = []
-    i = 0
-    for t in terms:
-        r = g[i:i + t.size]
-        s = np.abs(scale[i:i + t.size]) + 1e-12
-        out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
-        i += t.size
-    return out
+    sizes = [t.size for t in terms]
+    n = sum(sizes)
+    if g.size < n or scale.size < n:  # fewer rows than terms: each term its own slice
+        out = []
+        i = 0
+        for t in terms:
+            r = g[i:i + t.size]
+            s = np.abs(scale[i:i + t.size]) + 1e-12
+            out.append((t, -np.abs(r) if t.kind is TermKind.EQ else r / s))
+            i += t.size
+        return out
+    # every row at once, then each term's slice (the same numbers as term by term: the
+    # per-term numpy calls were most of a keyframe NLP's margins, ~3 us a term)
+    m = g[:n] / (np.abs(scale[:n]) + 1e-12)
+    eq = np.repeat(np.array([t.kind is TermKind.EQ for t in terms], bool), sizes)
+    m[eq] = -np.abs(g[:n][eq])
+    ends = np.cumsum(sizes).tolist()
+    return [(t, m[e - t.size:e]) for t, e in zip(terms, ends, strict=True)]
 
 
 def source_poses(ws: NLPWorkspace) -> tuple[ca.Function, ca.SX]:
@@ -738,15 +752,27 @@ def _build_solver(ws: NLPWorkspace, x_sx: ca.SX, p_sx: ca.SX, f_sx: ca.SX, g_sx:
     return _Solver(ca.nlpsol("keyframes", "ipopt", nlp, opts), callbacks, nlp, opts)
 
 
+def _stacked(ws: NLPWorkspace) -> tuple:
+    """The workspace's variables, parameters, term rows, their scales and the objective as
+    SX columns, stacked once per workspace and size (a template's NLPs per pair set share
+    them; measured 1-3 ms of every compile, the objective's sum of squares most)."""
+    key = (len(ws.x), len(ws.p), len(ws.g), len(ws.g_scale), len(ws.cost),
+           len(ws.objective))
+    if ws.cache.get("stacked_key") != key:
+        x_sx = ca.vertcat(*ws.x)
+        p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
+        g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
+        s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
+        f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
+            (w * e for _, e, w in ws.objective), ca.SX(0))
+        ws.cache.update(stacked_key=key, stacked=(x_sx, p_sx, g_sx, s_sx, f_sx))
+    return ws.cache["stacked"]
+
+
 def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> CompiledNLP:
     """Fixed section order: variables, objective, constraints, (initial guess), solver.
     The NLP's distance pairs are ``ws.pairs`` now (the solver, built later, keeps them)."""
-    x_sx = ca.vertcat(*ws.x)
-    p_sx = ca.vertcat(*ws.p) if ws.p else ca.SX(0, 1)
-    g_sx = ca.vertcat(*ws.g) if ws.g else ca.SX(0, 1)
-    s_sx = ca.vertcat(*ws.g_scale) if ws.g_scale else ca.SX(0, 1)
-    f_sx = sum((w * ca.sumsqr(e) for _, e, w in ws.cost), ca.SX(0)) + sum(
-        (w * e for _, e, w in ws.objective), ca.SX(0))
+    x_sx, p_sx, g_sx, s_sx, f_sx = _stacked(ws)
     key = ("terms", g_sx.numel(), x_sx.numel(), p_sx.numel())
     if ws.cache.get("terms_key") != key:  # once per workspace (its NLPs per pair set share it)
         ws.cache.update(terms_key=key, terms=ca.Function(
@@ -764,7 +790,7 @@ def compile_nlp(ws: NLPWorkspace, *, options: SolveOptions = SolveOptions()) -> 
         dmodel = DistanceModel(list(ws.geometries.values()), [(a, b) for a, b, _, _ in ws.pairs],
                                sources)
         pose_fn, pose_sx = source_poses(ws)
-        d_ws = dmodel.workspace()
+        d_ws = dmodel.shared_workspace()  # the solver's distance callback's too
         poses = BufferedFunction(pose_fn, dense=True)
 
         def eval_d(x, p, poses=poses, d_ws=d_ws):
