@@ -73,6 +73,8 @@ def base_checker(commit: str):
     """The checker module of ``commit`` (``git show``), imported from a temporary file."""
     src = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:lgp_force/check.py"],
                          check=True, capture_output=True, text=True).stdout
+    # the base's flat layout: its robot module's two path helpers live in model.robot now
+    src = src.replace("from lgp_force.robot import", "from lgp_force.model.robot import")
     path = Path(tempfile.mkdtemp()) / f"check_{commit}.py"
     path.write_text(src)
     spec = importlib.util.spec_from_file_location(f"check_{commit}", path)
@@ -216,14 +218,14 @@ def main():
               f"{after / before:.2f} | {med('stops_before'):.0f} | {med('stops_after'):.0f} | "
               f"{med('peak_speed'):.2f} | {med('planning_s'):.2f} | {med('trajectory_s'):.3f} | "
               f"{med('check_s'):.3f} | {med('old_check_s'):.3f} | "
-              f"{statistics.median(r['extra_s'] / r['planning_s'] for r in ok):.1%} |",
-              flush=True)
+              f"{statistics.median(r['extra_s'] / r['planning_s'] for r in ok):.1%} |")
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
         json.dump({"machine": platform.platform(), "planner": args.planner,
                    "baseline": args.baseline, "rows": rows}, f, indent=1)
 
     print("published:", publish("execution", "\n".join(table)))
+
 
 if __name__ == "__main__":
     main()

@@ -5,6 +5,7 @@ both planners."""
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import replace
 
@@ -425,20 +426,24 @@ def check_json(report) -> dict:
 
 TIME_LIMIT = "time limit reached while planning motions"
 
-_PANDA: list = []  # the checker's Panda description, read once per process
-
-
 def plan_checker():
     """``check_plan`` with the checker's own Panda description read once per process
     (``PandaDescription.load``: the URDF and SRDF, measured 3-7 ms of every check, 1-1.5 %
     of a warm plan; the description is frozen, each check copies its model)."""
     import functools
 
-    from lgp_force.check.plan_check import PandaDescription, check_plan
+    from lgp_force.check.plan_check import check_plan
 
-    if not _PANDA:
-        _PANDA.append(PandaDescription.load())
-    return functools.partial(check_plan, panda=_PANDA[0])
+    return functools.partial(check_plan, panda=_panda_description())
+
+
+@functools.cache
+def _panda_description():
+    """The checker's Panda description (immutable), loaded on first use."""
+    from lgp_force.check.plan_check import PandaDescription
+
+    return PandaDescription.load()
+
 
 #: repair rounds of the dense motion check (each splits the failing motions' segments)
 REPAIR_ROUNDS = 2

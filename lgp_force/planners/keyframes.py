@@ -268,20 +268,33 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
     if nlp is None:
         return PhaseResult(x, {"return_status": "time limit", "iter_count": 0}, None, False,
                            "time limit reached", [], len(active), n)
-    if stats.get("return_status") == "Maximum_Iterations_Exceeded" and \
-            time.perf_counter() < deadline:
-        # out of iterations but nearly feasible: go on from there once (measured on the
-        # nut's one-arm skeleton: restarts ended with residuals of 2e-4 at 100 iterations)
-        worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
-        if -CONTINUE_MARGIN < worst < -FEAS_TOL:  # a feasible iterate is a plan already
-            x, stats = nlp.solve(x, p, deadline=deadline,
-                                 objective_is_result=objective_is_result, **bounds)
-            n += 1
+    x, stats, more = _continue_near(nlp, x, p, stats, deadline, bounds, objective_is_result)
+    return _phase_verdict(comp, nlp, x, p, stats, len(active), n + more)
+
+
+def _continue_near(nlp, x, p, stats, deadline, bounds, objective_is_result):
+    """Out of iterations but nearly feasible (every term within ``CONTINUE_MARGIN``): go
+    on from there once (measured on the nut's one-arm skeleton: restarts ended with
+    residuals of 2e-4 at 100 iterations). Returns the point, its stats and the solves
+    added (0 or 1)."""
+    if stats.get("return_status") != "Maximum_Iterations_Exceeded" or \
+            time.perf_counter() >= deadline:
+        return x, stats, 0
+    worst = min((float(np.min(m)) for _, m in nlp.term_margins(x, p)), default=0.0)
+    if not -CONTINUE_MARGIN < worst < -FEAS_TOL:  # a feasible iterate is a plan already
+        return x, stats, 0
+    x, stats = nlp.solve(x, p, deadline=deadline, objective_is_result=objective_is_result,
+                         **bounds)
+    return x, stats, 1
+
+
+def _phase_verdict(comp: _Compiled, nlp, x, p, stats, n_active: int, n: int) -> PhaseResult:
+    """The phase's result at ``x``: accepted when every term holds there, whatever IPOPT's
+    status (a feasible iterate at the iteration limit is a valid plan, only not
+    cost-optimal), else the worst terms (or the first colliding pair) as the reason."""
     margins = nlp.term_margins(x, p)
     worst = sorted(((float(np.min(m)), t.name) for t, m in margins))
     bad = comp.screen.violated_indices(x).tolist()
-    # accepted when every term holds at the returned point, whatever IPOPT's status
-    # (a feasible iterate at the iteration limit is a valid plan, only not cost-optimal)
     ok = bool(np.all(np.isfinite(x))) and (not worst or worst[0][0] >= -FEAS_TOL) and \
         nlp.bound_violation(x) < 1e-6 and not bad
     viol = [f"{name} ({v:+.3g})" for v, name in worst[:3] if v < -FEAS_TOL]
@@ -290,7 +303,7 @@ def _solve_phase(comp: _Compiled, x0, p, deadline, active_distance=KF_ACTIVE_DIS
         viol = [f"k{k_}/collision/{a_}|{b_}"]
     reason = "" if ok else ("keyframe NLP failed after restarts; worst terms: " +
                             (", ".join(viol) if viol else stats["return_status"]))
-    return PhaseResult(x, stats, nlp, ok, reason, margins, len(active), n)
+    return PhaseResult(x, stats, nlp, ok, reason, margins, n_active, n)
 
 
 def _kinematic_start(comp: _Compiled, x0, p, deadline) -> np.ndarray:
