@@ -115,9 +115,10 @@ def cli_args(domain: str, setting: str, seed: int) -> list[str]:
 def cold(tree: Path, domain: str, setting: str, seed: int) -> tuple[str, float]:
     """One fresh CLI process: its exit status and wall time [s]."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    # a tree from before the package layout has its command line in lgp_force/cli.py
+    module = "lgp_force" if (tree / "lgp_force" / "__main__.py").exists() else "lgp_force.cli"
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "lgp_force", *cli_args(domain, setting,
-                                                                         seed)],
+    r = subprocess.run([sys.executable, "-m", module, *cli_args(domain, setting, seed)],
                        cwd=tree, env=env, capture_output=True, text=True, timeout=600)
     dt = time.perf_counter() - t
     return ("solved" if r.returncode == 0 else f"exit {r.returncode}"), dt
@@ -164,7 +165,7 @@ def main(argv=None) -> None:
                             capture_output=True, text=True).stdout.strip()
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "-uno"],
                            capture_output=True, text=True).stdout.strip()
-    mode = ("cold: a fresh `python -m lgp_force.output.cli solve` process per seed (wall time)"
+    mode = ("cold: a fresh `python -m lgp_force solve` process per seed (wall time)"
             if args.cold else "warm: one worker per tree, after one solve of seed + 100; "
             "this tree through one lgp_force.Planner")
     head = (f"`python benchmarks/speed.py --seeds {args.seeds}{' --cold' if args.cold else ''}`"
