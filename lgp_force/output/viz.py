@@ -82,6 +82,7 @@ import re
 import subprocess
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -1232,7 +1233,8 @@ class _SceneWriter:
     ``forces/<key>/<kind>`` (an arrow group shown during its keyframe's pause).
     """
 
-    def __init__(self, plan: dict, speed: float) -> None:
+    def __init__(self, plan: dict, speed: float,
+                 timeline: Callable[[_Builder], _Timeline] | None = None) -> None:
         import meshcat.geometry as mg
         from meshcat.commands import SetObject, SetProperty, SetTransform
         from meshcat.path import Path
@@ -1242,7 +1244,9 @@ class _SceneWriter:
         self.plan = plan
         self.arms = _arms(plan)
         self.builder = _Builder(plan, self.arms, speed)
-        self.tl = self.builder.build()
+        #: the plan's own timeline, or one made from the builder's bodies elsewhere (a
+        #: simulated trial's recorded states)
+        self.tl = self.builder.build() if timeline is None else timeline(self.builder)
         self.items: list = []
         self.anim_nodes: dict = {}  # path -> one 4x4 per timeline sample
 
@@ -1583,10 +1587,16 @@ def plan_html(plan: Any, *, speed: float = 1.0, loop: bool = True) -> str:
     payload = {"commands": _html_commands(scene),
                "steps": [[round(a, 4), round(b, 4), i, s] for a, b, i, s in scene.steps],
                "duration": scene.duration}
+    return _page_html(scene.info["title"], _overlay_html(scene), payload)
+
+
+def _page_html(title: str, overlay: str, payload: dict) -> str:
+    """One self-contained page: meshcat's bundled viewer, the ``overlay`` (HTML), and
+    ``payload`` (the lowered commands, the steps and the duration) played by the loader."""
     blob = json.dumps(payload, separators=(",", ":")).replace("</", "<\\/")
     return f"""<!DOCTYPE html>
 <html>
-    <head> <meta charset=utf-8> <title>{html.escape(scene.info["title"])}</title> </head>
+    <head> <meta charset=utf-8> <title>{html.escape(title)}</title> </head>
     <body>
         <div id="meshcat-pane">
         </div>
@@ -1596,7 +1606,7 @@ def plan_html(plan: Any, *, speed: float = 1.0, loop: bool = True) -> str:
         <script>
             var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
         </script>
-        {_overlay_html(scene)}
+        {overlay}
         <script type="application/json" id="lgp-force-commands">{blob}</script>
         <script>{_LOADER_JS}</script>
         <style>{_STYLE}</style>
