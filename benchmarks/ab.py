@@ -29,6 +29,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from lgp_force.output.sweep import worktree
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CASES = ["cutting:vise", "cutting:board-two-arm", "cutting:board", "nut:second_arm",
                  "nut:weights"]
@@ -62,14 +64,6 @@ print(plan.status.value, time.perf_counter() - t)
 """
 
 
-def worktree(commit: str) -> Path:
-    path = ROOT.parent / f".ab-{commit}"
-    if not path.exists():
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path),
-                        commit], check=True, capture_output=True)
-    return path
-
-
 def timed(tree: Path, domain: str, setting: str, seed: int, mode: str = ""
           ) -> tuple[str, float]:
     r = subprocess.run([sys.executable, "-c", RUN, str(tree), domain, setting, str(seed),
@@ -88,7 +82,7 @@ def main() -> None:
     ap.add_argument("--case", action="append", help="domain:setting (repeatable)")
     ap.add_argument("--out", default="benchmarks/out/ab")
     args = ap.parse_args()
-    base = worktree(args.baseline)
+    base = Path(worktree(args.baseline))
     rows = []
     for case in args.case or DEFAULT_CASES:
         where, _, mode = case.partition("@")

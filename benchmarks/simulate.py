@@ -44,6 +44,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from lgp_force.output.sweep import cli_module, worktree  # noqa: E402
+
 #: the base commit: the spanner plan before the tilt limit
 BEFORE = "5415f35"
 
@@ -77,14 +79,10 @@ def _solve(case: dict, seed: int, workdir: str) -> dict:
     """The case's plan: solved through the CLI (in the base commit's worktree for a
     ``before`` case, then given this tree's execution data)."""
     path = os.path.join(workdir, "plan.json")
-    module = "lgp_force.cli" if case.get("before") else "lgp_force"  # the base's layout
-    cmd = [sys.executable, "-m", module, "solve", case["domain"], *case["args"],
+    cwd = str(worktree(BEFORE)) if case.get("before") else str(ROOT)
+    cmd = [sys.executable, "-m", cli_module(cwd), "solve", case["domain"], *case["args"],
            "--seed", str(seed), "--quiet", "--json", path]
-    env = dict(os.environ)
-    cwd = str(ROOT)
-    if case.get("before"):
-        cwd = str(_worktree(BEFORE))
-        env["PYTHONPATH"] = cwd
+    env = dict(os.environ, PYTHONPATH=cwd) if case.get("before") else dict(os.environ)
     res = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
     if res.returncode != 0:
         raise RuntimeError(f"{case['key']}: solve failed: {res.stdout[-800:]}{res.stderr}")
@@ -92,14 +90,6 @@ def _solve(case: dict, seed: int, workdir: str) -> dict:
     if case.get("before"):
         _add_execution_data(plan, case)
     return plan
-
-
-def _worktree(commit: str) -> Path:
-    path = ROOT.parent / f".ab-{commit}"
-    if not path.exists():
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path),
-                        commit], check=True, capture_output=True)
-    return path
 
 
 def _add_execution_data(plan: dict, case: dict) -> None:

@@ -34,6 +34,8 @@ import sys
 import time
 from pathlib import Path
 
+from lgp_force.output.sweep import cli_module, worktree
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CASES = ["bottle:fixturing", "nut:weights", "cutting:board"]
 BASELINE = "5415f35"
@@ -68,14 +70,6 @@ for line in sys.stdin:
     plan = solve(problem, seed=int(seed), **kw)
     print(plan.status.value, time.perf_counter() - t, flush=True)
 """
-
-
-def worktree(commit: str) -> Path:
-    path = ROOT.parent / f".ab-{commit}"
-    if not path.exists():
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path),
-                        commit], check=True, capture_output=True)
-    return path
 
 
 class Worker:
@@ -115,10 +109,9 @@ def cli_args(domain: str, setting: str, seed: int) -> list[str]:
 def cold(tree: Path, domain: str, setting: str, seed: int) -> tuple[str, float]:
     """One fresh CLI process: its exit status and wall time [s]."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    # a tree from before the package layout has its command line in lgp_force/cli.py
-    module = "lgp_force" if (tree / "lgp_force" / "__main__.py").exists() else "lgp_force.cli"
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", module, *cli_args(domain, setting, seed)],
+    r = subprocess.run([sys.executable, "-m", cli_module(tree), *cli_args(domain, setting,
+                                                                          seed)],
                        cwd=tree, env=env, capture_output=True, text=True, timeout=600)
     dt = time.perf_counter() - t
     return ("solved" if r.returncode == 0 else f"exit {r.returncode}"), dt
@@ -132,7 +125,7 @@ def main(argv=None) -> None:
     ap.add_argument("--cold", action="store_true", help="a fresh CLI process per solve")
     ap.add_argument("--out", default="benchmarks/results/speed")
     args = ap.parse_args(argv)
-    base = worktree(args.baseline)
+    base = Path(worktree(args.baseline))
     rows = []
     for case in args.case or DEFAULT_CASES:
         domain, _, setting = case.partition(":")

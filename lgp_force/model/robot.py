@@ -140,6 +140,14 @@ class RobotModel:
     def nq(self) -> int:
         return self.model.nq
 
+    @property
+    def scratch_data(self) -> pin.Data:
+        """One Pinocchio Data of ``model`` for numeric evaluations that overwrite all they
+        read (numeric IK): created once (~30 us), not per call."""
+        if "scratch_data" not in self._cache:
+            self._cache["scratch_data"] = self.model.createData()
+        return self._cache["scratch_data"]
+
     def capsule_mount(self, c: CollisionCapsule, opening: float) -> tuple[str, pin.SE3]:
         """``(frame F, X_FC)`` of capsule ``c`` with the fingers at ``opening`` [m] between
         the pads: finger capsules ride on the hand frame, displaced along the finger joints'

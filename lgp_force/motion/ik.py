@@ -19,10 +19,6 @@ from lgp_force.model.robot import RobotModel
 #: (measured on the Panda). ``J J^T + damping I`` is positive definite: never singular.
 _SOLVE1 = getattr(getattr(np.linalg, "_umath_linalg", None), "solve1", None)
 
-#: one Pinocchio Data per model (``id`` -> (model, data)): every solve overwrites its
-#: kinematics, so it is created once (~30 us), not per solve
-_DATA: dict[int, tuple] = {}
-
 
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     if _SOLVE1 is None:
@@ -30,20 +26,11 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return _SOLVE1(A, b, signature="dd->d")
 
 
-def _data(model) -> pin.Data:
-    hit = _DATA.get(id(model))
-    if hit is None or hit[0] is not model:
-        while len(_DATA) >= 16:  # a few robots' models: the oldest goes first
-            _DATA.pop(next(iter(_DATA)))
-        hit = _DATA[id(model)] = (model, model.createData())
-    return hit[1]
-
-
 def solve_ik(robot: RobotModel, X_target: pin.SE3, q0: np.ndarray, *, iters: int = 150,
              damping: float = 1e-4, tol: float = 1e-6) -> tuple[np.ndarray, float]:
     """Return (q, final error norm) for the TCP to reach ``X_target``."""
     model = robot.model
-    data = _data(model)
+    data = robot.scratch_data
     fid = robot.frame_id(robot.ee_frame)
     lo, hi = robot.q_lower, robot.q_upper
     q = np.clip(np.asarray(q0, float).copy(), lo, hi)

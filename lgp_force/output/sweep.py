@@ -147,10 +147,27 @@ def run_sweep(fn: Callable[[dict], dict], cases: Iterable[dict], *, out: str,
     return [done[k] for k in keys if k in done], sweep
 
 
+#: the source tree this module is in (its ``benchmarks/`` and git checkout)
+TREE = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 #: where every benchmark script publishes its table (``publish``), relative to the tree
-RESULTS_DIR = os.path.join(
-    os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
-    "benchmarks", "results")
+RESULTS_DIR = os.path.join(TREE, "benchmarks", "results")
+
+
+def worktree(commit: str) -> str:
+    """A git worktree of ``commit`` next to the tree (``.ab-<commit>``, made on first use
+    and reused), for benchmarks that time a base commit in the same run."""
+    path = os.path.join(os.path.dirname(TREE), f".ab-{commit}")
+    if not os.path.exists(path):
+        subprocess.run(["git", "-C", TREE, "worktree", "add", "--detach", path, commit],
+                       check=True, capture_output=True)
+    return path
+
+
+def cli_module(tree: str | os.PathLike) -> str:
+    """The module that runs ``tree``'s command line with ``python -m``: ``lgp_force``, or
+    ``lgp_force.cli`` in a tree from before the package layout."""
+    main = os.path.join(os.fspath(tree), "lgp_force", "__main__.py")
+    return "lgp_force" if os.path.exists(main) else "lgp_force.cli"
 
 
 def publish(name: str, table: str, *, argv: list[str] | None = None,
